@@ -16,6 +16,12 @@ import pinocchio as pin
 
 from .force_elements import soil_wrench
 
+# Pinocchio's joint ids of the facility's chain (0 is the universe): the planar joint carries
+# the reaction mass (Q1..Q3 at velocity indices 0..2), the prismatic slide the table (Q4 at
+# velocity index 3). Any further joints (a specimen's) come after them.
+REACTION_MASS_JOINT = 1
+TABLE_JOINT = 2
+SLIDE_INDEX = 3
 
 def pinocchio_configuration(Q) -> np.ndarray:
     """Pinocchio's q (planar x, y, cos, sin; prismatic) of Q1..Q4 (4,) [m, m, rad, m]."""
