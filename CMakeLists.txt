@@ -66,7 +66,8 @@ if(NOT pinocchio_FOUND)
 endif()
 
 nanobind_add_module(twin_kernel NB_STATIC src/twin_kernel.cpp)
-target_link_libraries(twin_kernel PRIVATE pinocchio::pinocchio_default)
+# the URDF parser builds the model from the facility's URDF text, as the Python side does
+target_link_libraries(twin_kernel PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_parsers)
 # twin_kernel sits at the top of site-packages, beside libpinocchio's cmeel.prefix.
 set_target_properties(twin_kernel PROPERTIES INSTALL_RPATH "$ORIGIN/cmeel.prefix/lib")
 install(TARGETS twin_kernel LIBRARY DESTINATION .)

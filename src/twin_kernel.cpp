@@ -1,15 +1,19 @@
 // twin_kernel: the twin's right-hand side and its integrator in one compiled module.
 //
-// The same physics as twin/dynamics.py, twin/force_elements.py and twin/simulation.py, term for
-// term in the same order (so both kernels agree to round-off): the soil's closed-form
-// resultant over the ten LinearSoil sums (or, per element, over the element arrays), the
-// piecewise-linear drive command, Pinocchio's compiled ABA (the same libpinocchio the Python
-// module uses) and an adaptive Dormand-Prince 5(4) integrator with Hairer's error norm and
-// step-size control, as in scipy's dopri5, whose steps land on the record's samples.
+// The C++ mirror of the Python reference kernel (twin/kernels/python.py); what it mirrors, and
+// where the Python definition lives, is listed in twin/kernels/__init__.py and cross-tested by
+// tests/test_kernel.py. Term for term in the same order, so both kernels agree to round-off:
+// the soil's closed-form resultant over the ten LinearSoil sums (or, per element, over the
+// element arrays), the slide force, the joint elements (linear spring-dashpots, Bouc-Wen
+// springs with their internal variable), the piecewise-linear drive command, the energy
+// powers, Pinocchio's compiled ABA on the model Pinocchio's own URDF parser builds from the
+// facility's URDF text, and an adaptive Dormand-Prince 5(4) integrator with Hairer's error
+// norm and step-size control, as in scipy's dopri5, whose steps land on the record's samples.
 //
-// State: the deviation from the static equilibrium, (dQ1..dQ4, Q1'..Q4'), in the paper's
-// coordinates. Pinocchio's planar joint holds q = (x, y, cos th, sin th) and a body-frame
-// velocity; Q1'', Q2'' = R (a_body + omega x v_body).
+// State (twin/kernels/state.py): z = [Q - Q_eq (nv) | Q' (nv) | internal (ni) | energy (4)],
+// Q in the paper's coordinates: Q1, Q2, Q3 on the planar joint (world frame), then one
+// coordinate per further joint (Q4 the slide, then a specimen's). Pinocchio's planar joint holds
+// q = (x, y, cos th, sin th) and a body-frame velocity; Q1'', Q2'' = R (a_body + omega x v_body).
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -17,7 +21,9 @@
 #include <nanobind/stl/tuple.h>
 
 #include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/energy.hpp>
 #include <pinocchio/multibody.hpp>
+#include <pinocchio/parsers/urdf.hpp>
 
 #include <algorithm>
 #include <array>
@@ -36,7 +42,7 @@ using Mat2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cp
 using Mat3 = nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
 using Out2 = nb::ndarray<nb::numpy, double, nb::ndim<2>>;
 using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
-using State = std::array<double, 8>;
+using State = std::vector<double>;
 
 // The ten sums of twin.force_elements.LinearSoil, in its field order.
 struct LinearSoil {
@@ -107,12 +113,14 @@ Wrench soil_closed_form(const LinearSoil &K, const LinearSoil &C, double x, doub
 
 // Per-element route (twin.force_elements.element_forces): each element's force -f n on its
 // attachment point R p, summed; the path the nonlinear elements will take.
+// With ``power``, the elements' power sum w u^2 is added to it (the dashpots' dissipation).
 void add_element_forces(const Elements &el, bool rate, double x, double y, double c, double s,
-                        double xd, double yd, double w, Wrench &out) {
+                        double xd, double yd, double w, Wrench &out, double *power) {
   for (size_t i = 0; i < el.w.size(); ++i) {
     const double u = rate ? el.nx[i] * xd + el.ny[i] * yd + w * (c * el.e[i] - s * el.d[i])
                           : el.nx[i] * x + el.ny[i] * y + (c - 1.0) * el.d[i] + s * el.e[i];
     const double f = el.w[i] * u;
+    if (power) *power += f * u;
     const double rx = c * el.px[i] - s * el.py[i], ry = s * el.px[i] + c * el.py[i];
     out.fx -= f * el.nx[i];
     out.fy -= f * el.ny[i];
@@ -120,48 +128,69 @@ void add_element_forces(const Elements &el, bool rate, double x, double y, doubl
   }
 }
 
-// The facility's pin.Model rebuilt joint for joint: ground -> planar joint (reaction mass) ->
-// prismatic joint along x (table + specimen), with the Python model's joint placements
-// (2 x 4 x 4 homogeneous), body masses (2,), centres of gravity in the joint frames (2 x 3),
-// rotational inertias about them (2 x 3 x 3) and gravity (linear, angular) (6,).
-pinocchio::Model model_of(Mat3 placements, Vec1 masses, Mat2 levers, Mat3 inertias, Vec1 gravity) {
-  if (placements.shape(0) != 2 || placements.shape(1) != 4 || placements.shape(2) != 4 ||
-      masses.shape(0) != 2 || levers.shape(0) != 2 || levers.shape(1) != 3 ||
-      inertias.shape(0) != 2 || inertias.shape(1) != 3 || inertias.shape(2) != 3)
-    throw std::invalid_argument("model: expected placements (2, 4, 4), masses (2,), levers (2, 3), "
-                                "inertias (2, 3, 3) for the planar and the prismatic joint");
+// Power of the dashpots, sum c_i u_i'^2 = Q'^T C(Q3) Q' over the same sums
+// (twin.force_elements.soil_dissipation).
+double soil_dissipation(const LinearSoil &C, double c, double s, double xd, double yd, double w) {
+  const double lx = c * C.nex - s * C.ndx;
+  const double ly = c * C.ney - s * C.ndy;
+  return C.nxx * xd * xd + 2.0 * C.nxy * xd * yd + C.nyy * yd * yd +
+         2.0 * w * (lx * xd + ly * yd) + w * w * (c * c * C.ee - 2.0 * c * s * C.de + s * s * C.dd);
+}
+
+// A linear spring-dashpot on one joint coordinate (twin.force_elements.JointSpringDashpot).
+struct JointSpring {
+  std::int64_t index;
+  double stiffness, damping, rest;
+};
+
+// A Bouc-Wen spring on one joint coordinate, its variable z an internal state
+// (twin.force_elements.BoucWen).
+struct Hysteretic {
+  std::int64_t index;
+  double stiffness, alpha, exponent, beta, gamma, amplitude;
+};
+
+// twin.drive.slide_force: the force on the table along the slide, oil column in parallel.
+inline double slide_force(double command, double stroke, double stroke_rate, double k4, double d4) {
+  return command - k4 * stroke - d4 * stroke_rate;
+}
+
+// twin.force_elements.bouc_wen_rate: z' = u' (A - |z|^n (gamma + beta sign(u' z))).
+inline double bouc_wen_rate(const Hysteretic &h, double ud, double z) {
+  const double uz = ud * z;
+  const double sign = uz > 0.0 ? 1.0 : (uz < 0.0 ? -1.0 : 0.0);
+  return ud * (h.amplitude - std::pow(std::abs(z), h.exponent) * (h.gamma + h.beta * sign));
+}
+
+constexpr int N_ENERGY = 4;  // actuator work, soil dashpots, joint dashpots, hysteresis
+
+// The facility's model, built by Pinocchio's URDF parser from the very text the Python model
+// was built from; gravity (linear, angular) (6,) as the facility sets it.
+pinocchio::Model model_of(const std::string &urdf, Vec1 gravity) {
   expect_size(gravity, 6, "gravity");
   pinocchio::Model model;
-  pinocchio::JointIndex parent = 0;
-  for (size_t j = 0; j < 2; ++j) {
-    Eigen::Matrix3d rotation, inertia;
-    Eigen::Vector3d translation, lever;
-    for (int r = 0; r < 3; ++r) {
-      translation[r] = placements(j, r, 3);
-      lever[r] = levers(j, r);
-      for (int c = 0; c < 3; ++c) {
-        rotation(r, c) = placements(j, r, c);
-        inertia(r, c) = inertias(j, r, c);
-      }
-    }
-    const pinocchio::SE3 placement(rotation, translation);
-    parent = j == 0 ? model.addJoint(parent, pinocchio::JointModelPlanar(), placement, "soil")
-                    : model.addJoint(parent, pinocchio::JointModelPX(), placement, "slide");
-    // assigned, not appended to the empty body: the Python model's inertia to the last bit
-    model.inertias[parent] = pinocchio::Inertia(masses(j), lever, pinocchio::Symmetric3(inertia));
-  }
+  pinocchio::urdf::buildModelFromXML(urdf, model);
+  if (model.njoints < 3 || model.joints[1].nq() != 4 || model.joints[1].nv() != 3)
+    throw std::invalid_argument("model: joint 1 must be the reaction mass's planar joint");
+  for (pinocchio::JointIndex j = 2; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j)
+    if (model.joints[j].nq() != 1 || model.joints[j].nv() != 1)
+      throw std::invalid_argument("model: joint '" + model.names[j] +
+                                  "' must have one coordinate (prismatic or revolute)");
   model.gravity = pinocchio::Motion(Eigen::Map<const pinocchio::Motion::Vector6>(gravity.data()));
   return model;
 }
 
 class Kernel {
  public:
-  Kernel(Mat3 placements, Vec1 masses, Mat2 levers, Mat3 inertias, Vec1 gravity, Vec1 spring_sums, Vec1 dashpot_sums, Mat2 spring_position,
-         Vec1 spring_angle, Vec1 spring_coefficient, Mat2 dashpot_position, Vec1 dashpot_angle,
-         Vec1 dashpot_coefficient, double oil_column_stiffness, double oil_column_damping,
-         Vec1 q_eq, double t0, double dt, Vec1 command, double after_end, bool per_element)
-      : model_(model_of(placements, masses, levers, inertias, gravity)),
+  Kernel(const std::string &urdf, Vec1 gravity, Vec1 spring_sums, Vec1 dashpot_sums,
+         Mat2 spring_position, Vec1 spring_angle, Vec1 spring_coefficient,
+         Mat2 dashpot_position, Vec1 dashpot_angle, Vec1 dashpot_coefficient,
+         double oil_column_stiffness, double oil_column_damping, Mat2 joint_springs,
+         Mat2 hysteretic, Vec1 q_eq, double t0, double dt, Vec1 command, double after_end,
+         bool per_element)
+      : model_(model_of(urdf, gravity)),
         data_(model_),
+        nv_(model_.nv),
         K_(soil_of(spring_sums, "spring_sums")),
         C_(soil_of(dashpot_sums, "dashpot_sums")),
         springs_(elements_of(spring_position, spring_angle, spring_coefficient, "springs")),
@@ -172,8 +201,22 @@ class Kernel {
         dt_(dt),
         after_end_(after_end),
         per_element_(per_element) {
-    expect_size(q_eq, 4, "q_eq");
-    std::copy(q_eq.data(), q_eq.data() + 4, q_eq_.begin());
+    if (joint_springs.shape(1) != 4)
+      throw std::invalid_argument("joint_springs: expected rows (index, stiffness, damping, rest)");
+    for (size_t i = 0; i < joint_springs.shape(0); ++i)
+      joint_springs_.push_back({joint_index(joint_springs(i, 0), "joint_springs"),
+                                joint_springs(i, 1), joint_springs(i, 2), joint_springs(i, 3)});
+    if (hysteretic.shape(1) != 7)
+      throw std::invalid_argument(
+          "hysteretic: expected rows (index, stiffness, alpha, n, beta, gamma, A)");
+    for (size_t i = 0; i < hysteretic.shape(0); ++i)
+      hysteretic_.push_back({joint_index(hysteretic(i, 0), "hysteretic"), hysteretic(i, 1),
+                             hysteretic(i, 2), hysteretic(i, 3), hysteretic(i, 4),
+                             hysteretic(i, 5), hysteretic(i, 6)});
+    ni_ = static_cast<int>(hysteretic_.size());
+    n_ = 2 * nv_ + ni_ + N_ENERGY;
+    expect_size(q_eq, nv_, "q_eq");
+    q_eq_.assign(q_eq.data(), q_eq.data() + nv_);
     if (!(dt > 0) || !std::isfinite(dt) || !std::isfinite(t0))
       throw std::invalid_argument("drive: t0 = " + std::to_string(t0) + ", dt = " +
                                   std::to_string(dt) + ": need finite t0 and dt > 0");
@@ -184,12 +227,18 @@ class Kernel {
     for (size_t k = 0; k + 1 < command_.size(); ++k)
       slope_.push_back((command_[k + 1] - command_[k]) / dt_);
     q_.setZero(model_.nq);
-    v_.setZero(model_.nv);
-    tau_.setZero(model_.nv);
+    v_.setZero(nv_);
+    tau_.setZero(nv_);
     fext_.assign(model_.njoints, pinocchio::Force::Zero());
+    for (auto *stage : {&k1_, &k2_, &k3_, &k4s_, &k5_, &k6_, &k7_, &y1_, &ys_, &err_, &f1_})
+      stage->assign(n_, 0.0);
+    Q_.assign(nv_, 0.0);
   }
 
-  // F_cmd(t) [N], piecewise linear between the record's samples (PythonKernel.command_at).
+  int size() const { return n_; }
+  int nv() const { return nv_; }
+
+  // F_cmd(t) [N], piecewise linear between the record's samples (twin.drive.Drive.command_at).
   // Before the first sample it holds the first value; the index is computed in double and cast
   // only once it is known to be in range (no overflow for any t).
   double command_at(double t) const {
@@ -201,58 +250,93 @@ class Kernel {
     return command_[k] + (t - t0_ - k * dt_) * slope_[k];
   }
 
-  // (Q1'', Q2'', Q3'', Q4'') for absolute (Q, Q') and the command force [N] (Dynamics.accelerations).
-  std::array<double, 4> accelerations(const double *q, const double *qd, double force) {
-    const double x = q[0], y = q[1], th = q[2], z = q[3];
-    const double xd = qd[0], yd = qd[1], w = qd[2], zd = qd[3];
-    const double c = std::cos(th), s = std::sin(th);
+  // Q'' (nv) for absolute (Q, Q'), the command force [N] and the joint forces already in tau_
+  // beyond the slide (twin.dynamics.Dynamics.accelerations); returns the soil's dashpot power.
+  double accelerations(const double *Q, const double *Qd, double force, double *qdd) {
+    set_configuration(Q, Qd);
+    const double x = Q[0], y = Q[1], xd = Qd[0], yd = Qd[1], w = Qd[2];
+    const double c = q_[2], s = q_[3], vx = v_[0], vy = v_[1];
     Wrench soil{0.0, 0.0, 0.0};
+    double dissipation = 0.0;
     if (per_element_) {
-      add_element_forces(springs_, false, x, y, c, s, xd, yd, w, soil);
-      add_element_forces(dashpots_, true, x, y, c, s, xd, yd, w, soil);
+      add_element_forces(springs_, false, x, y, c, s, xd, yd, w, soil, nullptr);
+      add_element_forces(dashpots_, true, x, y, c, s, xd, yd, w, soil, &dissipation);
     } else {
       soil = soil_closed_form(K_, C_, x, y, c, s, xd, yd, w);
+      dissipation = soil_dissipation(C_, c, s, xd, yd, w);
     }
-    q_ << x, y, c, s, z;
-    const double vx = c * xd + s * yd;
-    const double vy = c * yd - s * xd;
-    v_ << vx, vy, w, zd;
     // the soil's wrench in the joint's (body) frame, about the centre of gravity
     fext_[1].linear() << c * soil.fx + s * soil.fy, c * soil.fy - s * soil.fx, 0.0;
     fext_[1].angular() << 0.0, 0.0, soil.mz;
-    tau_[3] = force - k4_ * z - d4_ * zd;
+    tau_[3] += slide_force(force, Q[3], Qd[3], k4_, d4_);
     const Eigen::Ref<const Eigen::VectorXd> q_ref(q_), v_ref(v_), tau_ref(tau_);
     const Eigen::VectorXd &a = pinocchio::aba(model_, data_, q_ref, v_ref, tau_ref, fext_);
     const double ax = a[0] - w * vy;
     const double ay = a[1] + w * vx;
-    return {c * ax - s * ay, s * ax + c * ay, a[2], a[3]};
+    qdd[0] = c * ax - s * ay;
+    qdd[1] = s * ax + c * ay;
+    for (int i = 2; i < nv_; ++i) qdd[i] = a[i];
+    return dissipation;
   }
 
-  // z' = f(t, z) for the deviation z = (dQ, Q').
+  // z' = f(t, z), the state of twin/kernels/state.py (PythonKernel.rhs).
   void rhs(double t, const State &z, State &dz) {
     ++evaluations_;
-    const double q[4] = {q_eq_[0] + z[0], q_eq_[1] + z[1], q_eq_[2] + z[2], q_eq_[3] + z[3]};
-    const auto acc = accelerations(q, &z[4], command_at(t));
-    for (int i = 0; i < 4; ++i) {
-      dz[i] = z[4 + i];
-      dz[4 + i] = acc[i];
+    const double *Qd = z.data() + nv_;
+    const double *internal = z.data() + 2 * nv_;
+    for (int i = 0; i < nv_; ++i) Q_[i] = q_eq_[i] + z[i];
+    tau_.setZero();
+    double joint_dissipation = 0.0, hysteresis = 0.0;
+    for (const auto &e : joint_springs_) {
+      tau_[e.index] -= e.stiffness * (Q_[e.index] - e.rest) + e.damping * Qd[e.index];
+      joint_dissipation += e.damping * Qd[e.index] * Qd[e.index];
     }
+    for (int j = 0; j < ni_; ++j) {
+      const auto &h = hysteretic_[j];
+      const double z_j = internal[j], ud = Qd[h.index];
+      tau_[h.index] -= h.alpha * h.stiffness * Q_[h.index] + (1.0 - h.alpha) * h.stiffness * z_j;
+      dz[2 * nv_ + j] = bouc_wen_rate(h, ud, z_j);
+      hysteresis += (1.0 - h.alpha) * h.stiffness * z_j * ud;
+    }
+    const double force = command_at(t);
+    const double soil = accelerations(Q_.data(), Qd, force, dz.data() + nv_);
+    for (int i = 0; i < nv_; ++i) dz[i] = Qd[i];
+    double *power = dz.data() + 2 * nv_ + ni_;
+    power[0] = slide_force(force, Q_[3], Qd[3], k4_, d4_) * Qd[3];
+    power[1] = soil;
+    power[2] = joint_dissipation;
+    power[3] = hysteresis;
+  }
+
+  // Pinocchio's configuration and velocity of (Q, Q') into q_, v_ (the frames of accelerations).
+  void set_configuration(const double *Q, const double *Qd) {
+    const double c = std::cos(Q[2]), s = std::sin(Q[2]);
+    q_[0] = Q[0];
+    q_[1] = Q[1];
+    q_[2] = c;
+    q_[3] = s;
+    for (int i = 3; i < nv_; ++i) q_[i + 1] = Q[i];
+    v_[0] = c * Qd[0] + s * Qd[1];
+    v_[1] = c * Qd[1] - s * Qd[0];
+    for (int i = 2; i < nv_; ++i) v_[i] = Qd[i];
   }
 
   // Dormand-Prince 5(4) from sample to sample of t_out (as scipy's ode('dopri5').integrate
-  // called at each sample): returns the states, accelerations and commands at t_out.
+  // called at each sample): returns the states (n_times x size), Q'' (n_times x nv) and the
+  // kinetic and gravity's potential energy [J] (n_times x 2, Pinocchio's) at t_out.
   nb::tuple run(Vec1 t_out, Vec1 y0, double rtol, Vec1 atol, std::int64_t max_steps) {
     const size_t n = t_out.shape(0);
-    expect_size(y0, 8, "y0");
-    expect_size(atol, 8, "atol");
+    const size_t m = static_cast<size_t>(n_);
+    expect_size(y0, m, "y0");
+    expect_size(atol, m, "atol");
     if (n < 2) throw std::invalid_argument("t_out: need >= 2 times, got " + std::to_string(n));
     for (size_t i = 1; i < n; ++i)
       if (!(t_out(i) > t_out(i - 1)))
         throw std::invalid_argument("t_out[" + std::to_string(i) + "] = " +
                                     std::to_string(t_out(i)) + ": times must increase");
     if (!(rtol > 0 && rtol < 1)) throw std::invalid_argument("rtol: must be in (0, 1)");
-    State tol;
-    for (int i = 0; i < 8; ++i) {
+    State tol(m);
+    for (size_t i = 0; i < m; ++i) {
       tol[i] = atol(i);
       if (!(tol[i] > 0) || !std::isfinite(tol[i]))
         throw std::invalid_argument("atol[" + std::to_string(i) + "] = " +
@@ -260,82 +344,94 @@ class Kernel {
     }
     evaluations_ = 0;
     steps_ = rejected_ = 0;
-    auto *states = new double[n * 8];
-    auto *qdd = new double[n * 4];
-    auto *command = new double[n];
+    auto *states = new double[n * m];
+    auto *qdd = new double[n * nv_];
+    auto *mechanical = new double[n * 2];
     nb::capsule own_states(states, [](void *p) noexcept { delete[] static_cast<double *>(p); });
     nb::capsule own_qdd(qdd, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_cmd(command, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_mech(mechanical, [](void *p) noexcept { delete[] static_cast<double *>(p); });
 
-    State y, k1;
-    std::copy(y0.data(), y0.data() + 8, y.begin());
+    State y(y0.data(), y0.data() + m);
     double x = t_out(0);
     std::copy(y.begin(), y.end(), states);
-    rhs(x, y, k1);
+    rhs(x, y, k1_);
     {
       nb::gil_scoped_release release;
       for (size_t i = 1; i < n; ++i) {
-        dopri5_to(x, y, k1, t_out(i), rtol, tol, max_steps);
-        std::copy(y.begin(), y.end(), states + 8 * i);
+        dopri5_to(x, y, t_out(i), rtol, tol, max_steps);
+        std::copy(y.begin(), y.end(), states + m * i);
       }
+      // the accelerations at the samples, evaluated afresh at (t_i, y_i) as the Python kernel
+      // does; not counted as the integrator's evaluations
+      const std::int64_t counted = evaluations_;
       for (size_t i = 0; i < n; ++i) {
-        command[i] = command_at(t_out(i));
-        double q[4];
-        for (int j = 0; j < 4; ++j) q[j] = q_eq_[j] + states[8 * i + j];
-        const auto acc = accelerations(q, states + 8 * i + 4, command[i]);
-        std::copy(acc.begin(), acc.end(), qdd + 4 * i);
+        std::copy(states + m * i, states + m * (i + 1), y.begin());
+        rhs(t_out(i), y, f1_);
+        std::copy(f1_.begin() + nv_, f1_.begin() + 2 * nv_, qdd + nv_ * i);
+        for (int j = 0; j < nv_; ++j) Q_[j] = q_eq_[j] + y[j];
+        set_configuration(Q_.data(), y.data() + nv_);
+        mechanical[2 * i] = pinocchio::computeKineticEnergy(model_, data_, q_, v_);
+        mechanical[2 * i + 1] = pinocchio::computePotentialEnergy(model_, data_, q_);
       }
+      evaluations_ = counted;
     }
-    return nb::make_tuple(Out2(states, {n, 8}, own_states), Out2(qdd, {n, 4}, own_qdd),
-                          Out1(command, {n}, own_cmd));
+    return nb::make_tuple(Out2(states, {n, m}, own_states), Out2(qdd, {n, size_t(nv_)}, own_qdd),
+                          Out2(mechanical, {n, 2}, own_mech));
   }
 
   std::int64_t evaluations() const { return evaluations_; }
   std::int64_t steps() const { return steps_; }
   std::int64_t rejected() const { return rejected_; }
 
-  // Single evaluations, for tests: z' at (t, z) and the soil wrench at (Q, Q').
+  // One evaluation, for tests: z' at (t, z).
   Out1 rhs_py(double t, Vec1 z) {
-    expect_size(z, 8, "z");
-    State y, dy;
-    std::copy(z.data(), z.data() + 8, y.begin());
+    expect_size(z, n_, "z");
+    State y(z.data(), z.data() + n_), dy(n_);
     rhs(t, y, dy);
-    auto *out = new double[8];
+    auto *out = new double[n_];
     std::copy(dy.begin(), dy.end(), out);
     nb::capsule own(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    return Out1(out, {8}, own);
+    return Out1(out, {size_t(n_)}, own);
   }
 
  private:
+  std::int64_t joint_index(double value, const char *name) const {
+    const auto index = static_cast<std::int64_t>(value);
+    if (!(value == static_cast<double>(index)) || index < 3 || index >= nv_)
+      throw std::invalid_argument(std::string(name) + ": velocity index " + std::to_string(value) +
+                                  " is not a one-coordinate joint's (3 .. " +
+                                  std::to_string(nv_ - 1) + ")");
+    return index;
+  }
+
   // Hairer's norm: sqrt(mean((e_i / (atol_i + rtol max(|y_i|, |y1_i|)))^2)).
-  static double error_norm(const State &e, const State &y, const State &y1, double rtol,
-                           const State &atol) {
+  double error_norm(const State &e, const State &y, const State &y1, double rtol,
+                    const State &atol) const {
     double sum = 0.0;
-    for (int i = 0; i < 8; ++i) {
+    for (int i = 0; i < n_; ++i) {
       const double sk = atol[i] + rtol * std::max(std::abs(y[i]), std::abs(y1[i]));
       sum += (e[i] / sk) * (e[i] / sk);
     }
-    return std::sqrt(sum / 8.0);
+    return std::sqrt(sum / n_);
   }
 
-  // Hairer's initial step guess (HINIT, order 5).
+  // Hairer's initial step guess (HINIT, order 5); f0 = f(x, y).
   double initial_step(double x, const State &y, const State &f0, double hmax, double rtol,
                       const State &atol) {
     double dnf = 0.0, dny = 0.0;
-    for (int i = 0; i < 8; ++i) {
+    for (int i = 0; i < n_; ++i) {
       const double sk = atol[i] + rtol * std::abs(y[i]);
       dnf += (f0[i] / sk) * (f0[i] / sk);
       dny += (y[i] / sk) * (y[i] / sk);
     }
     double h = (dnf <= 1e-10 || dny <= 1e-10) ? 1e-6 : std::sqrt(dny / dnf) * 0.01;
     h = std::min(h, hmax);
-    State y1, f1;
-    for (int i = 0; i < 8; ++i) y1[i] = y[i] + h * f0[i];
-    rhs(x + h, y1, f1);
+    for (int i = 0; i < n_; ++i) y1_[i] = y[i] + h * f0[i];
+    rhs(x + h, y1_, f1_);
     double der2 = 0.0;
-    for (int i = 0; i < 8; ++i) {
+    for (int i = 0; i < n_; ++i) {
       const double sk = atol[i] + rtol * std::abs(y[i]);
-      der2 += ((f1[i] - f0[i]) / sk) * ((f1[i] - f0[i]) / sk);
+      der2 += ((f1_[i] - f0[i]) / sk) * ((f1_[i] - f0[i]) / sk);
     }
     der2 = std::sqrt(der2) / h;
     const double der12 = std::max(std::abs(der2), std::sqrt(dnf));
@@ -345,9 +441,9 @@ class Kernel {
 
   // Integrate (x, y) to x_end, as one call of scipy's dopri5 does: the interval starts afresh
   // (Hairer's initial step guess, no step-size history), so the history is that of
-  // `ode('dopri5').integrate` called at each sample. k1 = f(x, y) on entry and on exit (first
+  // `ode('dopri5').integrate` called at each sample. k1_ = f(x, y) on entry and on exit (first
   // same as last: the re-evaluation scipy makes at a call's start gives the same bits).
-  void dopri5_to(double &x, State &y, State &k1, double x_end, double rtol, const State &atol,
+  void dopri5_to(double &x, State &y, double x_end, double rtol, const State &atol,
                  std::int64_t max_steps) {
     // Dormand & Prince (1980) coefficients; error weights E = b5 - b4.
     constexpr double c2 = 0.2, c3 = 0.3, c4 = 0.8, c5 = 8.0 / 9.0;
@@ -365,10 +461,11 @@ class Kernel {
     constexpr double safe = 0.9, facc1 = 1.0 / 0.2, facc2 = 1.0 / 10.0, beta = 0.04;
     constexpr double expo1 = 0.2 - beta * 0.75, uround = 2.3e-16;
     const double hmax = std::abs(x_end - x);
-    double h = initial_step(x, y, k1, hmax, rtol, atol);
+    double h = initial_step(x, y, k1_, hmax, rtol, atol);
     double facold = 1e-4;
     bool last = false, reject = false;
-    State k2, k3, k4, k5, k6, k7, y1, ys, err;
+    State &k1 = k1_, &k2 = k2_, &k3 = k3_, &k4 = k4s_, &k5 = k5_, &k6 = k6_, &k7 = k7_;
+    State &y1 = y1_, &ys = ys_, &err = err_;
     for (std::int64_t step = 0;; ++step) {
       if (step >= max_steps)
         throw std::runtime_error("integration failed at t = " + std::to_string(x) +
@@ -382,23 +479,23 @@ class Kernel {
         last = true;
       }
       ++steps_;
-      for (int i = 0; i < 8; ++i) y1[i] = y[i] + h * a21 * k1[i];
+      for (int i = 0; i < n_; ++i) y1[i] = y[i] + h * a21 * k1[i];
       rhs(x + c2 * h, y1, k2);
-      for (int i = 0; i < 8; ++i) y1[i] = y[i] + h * (a31 * k1[i] + a32 * k2[i]);
+      for (int i = 0; i < n_; ++i) y1[i] = y[i] + h * (a31 * k1[i] + a32 * k2[i]);
       rhs(x + c3 * h, y1, k3);
-      for (int i = 0; i < 8; ++i) y1[i] = y[i] + h * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]);
+      for (int i = 0; i < n_; ++i) y1[i] = y[i] + h * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]);
       rhs(x + c4 * h, y1, k4);
-      for (int i = 0; i < 8; ++i)
+      for (int i = 0; i < n_; ++i)
         y1[i] = y[i] + h * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]);
       rhs(x + c5 * h, y1, k5);
-      for (int i = 0; i < 8; ++i)
+      for (int i = 0; i < n_; ++i)
         ys[i] = y[i] + h * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i]);
       const double xph = x + h;
       rhs(xph, ys, k6);
-      for (int i = 0; i < 8; ++i)
+      for (int i = 0; i < n_; ++i)
         y1[i] = y[i] + h * (a71 * k1[i] + a73 * k3[i] + a74 * k4[i] + a75 * k5[i] + a76 * k6[i]);
       rhs(xph, y1, k7);
-      for (int i = 0; i < 8; ++i)
+      for (int i = 0; i < n_; ++i)
         err[i] = (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i]) * h;
       const double e = error_norm(err, y, y1, rtol, atol);
       if (!std::isfinite(e))
@@ -409,8 +506,8 @@ class Kernel {
       double hnew = h / fac;
       if (e <= 1.0) {
         facold = std::max(e, 1e-4);
-        k1 = k7;
-        y = y1;
+        std::swap(k1, k7);
+        std::swap(y, y1);
         x = xph;
         if (last) return;
         if (std::abs(hnew) > hmax) hnew = hmax;
@@ -428,12 +525,15 @@ class Kernel {
 
   pinocchio::Model model_;
   pinocchio::Data data_;
+  int nv_, ni_ = 0, n_ = 0;
   LinearSoil K_, C_;
   Elements springs_, dashpots_;
   double k4_, d4_, t0_, dt_, after_end_;
   bool per_element_;
-  std::array<double, 4> q_eq_{};
-  std::vector<double> command_, slope_;
+  std::vector<JointSpring> joint_springs_;
+  std::vector<Hysteretic> hysteretic_;
+  std::vector<double> q_eq_, Q_, command_, slope_;
+  State k1_, k2_, k3_, k4s_, k5_, k6_, k7_, y1_, ys_, err_, f1_;
   Eigen::VectorXd q_, v_, tau_;
   std::vector<pinocchio::Force> fext_;
   std::int64_t evaluations_ = 0, steps_ = 0, rejected_ = 0;
@@ -442,22 +542,24 @@ class Kernel {
 }  // namespace
 
 NB_MODULE(twin_kernel, m) {
-  m.doc() = "The twin's compiled kernel: Pinocchio's ABA, the soil, the drive and Dormand-Prince 5(4).";
+  m.doc() = "The twin's compiled kernel: Pinocchio's ABA, the force elements, the drive and Dormand-Prince 5(4).";
   m.attr("pinocchio_version") = PINOCCHIO_VERSION;
+  m.attr("n_energy") = N_ENERGY;
   nb::class_<Kernel>(m, "Kernel")
-      .def(nb::init<Mat3, Vec1, Mat2, Mat3, Vec1, Vec1, Vec1, Mat2, Vec1, Vec1, Mat2, Vec1, Vec1,
-                    double, double, Vec1, double, double, Vec1, double, bool>(),
-           nb::arg("placements"), nb::arg("masses"), nb::arg("levers"), nb::arg("inertias"),
-           nb::arg("gravity"), nb::arg("spring_sums"), nb::arg("dashpot_sums"),
+      .def(nb::init<const std::string &, Vec1, Vec1, Vec1, Mat2, Vec1, Vec1, Mat2, Vec1, Vec1,
+                    double, double, Mat2, Mat2, Vec1, double, double, Vec1, double, bool>(),
+           nb::arg("urdf"), nb::arg("gravity"), nb::arg("spring_sums"), nb::arg("dashpot_sums"),
            nb::arg("spring_position"), nb::arg("spring_angle"), nb::arg("spring_coefficient"),
            nb::arg("dashpot_position"), nb::arg("dashpot_angle"), nb::arg("dashpot_coefficient"),
-           nb::arg("oil_column_stiffness"), nb::arg("oil_column_damping"), nb::arg("q_eq"),
-           nb::arg("t0"), nb::arg("dt"), nb::arg("command"), nb::arg("after_end"),
-           nb::arg("per_element"))
+           nb::arg("oil_column_stiffness"), nb::arg("oil_column_damping"),
+           nb::arg("joint_springs"), nb::arg("hysteretic"), nb::arg("q_eq"), nb::arg("t0"),
+           nb::arg("dt"), nb::arg("command"), nb::arg("after_end"), nb::arg("per_element"))
       .def("run", &Kernel::run, nb::arg("t_out"), nb::arg("y0"), nb::arg("rtol"), nb::arg("atol"),
            nb::arg("max_steps"))
       .def("rhs", &Kernel::rhs_py, nb::arg("t"), nb::arg("z"))
       .def("command_at", &Kernel::command_at, nb::arg("t"))
+      .def_prop_ro("size", &Kernel::size)
+      .def_prop_ro("nv", &Kernel::nv)
       .def_prop_ro("evaluations", &Kernel::evaluations)
       .def_prop_ro("steps", &Kernel::steps)
       .def_prop_ro("rejected", &Kernel::rejected);

@@ -1,34 +1,49 @@
 """Drives: what the actuator is told to do during a run.
 
 Both drives reduce to a piecewise-linear command force ``F_cmd(t)`` [N] on the table (and
-``-F_cmd`` on the reaction mass), with the oil column ``-k4 Q4 - d4 Q4'`` always in parallel:
+``-F_cmd`` on the reaction mass), with the oil column ``-k4 Q4 - d4 Q4'`` always in parallel
+(`slide_force`, the one definition of the force along the slide):
 
 - ``"force"``: the paper's follower load, ``F_cmd = m_II a_ref(t)`` (Eq. (35)'s ``Q4*``, signed,
   not its absolute value; see ERRATA);
 - ``"stroke"``: the piston follows the reference stroke ``r(t)`` and the oil column sits in
   series, ``F = k4 (r - Q4) + d4 (r' - Q4')``, i.e. ``F_cmd = k4 r + d4 r'``.
 
-This is the seam where a closed-loop servo-hydraulic drive will plug in later.
+The reference motion is the scaled record, baseline-corrected (``baseline="polynomial"``, the
+default) or exactly as given (``baseline=None``: records already processed, test signals with a
+mean stroke); see `twin.records.reference_motion`. This is the seam where a closed-loop
+servo-hydraulic drive will plug in.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .records import Record, ReferenceMotion, reference_motion
 
+__all__ = ["DRIVES", "Drive", "make_drive", "slide_force"]
+
 DRIVES = ("force", "stroke")
+
+
+def slide_force(command, stroke, stroke_rate, oil_column_stiffness, oil_column_damping):
+    """The actuator's force on the table along the slide [N] (``-`` that on the reaction mass):
+    the command [N] with the oil column in parallel, ``F_cmd - k4 Q4 - d4 Q4'`` (Eq. (25)-(26)
+    with the elongation Q4, ERRATA); stroke Q4 [m], its rate [m/s], k4 [N/m], d4 [N s/m].
+    Scalars or arrays."""
+    return command - oil_column_stiffness * stroke - oil_column_damping * stroke_rate
 
 
 @dataclass(frozen=True, eq=False)
 class Drive:
     """A piecewise-linear command force at the record's samples.
 
-    kind : "force" or "stroke"; t : sample times [s]; command : F_cmd at t [N];
+    kind : "force" or "stroke"; t : sample times [s], evenly spaced; command : F_cmd at t [N];
     after_end : F_cmd held after the last sample [N] (0 for "force": the table is let go;
-    k4 r_end for "stroke": the piston holds its last position); reference : the scaled,
-    baseline-corrected record and its integrals.
+    k4 r_end for "stroke": the piston holds its last position); reference : the scaled
+    record (baseline-corrected or as given) and its integrals.
     """
 
     kind: str
@@ -36,18 +51,46 @@ class Drive:
     command: np.ndarray
     after_end: float
     reference: ReferenceMotion
+    _table: tuple = field(init=False, repr=False)
 
-    def command_at(self, t) -> np.ndarray:
-        """F_cmd at times ``t`` [s] -> [N] (vectorised; the kernel has its own scalar copy)."""
-        t = np.asarray(t, dtype=float)
-        return np.where(t > self.t[-1], self.after_end, np.interp(t, self.t, self.command))
+    def __post_init__(self):
+        # plain floats: `command_at` is on the Python kernel's hot path
+        dt = float(self.t[1] - self.t[0])
+        values = [float(v) for v in self.command]
+        slopes = [(b - a) / dt for a, b in zip(values[:-1], values[1:])]
+        object.__setattr__(self, "_table", (float(self.t[0]), dt, len(values) - 1, values, slopes,
+                                            float(self.after_end)))
+
+    def command_at(self, t: float) -> float:
+        """F_cmd(t) [N] at one time ``t`` [s]: linear between samples, the first value held
+        before the first sample, ``after_end`` after the last (mirrored by the compiled kernel)."""
+        t0, dt, last, values, slopes, after_end = self._table
+        u = (t - t0) / dt
+        if not u < last:
+            return values[-1] if t <= t0 + last * dt else after_end
+        if not u > 0.0:
+            return values[0]
+        k = int(u)
+        return values[k] + (t - t0 - k * dt) * slopes[k]
+
+    def commands(self, t) -> np.ndarray:
+        """`command_at` at each time of ``t`` (n_times,) [s] -> [N]."""
+        return np.array([self.command_at(float(v)) for v in np.ravel(t)])
 
 
-def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float = 1.0) -> Drive:
-    """The drive of ``kind`` for ``record`` (acceleration scaled by ``scale``) on ``facility``."""
+def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float = 1.0,
+               baseline: str | None = "polynomial") -> Drive:
+    """The drive of ``kind`` for ``record`` (acceleration scaled by ``scale`` [-]) on
+    ``facility``; ``baseline`` as `twin.records.reference_motion`."""
     if kind not in DRIVES:
         raise ValueError(f"drive = {kind!r}: expected one of {DRIVES}")
-    ref = reference_motion(record, scale=scale)
+    if kind == "stroke" and not facility.oil_column_stiffness > 0:
+        raise ValueError(f"drive = 'stroke': {facility.name} has oil_column_stiffness = "
+                         f"{facility.oil_column_stiffness!r} N/m; the stroke drive needs > 0 (the oil "
+                         "column is what connects the piston to the table); use drive='force'")
+    if not math.isfinite(scale):
+        raise ValueError(f"scale = {scale!r}: must be finite")
+    ref = reference_motion(record, scale=scale, baseline=baseline)
     if kind == "force":
         command = facility.table_mass * ref.acc
         after_end = 0.0

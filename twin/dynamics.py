@@ -1,11 +1,13 @@
-"""The engine: Pinocchio's ABA with the soil and the actuator, in the paper's coordinates.
+"""The engine: Pinocchio's ABA with the soil, the actuator and the joint forces, in the paper's
+coordinates.
 
 Pinocchio's own conventions stay in this module. Its planar joint holds
 ``q = (x, y, cos th, sin th)`` and a body-frame velocity ``v = (R^T (Q1', Q2'), Q3')``; the
-paper's Q1', Q2' are world-frame, so ``Q1'', Q2'' = R (a_body + omega x v_body)``. The soil's
+paper's Q1', Q2' are world-frame, so ``Q1'', Q2'' = R (a_body + omega x v_body)``. Every further
+joint (the slide, a specimen's) has one coordinate, the same in both conventions. The soil's
 resultant enters as an external force on the reaction mass (``fext`` is a spatial force in the
-joint's frame about its origin, which is the centre of gravity); the actuator and oil column
-enter as the prismatic joint's force.
+joint's frame about its origin, which is the centre of gravity); the actuator with the oil
+column (`twin.drive.slide_force`) and any joint forces enter as joint forces.
 """
 from __future__ import annotations
 
@@ -14,7 +16,11 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from .drive import slide_force
 from .force_elements import soil_wrench
+
+__all__ = ["Dynamics", "REACTION_MASS_JOINT", "SLIDE_INDEX", "TABLE_JOINT", "inverse_dynamics",
+           "pinocchio_configuration", "to_body", "to_world"]
 
 # Pinocchio's joint ids of the facility's chain (0 is the universe): the planar joint carries
 # the reaction mass (Q1..Q3 at velocity indices 0..2), the prismatic slide the table (Q4 at
@@ -23,9 +29,27 @@ REACTION_MASS_JOINT = 1
 TABLE_JOINT = 2
 SLIDE_INDEX = 3
 
+
+def to_body(c, s, x, y):
+    """World-frame plane vector (x, y) in the reaction mass's frame, ``R^T (x, y)``, with
+    ``c, s`` = cos Q3, sin Q3 (scalars or arrays)."""
+    return c * x + s * y, c * y - s * x
+
+
+def to_world(c, s, x, y):
+    """Reaction-mass-frame plane vector (x, y) in the world frame, ``R (x, y)``."""
+    return c * x - s * y, s * x + c * y
+
+
 def pinocchio_configuration(Q) -> np.ndarray:
-    """Pinocchio's q (planar x, y, cos, sin; prismatic) of Q1..Q4 (4,) [m, m, rad, m]."""
-    return np.array([Q[0], Q[1], math.cos(Q[2]), math.sin(Q[2]), Q[3]])
+    """Pinocchio's q (planar x, y, cos, sin; then one value per further joint) of Q (nv,)."""
+    return np.concatenate([[Q[0], Q[1], math.cos(Q[2]), math.sin(Q[2])], np.asarray(Q[3:], dtype=float)])
+
+
+def pinocchio_velocity(Q, Qd) -> np.ndarray:
+    """Pinocchio's v (body-frame planar velocity, then the joints' rates) of (Q, Q') (nv,)."""
+    c, s = math.cos(Q[2]), math.sin(Q[2])
+    return np.concatenate([to_body(c, s, Qd[0], Qd[1]), np.asarray(Qd[2:], dtype=float)])
 
 
 class Dynamics:
@@ -34,80 +58,95 @@ class Dynamics:
     def __init__(self, facility):
         self.model = facility.model
         self.data = facility.model.createData()
+        self.nv = self.model.nv
         self._q = np.zeros(self.model.nq)
-        self._v = np.zeros(self.model.nv)
-        self._tau = np.zeros(self.model.nv)
+        self._v = np.zeros(self.nv)
+        self._tau = np.zeros(self.nv)
+        self._no_external = [0.0] * self.nv
+        self._joints = range(SLIDE_INDEX, self.nv)
         self._fext = pin.StdVec_Force()
         for _ in range(self.model.njoints):
             self._fext.append(pin.Force.Zero())
-        self._soil = self._fext[1].vector  # a view: writing it sets the reaction mass's force
+        self._soil = self._fext[REACTION_MASS_JOINT].vector  # a view: sets the reaction mass's force
         self._springs = facility.spring_sums
         self._dashpots = facility.dashpot_sums
         self._k4 = facility.oil_column_stiffness
         self._d4 = facility.oil_column_damping
 
-    def accelerations(self, x, y, th, z, xd, yd, w, zd, actuator_force, external=None):
-        """(Q1'', Q2'', Q3'', Q4'') for the state (Q, Q') and the actuator force [N] (floats).
+    def accelerations(self, q, qd, actuator_force, external=None) -> list:
+        """Q'' (nv floats) for the state (Q, Q') (sequences of nv floats, paper convention) and
+        the actuator's command force [N]; unchecked (the kernel's hot path; `Facility.accelerations`
+        is the checked one).
 
-        ``external``: optional generalised forces added on (Q1, Q2, Q3, Q4) [N, N, N m, N]
-        (world-frame force and moment on the reaction mass's centre of gravity, force on the
-        table along the slide), e.g. the loads of a manufactured solution.
+        ``external``: optional generalised forces added on Q (nv): world-frame force and moment
+        on the reaction mass's centre of gravity [N, N, N m], then a force or moment per joint
+        (the table's along the slide) — e.g. joint elements, or the loads of a manufactured solution.
         """
+        x, y, th = q[0], q[1], q[2]
+        xd, yd, w = qd[0], qd[1], qd[2]
         c, s = math.cos(th), math.sin(th)
         fx, fy, mz = soil_wrench(self._springs, self._dashpots, x, y, c, s, xd, yd, w)
-        if external is not None:
-            ex, ey, em, ez = external
-            fx, fy, mz, actuator_force = fx + ex, fy + ey, mz + em, actuator_force + ez
-        q, v, f = self._q, self._v, self._soil
-        q[0] = x
-        q[1] = y
-        q[2] = c
-        q[3] = s
-        q[4] = z
-        vx = c * xd + s * yd
-        vy = c * yd - s * xd
-        v[0] = vx
-        v[1] = vy
-        v[2] = w
-        v[3] = zd
-        f[0] = c * fx + s * fy
-        f[1] = c * fy - s * fx
+        P, V, tau, f = self._q, self._v, self._tau, self._soil
+        P[0] = x
+        P[1] = y
+        P[2] = c
+        P[3] = s
+        vx, vy = to_body(c, s, xd, yd)
+        V[0] = vx
+        V[1] = vy
+        V[2] = w
+        if external is None:
+            external = self._no_external
+        else:
+            fx, fy, mz = fx + external[0], fy + external[1], mz + external[2]
+        for i in self._joints:  # the slide, then a specimen's joints
+            P[i + 1] = q[i]
+            V[i] = qd[i]
+            tau[i] = external[i]
+        tau[SLIDE_INDEX] = external[SLIDE_INDEX] + slide_force(actuator_force, q[SLIDE_INDEX],
+                                                               qd[SLIDE_INDEX], self._k4, self._d4)
+        f[0], f[1] = to_body(c, s, fx, fy)
         f[5] = mz
-        self._tau[3] = actuator_force - self._k4 * z - self._d4 * zd
-        ax, ay, wd, zdd = pin.aba(self.model, self.data, q, v, self._tau, self._fext).tolist()
-        ax -= w * vy
-        ay += w * vx
-        return c * ax - s * ay, s * ax + c * ay, wd, zdd
+        a = pin.aba(self.model, self.data, P, V, tau, self._fext).tolist()
+        ax, ay = to_world(c, s, a[0] - w * vy, a[1] + w * vx)
+        a[0] = ax
+        a[1] = ay
+        return a
 
-    def static_forces(self, q, actuator_force=0.0) -> np.ndarray:
-        """Net generalised force at rest on (Q1, Q2, Q3, Q4) [N, N, N m, N]: zero at equilibrium.
+    def static_forces(self, q, actuator_force=0.0, external=None) -> np.ndarray:
+        """Net generalised force at rest on Q (nv,) [N, N, N m, N, ...]: zero at equilibrium.
 
-        Soil springs, oil column, actuator and gravity, world-frame components like Q.
+        Soil springs, oil column, actuator, gravity and ``external`` (nv, e.g. joint springs),
+        world-frame components like Q.
         """
-        x, y, th, z = (float(v) for v in q)
-        c, s = math.cos(th), math.sin(th)
-        fx, fy, mz = soil_wrench(self._springs, self._dashpots, x, y, c, s, 0.0, 0.0, 0.0)
-        self._q[:] = (x, y, c, s, z)
-        weight = pin.computeGeneralizedGravity(self.model, self.data, self._q)
-        gx, gy = weight[0], weight[1]
-        return np.array([fx - (c * gx - s * gy), fy - (s * gx + c * gy), mz - weight[2],
-                         actuator_force - self._k4 * z - weight[3]])
+        q = np.asarray(q, dtype=float)
+        c, s = math.cos(q[2]), math.sin(q[2])
+        fx, fy, mz = soil_wrench(self._springs, self._dashpots, q[0], q[1], c, s, 0.0, 0.0, 0.0)
+        weight = pin.computeGeneralizedGravity(self.model, self.data, pinocchio_configuration(q))
+        gx, gy = to_world(c, s, weight[0], weight[1])
+        forces = -weight
+        forces[:3] = (fx - gx, fy - gy, mz - weight[2])
+        forces[SLIDE_INDEX] += slide_force(actuator_force, q[3], 0.0, self._k4, self._d4)
+        if external is not None:
+            forces += external
+        return forces
 
 
 def inverse_dynamics(facility, q, qd, qdd, actuator_force: float = 0.0) -> np.ndarray:
-    """Generalised forces on (Q1, Q2, Q3, Q4) [N, N, N m, N] for which the twin moves with ``qdd``.
+    """Generalised forces on Q [N, N, N m, N, ...] for which the twin moves with ``qdd``.
 
     The ``external`` of `Facility.accelerations(q, qd, actuator_force, external=...)` that makes
     it return ``qdd``, from Pinocchio's RNEA with the soil as external force. Pinocchio's planar
     joint takes the body-frame velocity ``v_b = R^T (Q1', Q2')`` and its rate
     ``a_b = R^T (Q1'', Q2'') + Q3' (v_b,y, -v_b,x)``; its joint force (body frame) becomes the
-    world-frame generalised force ``R f_b`` (virtual work). ``q, qd, qdd``: (4,) or
-    (n_times x 4) in the paper's units; returns the same shape.
+    world-frame generalised force ``R f_b`` (virtual work). ``q, qd, qdd``: (nv,) or
+    (n_times x nv) in the paper's units; returns the same shape.
     """
     single = np.ndim(q) == 1
     q, qd, qdd = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (q, qd, qdd))
-    if not q.shape == qd.shape == qdd.shape or q.shape[1] != 4:
-        raise ValueError(f"q, qd, qdd: expected equal shapes (4,) or (n_times x 4), got "
+    nv = facility.model.nv
+    if not q.shape == qd.shape == qdd.shape or q.shape[1] != nv:
+        raise ValueError(f"q, qd, qdd: expected equal shapes ({nv},) or (n_times x {nv}), got "
                          f"{q.shape}, {qd.shape}, {qdd.shape}")
     model = facility.model
     data = model.createData()
@@ -115,14 +154,17 @@ def inverse_dynamics(facility, q, qd, qdd, actuator_force: float = 0.0) -> np.nd
     for _ in range(model.njoints):
         fext.append(pin.Force.Zero())
     forces = np.empty_like(q)
-    for n, ((x, y, th, z), (xd, yd, w, zd), (xdd, ydd, wd, zdd)) in enumerate(zip(q, qd, qdd)):
-        c, s = math.cos(th), math.sin(th)
-        vx, vy = c * xd + s * yd, -s * xd + c * yd
-        ax, ay = c * xdd + s * ydd + w * vy, -s * xdd + c * ydd - w * vx
-        fx, fy, mz = soil_wrench(facility.spring_sums, facility.dashpot_sums, x, y, c, s, xd, yd, w)
-        fext[1] = pin.Force(np.array([c * fx + s * fy, -s * fx + c * fy, 0.0, 0.0, 0.0, mz]))
-        tau = pin.rnea(model, data, np.array([x, y, c, s, z]), np.array([vx, vy, w, zd]),
-                       np.array([ax, ay, wd, zdd]), fext)
-        slide = actuator_force - facility.oil_column_stiffness * z - facility.oil_column_damping * zd
-        forces[n] = (c * tau[0] - s * tau[1], s * tau[0] + c * tau[1], tau[2], tau[3] - slide)
+    for n, (Q, Qd, Qdd) in enumerate(zip(q, qd, qdd)):
+        c, s = math.cos(Q[2]), math.sin(Q[2])
+        vx, vy = to_body(c, s, Qd[0], Qd[1])
+        ax, ay = to_body(c, s, Qdd[0], Qdd[1])
+        fx, fy, mz = soil_wrench(facility.spring_sums, facility.dashpot_sums, Q[0], Q[1], c, s,
+                                 Qd[0], Qd[1], Qd[2])
+        fext[REACTION_MASS_JOINT] = pin.Force(np.array([*to_body(c, s, fx, fy), 0.0, 0.0, 0.0, mz]))
+        tau = pin.rnea(model, data, pinocchio_configuration(Q), np.r_[vx, vy, Qd[2:]],
+                       np.r_[ax + Qd[2] * vy, ay - Qd[2] * vx, Qdd[2:]], fext)
+        forces[n, :2] = to_world(c, s, tau[0], tau[1])
+        forces[n, 2:] = tau[2:]
+        forces[n, SLIDE_INDEX] -= slide_force(actuator_force, Q[3], Qd[3], facility.oil_column_stiffness,
+                                              facility.oil_column_damping)
     return forces[0] if single else forces

@@ -25,7 +25,7 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from .force_elements import ElementSet, LinearSoil
+from .force_elements import BoucWen, ElementSet, JointElements, JointSpringDashpot, LinearSoil
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -98,6 +98,7 @@ class Facility:
     sensors: Mapping[str, Sensor] = field(default_factory=dict, repr=False)
     limits: Limits = field(default_factory=Limits)
     specimen: Specimen | None = field(default=None, repr=False)
+    joint_elements: tuple = field(default=(), repr=False)
     sources: Mapping[str, str] = field(default_factory=dict, repr=False)
     spring_sums: LinearSoil = field(init=False, repr=False)
     dashpot_sums: LinearSoil = field(init=False, repr=False)
@@ -213,7 +214,8 @@ class Facility:
 
         ``changes``: any of name, urdf (the bodies are rebuilt from it), springs, dashpots
         (`ElementSet`), oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity
-        [m/s^2], sensors, limits. ``note`` [text] says what changed; it is kept in ``sources``.
+        [m/s^2], sensors, limits, joint_elements (a sequence of `twin.JointSpringDashpot` and
+        `twin.BoucWen` on the URDF's one-coordinate joints). ``note`` [text] says what changed; it is kept in ``sources``.
         """
         allowed = set(_VALUE_FIELDS) | {"sensors"}
         unknown = sorted(set(changes) - allowed)
@@ -232,6 +234,16 @@ class Facility:
         if not (math.isfinite(kwargs["gravity"]) and kwargs["gravity"] >= 0):
             raise FacilityError(f"{where}: gravity = {kwargs['gravity']!r} must be finite and >= 0")
         kwargs["model"].gravity = pin.Motion(np.array([0.0, -kwargs["gravity"], 0, 0, 0, 0]))
+        elements = tuple(kwargs.get("joint_elements", ()))
+        for i, element in enumerate(elements):
+            if not isinstance(element, (JointSpringDashpot, BoucWen)):
+                raise FacilityError(f"{where}: joint_elements[{i}] = {element!r}: expected a "
+                                    "JointSpringDashpot or a BoucWen")
+        try:
+            JointElements(kwargs["model"], elements)
+        except ValueError as err:
+            raise FacilityError(f"{where}: {err}") from None
+        kwargs["joint_elements"] = elements
         return cls(**kwargs)
 
     # --- derived quantities -----------------------------------------------------------------
@@ -270,31 +282,35 @@ class Facility:
 
         Parameters
         ----------
-        q : (4,) Q1 [m], Q2 [m], Q3 [rad], Q4 [m] (paper convention).
-        qd : (4,) their rates [m/s, m/s, rad/s, m/s].
+        q : (nv,) Q1 [m], Q2 [m], Q3 [rad], Q4 [m] (paper convention), then one coordinate per
+            further joint [m or rad].
+        qd : (nv,) their rates [m/s, m/s, rad/s, m/s, ...].
         actuator_force : float
             Force of the actuator [N], +F on the table along the slide and -F on the reaction
             mass; the oil column -k4 Q4 - d4 Q4' acts in parallel.
-        external : (4,), optional
-            Further generalised forces on (Q1, Q2, Q3, Q4) [N, N, N m, N]: world-frame force
-            and moment on the reaction mass's centre of gravity, force on the table along the slide.
+        external : (nv,), optional
+            Further generalised forces on Q [N, N, N m, N, ...]: world-frame force and moment on
+            the reaction mass's centre of gravity, force on the table along the slide, then a
+            force or moment per further joint. Joint elements are not included (they need the
+            internal states; `twin.kernels` adds them).
 
         Returns
         -------
-        ndarray (4,) [m/s^2, m/s^2, rad/s^2, m/s^2]
+        ndarray (nv,) [m/s^2, m/s^2, rad/s^2, m/s^2, ...]
         """
         from .dynamics import Dynamics
 
-        q, qd = state_vector(q, "q"), state_vector(qd, "qd")
+        nv = self.model.nv
+        q, qd = state_vector(q, "q", nv), state_vector(qd, "qd", nv)
         if not math.isfinite(actuator_force):
             raise ValueError(f"actuator_force = {actuator_force!r}: must be finite [N]")
         if external is not None:
-            external = state_vector(external, "external").tolist()
-        return np.array(Dynamics(self).accelerations(*q, *qd, float(actuator_force), external))
+            external = state_vector(external, "external", nv).tolist()
+        return np.array(Dynamics(self).accelerations(q.tolist(), qd.tolist(), float(actuator_force), external))
 
 
 _VALUE_FIELDS = ("name", "urdf", "springs", "dashpots", "oil_column_stiffness", "oil_column_damping",
-                 "gravity", "limits")
+                 "gravity", "limits", "joint_elements")
 
 
 def _unpickle_facility(values):
@@ -313,11 +329,13 @@ def bundled_model(name: str):
         return Path(__file__).resolve().parents[1] / "models" / name
 
 
-def state_vector(value, name: str) -> np.ndarray:
-    """``value`` as 4 finite floats, one per Q1..Q4, or a ValueError naming ``name``."""
+def state_vector(value, name: str, size: int = 4) -> np.ndarray:
+    """``value`` as ``size`` finite floats, one per coordinate Q1, Q2, Q3, Q4, ..., or a
+    ValueError naming ``name``."""
     v = np.asarray(value, dtype=float)
-    if v.shape != (4,):
-        raise ValueError(f"{name}: expected 4 values (one per Q1, Q2, Q3, Q4), got shape {v.shape}")
+    if v.shape != (size,):
+        coordinates = ", ".join(f"Q{i + 1}" for i in range(size))
+        raise ValueError(f"{name}: expected {size} values (one per {coordinates}), got shape {v.shape}")
     if not np.all(np.isfinite(v)):
         raise ValueError(f"{name} = {v.tolist()}: values must be finite")
     return v

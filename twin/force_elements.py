@@ -1,4 +1,4 @@
-"""Force elements that URDF cannot say: the soil's springs and dashpots.
+"""Force elements that URDF cannot say: the soil's springs and dashpots, and joint elements.
 
 A soil element ``i`` is attached to the reaction mass at ``p_i = (x_i, y_i)`` (reaction-mass
 frame, about its centre of gravity) and acts along the fixed world direction
@@ -15,6 +15,12 @@ The soil is linear, so its resultant on the centre of gravity is a closed form i
 sin Q3 and Q over a handful of sums fixed by the geometry (`LinearSoil`): 400 springs cost
 what 4 do. `element_forces` keeps the per-element route, for tests, plots and the nonlinear
 elements that will come.
+
+Joint elements act on one coordinate of a one-coordinate joint of the facility's URDF (the
+slide, or a specimen's prismatic or revolute joint), named by the joint's URDF name: a linear
+spring-dashpot (`JointSpringDashpot`), and a Bouc-Wen spring (`BoucWen`) whose variable ``z`` is
+an internal state of the kernels, the hook hysteretic storeys and servo-valves use. Each
+formula here is mirrored by src/twin_kernel.cpp (list in `twin.kernels`).
 """
 from __future__ import annotations
 
@@ -22,6 +28,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+__all__ = ["BoucWen", "ElementSet", "JointElements", "JointSpringDashpot", "LinearSoil", "bouc_wen_rate",
+           "element_forces", "elongation", "elongation_rate", "soil_dissipation", "soil_potential",
+           "soil_wrench", "soil_wrench_jacobian"]
 
 
 @dataclass(frozen=True)
@@ -147,6 +157,21 @@ def soil_wrench(K: LinearSoil, C: LinearSoil, x, y, c, s, xd, yd, w):
     return fx, fy, mz
 
 
+def soil_dissipation(C: LinearSoil, c, s, xd, yd, w):
+    """Power the dashpots dissipate, ``sum c_i u_i'^2`` [W], in closed form over their sums
+    (the quadratic form of `soil_wrench`'s dashpot terms; ``c, s`` = cos Q3, sin Q3, rates as there)."""
+    lx = c * C.nex - s * C.ndx
+    ly = c * C.ney - s * C.ndy
+    return (C.nxx * xd * xd + 2.0 * C.nxy * xd * yd + C.nyy * yd * yd
+            + 2.0 * w * (lx * xd + ly * yd) + w * w * (c * c * C.ee - 2.0 * c * s * C.de + s * s * C.dd))
+
+
+def soil_potential(springs: ElementSet, q) -> np.ndarray:
+    """Strain energy of the springs, Eq. (21) ``sum k_i u_i^2 / 2`` [J], for states ``q``
+    (n_times x n_coordinates, Q1..Q3 used) -> (n_times,)."""
+    return 0.5 * (springs.coefficient * elongation(springs, q) ** 2).sum(axis=1)
+
+
 def soil_wrench_jacobian(K: LinearSoil, C: LinearSoil, x, y, th, xd, yd, w):
     """`soil_wrench` (fx [N], fy [N], mz [N m]) and its derivatives (3 x 6) with respect to
     (Q1 [m], Q2 [m], Q3 [rad], Q1' [m/s], Q2' [m/s], Q3' [rad/s]), differentiated in closed form."""
@@ -204,3 +229,150 @@ def element_forces(springs: ElementSet, dashpots: ElementSet, q, qd):
         wrench[:, 1] -= f @ n[:, 1]
         wrench[:, 2] -= (f * (rx * n[:, 1] - ry * n[:, 0])).sum(axis=1)
     return f_spring, f_dash, wrench
+
+
+@dataclass(frozen=True)
+class JointSpringDashpot:
+    """A linear spring and dashpot on one joint coordinate: generalised force
+    ``-stiffness (q - rest) - damping q'``.
+
+    joint : the URDF name of a one-coordinate joint (prismatic: q [m]; revolute: q [rad]);
+    stiffness [N/m or N m/rad] >= 0; damping [N s/m or N m s/rad] >= 0; rest : the coordinate
+    at which the spring is unstressed [m or rad].
+    """
+
+    joint: str
+    stiffness: float
+    damping: float = 0.0
+    rest: float = 0.0
+
+    def __post_init__(self):
+        _check_numbers(self, stiffness=(0.0, math.inf), damping=(0.0, math.inf), rest=(-math.inf, math.inf))
+
+    def force(self, q, qd):
+        """Generalised force on the joint [N or N m] at coordinate ``q`` and rate ``qd``."""
+        return -(self.stiffness * (q - self.rest) + self.damping * qd)
+
+
+@dataclass(frozen=True)
+class BoucWen:
+    """A Bouc-Wen spring on one joint coordinate ``u`` (the form of OpenSees' uniaxialMaterial
+    BoucWen): force ``alpha k u + (1 - alpha) k z`` resisting ``u``, with the hysteretic variable
+
+        z' = u' [A - |z|^n (gamma + beta sign(u' z))],        z(0) = 0,
+
+    an internal state of the kernels. joint : URDF name of a one-coordinate joint; stiffness k
+    [N/m or N m/rad] > 0; alpha : post-yield stiffness ratio [-] in [0, 1]; n : exponent [-] >= 1
+    (smoothness of the transition); beta, gamma : shape [1/m^n or 1/rad^n]; A : amplitude [-].
+    With A = 1 the yield displacement is ``(beta + gamma)^(-1/n)``; beta = gamma = 0 makes z = u,
+    a linear spring.
+    """
+
+    joint: str
+    stiffness: float
+    alpha: float
+    n: float
+    beta: float
+    gamma: float
+    A: float = 1.0
+
+    def __post_init__(self):
+        _check_numbers(self, stiffness=(0.0, math.inf), alpha=(0.0, 1.0), n=(1.0, math.inf),
+                       beta=(-math.inf, math.inf), gamma=(-math.inf, math.inf), A=(0.0, math.inf))
+
+    def force(self, u, z):
+        """Generalised force on the joint [N or N m] at coordinate ``u`` and variable ``z``."""
+        return -(self.alpha * self.stiffness * u + (1.0 - self.alpha) * self.stiffness * z)
+
+    def rate(self, ud, z):
+        """z' [m/s or rad/s] at the rate ``ud`` and the variable ``z``."""
+        return bouc_wen_rate(self.A, self.n, self.beta, self.gamma, ud, z)
+
+
+def _check_numbers(element, **ranges):
+    """Each field a finite number in its closed range, or a ValueError naming element and field."""
+    kind = type(element).__name__
+    if not isinstance(element.joint, str):
+        raise ValueError(f"{kind}: joint = {element.joint!r} must be a joint's name (str)")
+    for name, (low, high) in ranges.items():
+        value = getattr(element, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{kind}({element.joint!r}): {name} = {value!r} must be a finite number")
+        if not low <= value <= high:
+            raise ValueError(f"{kind}({element.joint!r}): {name} = {value!r} must be in [{low}, {high}]")
+
+
+def bouc_wen_rate(A, n, beta, gamma, ud, z):
+    """The Bouc-Wen variable's rate ``u' [A - |z|^n (gamma + beta sign(u' z))]``."""
+    uz = ud * z
+    sign = 1.0 if uz > 0.0 else (-1.0 if uz < 0.0 else 0.0)
+    return ud * (A - abs(z) ** n * (gamma + beta * sign))
+
+
+class JointElements:
+    """A facility's joint elements resolved against its model: each element's velocity index
+    (the coordinate of its joint in Q), and the internal states they declare (one ``z`` per
+    `BoucWen`, in the facility's order). Plain lists: the Python kernel's hot path reads them."""
+
+    def __init__(self, model, elements=()):
+        self.springs, self.hysteretic = [], []
+        for i, element in enumerate(elements):
+            index = joint_coordinate(model, element.joint, f"joint_elements[{i}]")
+            if isinstance(element, JointSpringDashpot):
+                self.springs.append((index, element))
+            else:
+                self.hysteretic.append((index, element))
+        self.n_internal = len(self.hysteretic)
+        self.nv = model.nv
+
+    def __bool__(self) -> bool:
+        return bool(self.springs or self.hysteretic)
+
+    def forces(self, q, qd, internal):
+        """``(generalised forces (nv,), internal rates (n_internal,), dashpot power [W],
+        hysteretic power [W])`` at (Q, Q', internal); the dashpot power is dissipated, the
+        hysteretic one, ``(1 - alpha) k z u'``, absorbed by the springs' z-part."""
+        forces = [0.0] * self.nv
+        dissipation = 0.0
+        for index, e in self.springs:
+            forces[index] += e.force(q[index], qd[index])
+            dissipation += e.damping * qd[index] * qd[index]
+        rates = []
+        hysteresis = 0.0
+        for (index, e), z in zip(self.hysteretic, internal):
+            forces[index] += e.force(q[index], z)
+            rates.append(e.rate(qd[index], z))
+            hysteresis += (1.0 - e.alpha) * e.stiffness * z * qd[index]
+        return forces, rates, dissipation, hysteresis
+
+    def potential(self, q) -> np.ndarray:
+        """Strain energy of the linear springs and of the Bouc-Wen springs' alpha-part [J] for
+        states ``q`` (n_times x nv) -> (n_times,)."""
+        q = np.atleast_2d(q)
+        energy = np.zeros(q.shape[0])
+        for index, e in self.springs:
+            energy += 0.5 * e.stiffness * (q[:, index] - e.rest) ** 2
+        for index, e in self.hysteretic:
+            energy += 0.5 * e.alpha * e.stiffness * q[:, index] ** 2
+        return energy
+
+    def arrays(self):
+        """The kernels' rows: springs (n x 4: index, stiffness, damping, rest) and hysteretic
+        (n x 7: index, stiffness, alpha, n, beta, gamma, A)."""
+        springs = np.array([(i, e.stiffness, e.damping, e.rest) for i, e in self.springs], dtype=float)
+        hysteretic = np.array([(i, e.stiffness, e.alpha, e.n, e.beta, e.gamma, e.A)
+                               for i, e in self.hysteretic], dtype=float)
+        return springs.reshape(-1, 4), hysteretic.reshape(-1, 7)
+
+
+def joint_coordinate(model, joint: str, where: str) -> int:
+    """Index in Q (= Pinocchio's velocity index) of the one-coordinate joint named ``joint``
+    (not the reaction mass's planar joint); a ValueError naming ``where`` otherwise."""
+    if not isinstance(joint, str) or not model.existJointName(joint):
+        names = [model.names[j] for j in range(2, model.njoints)]
+        raise ValueError(f"{where}: joint {joint!r} is not a joint of the model; expected one of {names}")
+    j = model.getJointId(joint)
+    if j < 2 or model.joints[j].nv != 1:
+        raise ValueError(f"{where}: joint {joint!r} has {model.joints[j].nv} coordinates; a joint "
+                         "element needs a one-coordinate (prismatic or revolute) joint")
+    return int(model.idx_vs[j])

@@ -622,7 +622,7 @@ class ReferenceMotion:
         return float(self.t[1] - self.t[0])
 
 
-def reference_motion(record, *, scale=1.0) -> ReferenceMotion:
+def reference_motion(record, *, scale=1.0, baseline="polynomial") -> ReferenceMotion:
     """Scale, baseline-correct (`baseline_correct`, degree 6) and integrate a record.
 
     Parameters
@@ -641,7 +641,7 @@ def reference_motion(record, *, scale=1.0) -> ReferenceMotion:
     if not isinstance(record, Record):
         raise TypeError(f"reference_motion: record must be a Record, got {type(record).__name__}")
     rec = record.scaled(scale)
-    acc = baseline_correct(rec.acc, rec.dt)
+    acc = baseline_correct(rec.acc, rec.dt) if baseline == "polynomial" else rec.acc
     vel, disp = integrate(acc, rec.dt)
     return ReferenceMotion(t=rec.t, acc=acc, vel=vel, disp=disp, name=rec.name)
 

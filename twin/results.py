@@ -1,7 +1,8 @@
-"""The one plain result object of a run, its peaks, limit checks and files.
+"""The one plain result object of a run, its peaks, limit checks, energy audit and files.
 
-Histories have time on axis 0: ``t`` (n_times,), ``q, qd, qdd`` (n_times x 4) in the paper's
-convention (Q1, Q2 [m], Q3 [rad], Q4 [m] and their rates).
+Histories have time on axis 0: ``t`` (n_times,), ``q, qd, qdd`` (n_times x nv) in the paper's
+convention (Q1, Q2 [m], Q3 [rad], Q4 [m], then one coordinate per further joint of the URDF,
+named by the joint, and their rates).
 """
 from __future__ import annotations
 
@@ -16,11 +17,25 @@ from typing import Mapping
 
 import numpy as np
 
+from .dynamics import SLIDE_INDEX, TABLE_JOINT
+from .energy import EnergyAudit, energy_audit
 from .facility import Facility
+from .force_elements import JointElements
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
+
+__all__ = ["COORDINATES", "LimitCheck", "Peak", "Result", "coordinates", "format_limit_table"]
 
 COORDINATES = ("Q1", "Q2", "Q3", "Q4")
 _UNITS = {"Q1": "m", "Q2": "m", "Q3": "rad", "Q4": "m"}
+
+
+def coordinates(facility) -> list:
+    """``(name, unit)`` of each coordinate of ``facility``'s Q: Q1..Q4, then each further joint
+    by its URDF name, [m] for a prismatic joint, [rad] for a revolute one."""
+    model = facility.model
+    extra = [(model.names[j], "m" if model.joints[j].shortname().startswith("JointModelP") else "rad")
+             for j in range(TABLE_JOINT + 1, model.njoints)]
+    return [(name, _UNITS[name]) for name in COORDINATES] + extra
 
 
 @dataclass(frozen=True)
@@ -61,8 +76,10 @@ class Result:
     Attributes
     ----------
     t : (n_times,) [s]
-    q, qd, qdd : (n_times x 4) Q1..Q4 and their rates (paper convention) [m, m, rad, m, /s, /s^2]
-    equilibrium : (4,) the static equilibrium the run started from [m, m, rad, m]
+    q, qd, qdd : (n_times x nv) Q1..Q4 and their rates (paper convention) [m, m, rad, m, /s, /s^2],
+        then each further joint's (`coordinates`)
+    equilibrium : (nv,) the static equilibrium the run started from [m, m, rad, m, ...]
+    internal : (n_times x n_internal) the joint elements' internal states (a Bouc-Wen z [m or rad])
     actuator_force : (n_times,) total force on the table along the slide, oil column included [N]
     reference_acceleration, reference_stroke : (n_times,) the motion the table was told to
         reproduce (scaled, baseline-corrected record) [m/s^2], [m]
@@ -71,6 +88,7 @@ class Result:
     overturning_moment : (n_times,) moment of the specimen on the top plate [N m] (zero
         without a specimen link)
     sensors : name -> SensorHistory, world-frame velocity [m/s] and acceleration [m/s^2]
+    energy : EnergyAudit, the run's energy balance (`twin.energy`)
     stats : integrator figures (rhs evaluations, wall time [s], tolerances)
     """
 
@@ -89,22 +107,26 @@ class Result:
     table_acceleration: np.ndarray = field(repr=False)
     overturning_moment: np.ndarray = field(repr=False)
     sensors: Mapping[str, SensorHistory] = field(repr=False)
+    internal: np.ndarray = field(repr=False)
+    energy: EnergyAudit = field(repr=False)
     stats: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
     def of_run(cls, facility, record, drive, *, scale, t, q, qd, qdd, actuator_force, equilibrium,
-               stats) -> "Result":
-        """Assemble a Result from a run's histories, deriving the table, specimen and sensors."""
+               internal, energy, mechanical, stats) -> "Result":
+        """Assemble a Result from a run's histories, deriving the table, specimen, sensors and
+        the energy audit (``energy``: the kernels' integrated powers, ``mechanical``: kinetic and
+        gravity's potential energy at the samples)."""
         ref = drive.reference
         a, b = facility.table_offset
-        slide = np.column_stack([q[:, 3], np.zeros_like(t)])
-        slide_d = np.column_stack([qd[:, 3], np.zeros_like(t)])
-        slide_dd = np.column_stack([qdd[:, 3], np.zeros_like(t)])
+        slide = np.column_stack([q[:, SLIDE_INDEX], np.zeros_like(t)])
+        slide_d = np.column_stack([qd[:, SLIDE_INDEX], np.zeros_like(t)])
+        slide_dd = np.column_stack([qdd[:, SLIDE_INDEX], np.zeros_like(t)])
         _, _, table_acc = point_kinematics(q, qd, qdd, slide + (a, b), slide_d, slide_dd)
         moment = np.zeros_like(t)
         specimen = facility.specimen
         if specimen is not None:
-            joint = facility.model.jointPlacements[2].translation[:2]
+            joint = facility.model.jointPlacements[TABLE_JOINT].translation[:2]
             com, _, com_acc = point_kinematics(q, qd, qdd, slide + joint + specimen.centre_of_mass,
                                                slide_d, slide_dd)
             plate = point_kinematics(q, qd, qdd, slide + joint + specimen.plate_point)[0]
@@ -119,6 +141,8 @@ class Result:
             reference_stroke=np.interp(t, ref.t, ref.disp),
             table_acceleration=table_acc, overturning_moment=moment,
             sensors=MappingProxyType(sensor_histories(facility, q, qd, qdd)),
+            internal=np.array(internal, dtype=float),
+            energy=energy_audit(facility, arrays[1], energy, np.asarray(mechanical), stats["rtol"]),
             stats=MappingProxyType(dict(stats)),
         )
 
@@ -127,11 +151,14 @@ class Result:
         """Every history as name -> (values (n_times,), unit); Q1..Q4 about the equilibrium."""
         out = {}
         dq = self.q - self.equilibrium
-        for i, name in enumerate(COORDINATES):
-            unit = _UNITS[name]
+        for i, (name, unit) in enumerate(coordinates(self.facility)):
             out[name] = (dq[:, i], unit)
             out[f"{name}_dot"] = (self.qd[:, i], f"{unit}/s")
             out[f"{name}_ddot"] = (self.qdd[:, i], f"{unit}/s^2")
+        units = [unit for _, unit in coordinates(self.facility)]
+        hysteretic = JointElements(self.facility.model, self.facility.joint_elements).hysteretic
+        for j, (index, element) in enumerate(hysteretic):
+            out[f"{element.joint}_z"] = (self.internal[:, j], units[index])
         out["actuator_force"] = (self.actuator_force, "N")
         out["overturning_moment"] = (self.overturning_moment, "N m")
         out["table_acc_x"] = (self.table_acceleration[:, 0], "m/s^2")
@@ -152,8 +179,8 @@ class Result:
         """Demands against the facility's limits (those it states): stroke, velocity, table
         acceleration, actuator force, overturning moment."""
         limits = self.facility.limits
-        demands = (("stroke", np.abs(self.q[:, 3]).max(), "m"),
-                   ("velocity", np.abs(self.qd[:, 3]).max(), "m/s"),
+        demands = (("stroke", np.abs(self.q[:, SLIDE_INDEX]).max(), "m"),
+                   ("velocity", np.abs(self.qd[:, SLIDE_INDEX]).max(), "m/s"),
                    ("acceleration", np.abs(self.table_acceleration[:, 0]).max(), "m/s^2"),
                    ("actuator_force", np.abs(self.actuator_force).max(), "N"),
                    ("overturning_moment", np.abs(self.overturning_moment).max(), "N m"))
@@ -185,10 +212,11 @@ class Result:
             "drive": self.drive,
             "scale": self.scale,
             "duration_s": float(self.t[-1]),
-            "equilibrium": dict(zip(COORDINATES, self.equilibrium.tolist())),
+            "equilibrium": dict(zip((name for name, _ in coordinates(self.facility)), self.equilibrium.tolist())),
             "peaks": {name: {"max": p.max, "min": p.min, "unit": p.unit} for name, p in self.peaks().items()},
             "limits": [{"name": c.name, "demand": c.demand, "capacity": c.capacity, "unit": c.unit,
                         "passed": c.passed, "margin": c.margin} for c in self.limit_checks()],
+            "energy": self.energy.summary(),
             "stats": dict(self.stats),
         }
 

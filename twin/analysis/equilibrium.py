@@ -1,8 +1,9 @@
 """Static equilibrium under gravity: where a run starts.
 
 The springs of Eq. (22) are unstressed at Q = 0 (ERRATA, Section 2), so gravity settles the
-facility; the equilibrium solves ``soil(Q) + oil column(Q4) - gravity(Q) = 0`` by Newton's
-method on Pinocchio's generalised gravity.
+facility; the equilibrium solves ``soil(Q) + oil column(Q4) + joint springs(Q) - gravity(Q) = 0``
+by Newton's method on Pinocchio's generalised gravity. A Bouc-Wen spring holds with its
+alpha-part only (its variable z starts at 0, where a run starts it).
 """
 from __future__ import annotations
 
@@ -10,36 +11,47 @@ import numpy as np
 
 from ..dynamics import Dynamics
 from ..facility import FacilityError
+from ..force_elements import JointElements
+
+__all__ = ["static_equilibrium"]
+
+# Newton's forward-difference steps: mm-scale settlement on the reaction mass's and the joints'
+# coordinates, a tenth of that on its rotation [m, rad].
+_STEP = 1e-7
+_ROTATION_STEP = 1e-8
 
 
 def static_equilibrium(facility, *, start=None, max_iterations: int = 50) -> np.ndarray:
-    """Q1, Q2 [m], Q3 [rad], Q4 [m] at which the facility rests under gravity, actuator idle.
+    """Q (nv,) [m, m, rad, m, ...] at which the facility rests under gravity, actuator idle.
 
     Directions with no stiffness (no spring restrains them and no force drives them) stay at
     ``start`` (default 0). Raises FacilityError when no equilibrium exists (e.g. a table with
     no oil column on a tilted reaction mass).
     """
     dyn = Dynamics(facility)
-    q = np.zeros(4) if start is None else np.array(start, dtype=float)
+    elements = JointElements(facility.model, facility.joint_elements)
+    nv = facility.model.nv
+    rest = [0.0] * elements.n_internal
+
+    def residual_at(q):
+        external = elements.forces(q.tolist(), [0.0] * nv, rest)[0] if elements else None
+        return dyn.static_forces(q, external=external)
+
+    q = np.zeros(nv) if start is None else np.array(start, dtype=float)
     weight = facility.total_mass * max(facility.gravity, 1e-300)
     # residual scale: forces against the weight, the moment against weight x 1 m
     tolerance = 1e-12 * weight
     for _ in range(max_iterations):
-        residual = dyn.static_forces(q)
+        residual = residual_at(q)
         if np.max(np.abs(residual)) <= tolerance:
             return q
-        jacobian = _jacobian(dyn, q, residual)
-        step = np.linalg.lstsq(jacobian, -residual, rcond=1e-13)[0]
-        q = q + step
+        steps = np.full(nv, _STEP)
+        steps[2] = _ROTATION_STEP
+        jacobian = np.empty((nv, nv))
+        for j, h in enumerate(steps):
+            dq = np.zeros(nv)
+            dq[j] = h
+            jacobian[:, j] = (residual_at(q + dq) - residual) / h
+        q = q + np.linalg.lstsq(jacobian, -residual, rcond=1e-13)[0]
     raise FacilityError(f"{facility.name}: no static equilibrium found (residual "
                         f"{np.abs(residual).max():.3g} N after {max_iterations} Newton steps)")
-
-
-def _jacobian(dyn, q, residual) -> np.ndarray:
-    """Forward differences of the static force; steps sized for mm-scale settlement."""
-    jacobian = np.empty((4, 4))
-    for j, h in enumerate((1e-7, 1e-7, 1e-8, 1e-7)):
-        dq = np.zeros(4)
-        dq[j] = h
-        jacobian[:, j] = (dyn.static_forces(q + dq) - residual) / h
-    return jacobian

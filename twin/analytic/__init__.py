@@ -72,7 +72,7 @@ def integrate(accelerations, t, q0, qd0, *, rtol: float, atol) -> tuple:
     ``q0, qd0`` (4,): the state at ``t[0]``; ``atol``: scalar or (8,) absolute tolerances on
     (Q [m, m, rad, m], Q' [m/s, m/s, rad/s, m/s]). Returns (q, qd, qdd), each (n_times x 4).
     """
-    from ..simulation import integrate_on_grid
+    from ..kernels import integrate_on_grid
 
     t = np.asarray(t, dtype=float)
     atol = np.broadcast_to(np.asarray(atol, dtype=float), (8,))

@@ -33,7 +33,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from ..sensors import moment_about, point_kinematics
-from ..simulation import integrate_on_grid
+from ..kernels import integrate_on_grid
 
 __all__ = [
     "SoilImpedance", "TABLE_1", "TABLE_1_SOURCE", "table_1_impedance", "DesignResponse",

@@ -1,12 +1,11 @@
 """The compiled kernel: the right-hand side and its integrator in one C++ call.
 
-The extension module ``twin_kernel`` (src/twin_kernel.cpp, built at ``pip install .``) holds
-the same physics as `twin.simulation.PythonKernel` term for term: the soil's closed-form
-resultant (or the per-element route), the piecewise-linear drive command, the library's
-compiled ABA of the same libpinocchio the ``pinocchio`` module uses, and an adaptive
-Dormand-Prince 5(4) integrator with Hairer's error norm and step-size control (as SciPy's
-dopri5: scalar rtol, per-component atol) stepping from one record sample to the next. The
-whole history comes back in one call.
+The extension module ``twin_kernel`` (src/twin_kernel.cpp, built at ``pip install .``) builds
+its ``pinocchio::Model`` from the facility's URDF text with Pinocchio's own parser (the very
+model the Python side has, joints and all) and holds the physics of `PythonKernel` term for
+term (the list is in `twin.kernels`), with an adaptive Dormand-Prince 5(4) integrator with
+Hairer's error norm and step-size control (as SciPy's dopri5: scalar rtol, per-component atol)
+stepping from one record sample to the next. The whole history comes back in one call.
 
 The module is a top-level one (installed beside ``pinocchio`` in site-packages), so a source
 checkout's ``twin/`` finds it too. When it is absent (no compiler at install time) or was
@@ -19,10 +18,11 @@ import functools
 
 import numpy as np
 
-KERNELS = ("compiled", "python")
+from ..force_elements import JointElements
+from .python import MAX_STEPS_PER_SAMPLE
+from .state import StateLayout
 
-# Steps allowed within one sample interval before the run is declared failed (scipy: nsteps).
-MAX_STEPS_PER_SAMPLE = 100_000
+__all__ = ["CompiledKernel", "load"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -38,39 +38,41 @@ def load():
     if twin_kernel.pinocchio_version != pinocchio.__version__:
         return None, (f"twin_kernel was built against Pinocchio {twin_kernel.pinocchio_version}, "
                       f"this environment has {pinocchio.__version__}; reinstall twin")
+    if not hasattr(twin_kernel, "n_energy"):
+        return None, "twin_kernel is from an older twin (no general state); reinstall twin"
     return twin_kernel, None
 
 
 class CompiledKernel:
     """One facility, drive and equilibrium handed to ``twin_kernel.Kernel`` (work data, mutable:
-    one kernel per thread, as `simulate` makes one per run).
+    one kernel per thread, as `simulate` makes one per run). Same interface as `PythonKernel`.
 
     Parameters
     ----------
     facility : Facility
-        Its pin.Model is rebuilt in C++ joint for joint (placements, inertias, gravity).
+        Its URDF text is parsed again in C++; gravity, soil, oil column and joint elements are
+        passed as numbers.
     drive : Drive
         The command [N] at the record's samples and after its end.
-    q_eq : (4,)
-        Static equilibrium (Q1 [m], Q2 [m], Q3 [rad], Q4 [m]): the state is the deviation from it.
+    q_eq : (nv,)
+        Static equilibrium Q [m, rad]: the state's position block is the deviation from it.
     per_element : bool
         Sum the soil element by element instead of the closed form (same forces; the route
-        the nonlinear elements will take).
+        nonlinear soil elements will take).
     """
+
+    name = "compiled"
 
     def __init__(self, facility, drive, q_eq, *, per_element: bool = False):
         module, reason = load()
         if module is None:
             raise RuntimeError(f"compiled kernel unavailable: {reason}")
-        model = facility.model
-        bodies = (1, 2)  # the planar joint (reaction mass), the prismatic joint (table)
         springs, dashpots = facility.springs, facility.dashpots
+        elements = JointElements(facility.model, facility.joint_elements)
+        joint_springs, hysteretic = elements.arrays()
+        self.layout = StateLayout.of(facility)
         self._kernel = module.Kernel(
-            placements=np.array([model.jointPlacements[j].homogeneous for j in bodies]),
-            masses=np.array([model.inertias[j].mass for j in bodies]),
-            levers=np.array([model.inertias[j].lever for j in bodies]),
-            inertias=np.array([model.inertias[j].inertia for j in bodies]),
-            gravity=np.array(model.gravity.vector),
+            urdf=facility.urdf, gravity=_c(facility.model.gravity.vector),
             spring_sums=_sums(facility.spring_sums), dashpot_sums=_sums(facility.dashpot_sums),
             spring_position=_c(springs.position).reshape(-1, 2), spring_angle=_c(springs.angle),
             spring_coefficient=_c(springs.coefficient),
@@ -78,23 +80,28 @@ class CompiledKernel:
             dashpot_coefficient=_c(dashpots.coefficient),
             oil_column_stiffness=facility.oil_column_stiffness,
             oil_column_damping=facility.oil_column_damping,
+            joint_springs=_c(joint_springs), hysteretic=_c(hysteretic),
             q_eq=_c(q_eq), t0=float(drive.t[0]), dt=float(drive.t[1] - drive.t[0]),
             command=_c(drive.command), after_end=float(drive.after_end), per_element=per_element)
+        if self._kernel.size != self.layout.size:
+            raise RuntimeError(f"twin_kernel's state has {self._kernel.size} components, "
+                               f"twin.kernels.state {self.layout.size}: reinstall twin")
 
-    def run(self, t_out, y0, rtol: float, atol):
-        """Integrate from ``y0`` (8,) at ``t_out[0]`` through ``t_out`` (n_samples,) [s].
+    def run(self, t_out, z0, rtol: float, atol, *, progress: bool = False):
+        """Integrate from ``z0`` (size,) at ``t_out[0]`` through ``t_out`` (n_times,) [s].
 
-        Returns ``(states, qdd, command)``: the deviation (dQ1..dQ4, Q1'..Q4') at each sample
-        (n_samples x 8), Q1''..Q4'' (n_samples x 4) and F_cmd [N] (n_samples,).
+        Returns ``(states (n_times x size), qdd (n_times x nv), mechanical (n_times x 2))`` as
+        `PythonKernel.run`; ``progress`` is accepted for
+        `PythonKernel`'s interface (a compiled run is over in a fraction of a second).
         """
-        return self._kernel.run(_c(t_out), _c(y0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE)
+        return self._kernel.run(_c(t_out), _c(z0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE)
 
     def rhs(self, t: float, z) -> np.ndarray:
-        """z' at (t [s], z (8,)), the deviation state: one evaluation, for checks."""
+        """z' at (t [s], z (size,)): one evaluation, for checks."""
         return self._kernel.rhs(float(t), _c(z))
 
     def command_at(self, t: float) -> float:
-        """F_cmd(t) [N]."""
+        """F_cmd(t) [N], the C++ mirror of `Drive.command_at`."""
         return self._kernel.command_at(float(t))
 
     @property

@@ -1,0 +1,90 @@
+"""The energy audit of a run: where the work the actuator and gravity do goes.
+
+With T the kinetic energy, V the strain energy of the soil's springs (Eq. (21)) and of the
+joint springs, W_g = -(V_g(t) - V_g(0)) the work of gravity, W_a = int F Q4' dt the actuator's work on
+the table (F the force along the slide, oil column included, `twin.drive.slide_force`) and D the
+energy the dashpots dissipate and the Bouc-Wen springs' z-part absorbs (int c u'^2 dt,
+int (1 - alpha) k z u' dt), the balance
+
+    (T + V)(t) - (T + V)(0) = W_g(t) + W_a(t) - D(t)
+
+holds exactly for the equations of motion. The kernels integrate W_a and D with the state
+(`twin.kernels.state`), T and V_g come from Pinocchio at the samples, V in closed form; the
+residual of the balance is therefore the integrator's error, and a run whose residual exceeds
+``ENERGY_TOLERANCE`` x rtol of the largest energy flow says so.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .force_elements import JointElements, soil_potential
+from .kernels.state import ENERGY_CHANNELS
+
+__all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "energy_audit"]
+
+# Residual allowed, per unit of rtol, of the largest energy term: the global error of a run
+# grows over its ~10^4 steps to a few hundred local tolerances (measured on EUCENTRE, El Centro,
+# both drives, rtol 1e-4..1e-8: 1-3 x rtol); ten times that is the margin.
+ENERGY_TOLERANCE = 100.0
+
+
+@dataclass(frozen=True, eq=False)
+class EnergyAudit:
+    """Energy histories of a run [J] (n_times,), each from the run's start.
+
+    kinetic, strain : T(t) - T(0) and V(t) - V(0) (soil and joint springs); gravity_work,
+    actuator_work : work done on the facility; soil_dashpots, joint_dashpots, hysteresis :
+    energy dissipated (absorbed); residual : the balance's left minus right side; scale : the
+    largest magnitude of any term over the run; tolerance : the residual allowed [J].
+    """
+
+    kinetic: np.ndarray
+    strain: np.ndarray
+    gravity_work: np.ndarray
+    actuator_work: np.ndarray
+    soil_dashpots: np.ndarray
+    joint_dashpots: np.ndarray
+    hysteresis: np.ndarray
+    residual: np.ndarray
+    scale: float
+    tolerance: float
+
+    @property
+    def max_residual(self) -> float:
+        """max |residual| over the run [J]."""
+        return float(np.abs(self.residual).max())
+
+    @property
+    def closes(self) -> bool:
+        """Whether the balance closes to the tolerance."""
+        return self.max_residual <= self.tolerance
+
+    def summary(self) -> dict:
+        """The final values [J], the largest residual, its share of the scale, and the verdict."""
+        terms = ("kinetic", "strain", "gravity_work", "actuator_work", "soil_dashpots",
+                 "joint_dashpots", "hysteresis")
+        return {**{f"{name}_J": float(getattr(self, name)[-1]) for name in terms},
+                "max_residual_J": self.max_residual,
+                "relative_residual": self.max_residual / self.scale if self.scale > 0 else 0.0,
+                "tolerance_J": self.tolerance, "closes": self.closes}
+
+
+def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
+    """The audit of a run from its coordinates ``q`` (n_times x nv), the kernels' integrated
+    powers ``energy`` (n_times x 4, `ENERGY_CHANNELS`), and ``mechanical`` (n_times x 2: kinetic
+    and gravity's potential energy [J])."""
+    work = dict(zip(ENERGY_CHANNELS, np.asarray(energy, dtype=float).T))
+    strain = soil_potential(facility.springs, q) + JointElements(facility.model, facility.joint_elements).potential(q)
+    kinetic = mechanical[:, 0] - mechanical[0, 0]
+    strain = strain - strain[0]
+    gravity_work = -(mechanical[:, 1] - mechanical[0, 1])
+    dissipated = work["soil_dashpots"] + work["joint_dashpots"] + work["hysteresis"]
+    residual = kinetic + strain - gravity_work - work["actuator_work"] + dissipated
+    terms = (kinetic, strain, gravity_work, *work.values())
+    scale = float(max(np.abs(term).max() for term in terms))
+    return EnergyAudit(kinetic=kinetic, strain=strain, gravity_work=gravity_work,
+                       actuator_work=work["actuator_work"], soil_dashpots=work["soil_dashpots"],
+                       joint_dashpots=work["joint_dashpots"], hysteresis=work["hysteresis"],
+                       residual=residual, scale=scale, tolerance=ENERGY_TOLERANCE * rtol * scale)

@@ -1,0 +1,141 @@
+"""The Python reference kernel: the right-hand side in Python over Pinocchio, integrated by
+SciPy's compiled Dormand-Prince 5(4) (``scipy.integrate.ode('dopri5')``).
+
+The readable reference the compiled kernel is tested against: the same state
+(`twin.kernels.state`), the same physics term for term, the same integrator coefficients and
+step-size control.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import ode
+
+from ..drive import slide_force
+from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
+from ..force_elements import JointElements, soil_dissipation
+from .state import StateLayout
+
+__all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
+
+# Steps allowed within one sample interval before the run is declared failed (scipy: nsteps).
+MAX_STEPS_PER_SAMPLE = 100_000
+
+
+class PythonKernel:
+    """One facility, drive and equilibrium (work data, mutable: one kernel per run and thread).
+
+    Parameters
+    ----------
+    facility : Facility
+    drive : Drive
+        The command [N] at the record's samples and after its end.
+    q_eq : (nv,)
+        Static equilibrium Q [m, rad]: the state's position block is the deviation from it.
+    """
+
+    name = "python"
+
+    def __init__(self, facility, drive, q_eq):
+        self.dynamics = Dynamics(facility)
+        self.elements = JointElements(facility.model, facility.joint_elements)
+        self.layout = StateLayout.of(facility)
+        self.q_eq = [float(v) for v in q_eq]
+        self.drive = drive
+        self._soil_dashpots = facility.dashpot_sums
+        self._k4 = facility.oil_column_stiffness
+        self._d4 = facility.oil_column_damping
+        self._nv = self.layout.nv
+        self._has_elements = bool(self.elements)
+        self.evaluations = 0
+        self.stats = {}
+
+    def command_at(self, t: float) -> float:
+        """F_cmd(t) [N] (`Drive.command_at`)."""
+        return self.drive.command_at(t)
+
+    def _rate(self, t, z) -> list:
+        """z' at (t [s], z) on plain floats (the hot path)."""
+        self.evaluations += 1
+        nv = self._nv
+        q = [a + b for a, b in zip(self.q_eq, z)]  # q_eq has nv values
+        qd = z[nv:2 * nv]
+        force = self.drive.command_at(t)
+        if self._has_elements:
+            external, internal_rates, joint_power, hysteresis = self.elements.forces(
+                q, qd, z[2 * nv:2 * nv + self.layout.n_internal])
+        else:
+            external, internal_rates, joint_power, hysteresis = None, [], 0.0, 0.0
+        qdd = self.dynamics.accelerations(q, qd, force, external)
+        w = qd[2]
+        soil = soil_dissipation(self._soil_dashpots, math.cos(q[2]), math.sin(q[2]), qd[0], qd[1], w)
+        actuator = slide_force(force, q[SLIDE_INDEX], qd[SLIDE_INDEX], self._k4, self._d4) * qd[SLIDE_INDEX]
+        return qd + qdd + internal_rates + [actuator, soil, joint_power, hysteresis]
+
+    def rhs(self, t: float, z) -> np.ndarray:
+        """z' at (t [s], z (size,)): one evaluation, for checks."""
+        return np.array(self._rate(float(t), [float(v) for v in z]))
+
+    def run(self, t_out, z0, rtol: float, atol, *, progress: bool = False):
+        """Integrate from ``z0`` (size,) at ``t_out[0]`` through ``t_out`` (n_times,) [s]
+        (``progress``: a progress bar).
+
+        Returns ``(states (n_times x size), qdd (n_times x nv), mechanical (n_times x 2))``, the
+        last the kinetic and gravity's potential energy [J] (Pinocchio's). SciPy's dopri5 takes one
+        scalar atol: the state is integrated divided component-wise by ``atol / min(atol)``,
+        which gives the same error test as a vector atol.
+        """
+        units = np.asarray(atol, dtype=float) / np.min(atol)
+        unit_list = units.tolist()
+        rate = self._rate
+
+        def scaled(t, y):
+            return [r / u for r, u in zip(rate(t, [v * u for v, u in zip(y.tolist(), unit_list)]), unit_list)]
+
+        self.evaluations = 0
+        states = integrate_on_grid(scaled, np.asarray(z0, dtype=float) / units, t_out, rtol=rtol,
+                                   atol=float(np.min(atol)), progress=progress) * units
+        counted = self.evaluations
+        nv = self.layout.nv
+        qdd = np.array([self._rate(t, z)[nv:2 * nv] for t, z in zip(t_out.tolist(), states.tolist())])
+        self.evaluations = counted
+        self.stats = {"rhs_evaluations": counted}
+        model, data = self.dynamics.model, self.dynamics.data
+        mechanical = np.empty((t_out.size, 2))
+        for i, z in enumerate(states):
+            q = pinocchio_configuration(self.q_eq + z[:nv])
+            mechanical[i] = (pin.computeKineticEnergy(model, data, q, pinocchio_velocity(self.q_eq + z[:nv], z[nv:2 * nv])),
+                             pin.computePotentialEnergy(model, data, q))
+        return states, qdd, mechanical
+
+
+def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=False) -> np.ndarray:
+    """Integrate ``y' = rhs(t, y)`` with SciPy's ``ode(method)`` stepped from one grid time
+    ``t_out`` [s] to the next (no step straddles a kink of an input piecewise linear on the
+    grid); the states (n_times x n_state). A failed step is a RuntimeError saying where."""
+    solver = ode(rhs).set_integrator(method, rtol=rtol, atol=atol, nsteps=MAX_STEPS_PER_SAMPLE)
+    solver.set_initial_value(y0, t_out[0])
+    states = np.empty((t_out.size, np.size(y0)))
+    states[0] = y0
+    bar = _progress_bar(t_out.size, progress)
+    chunk = max(1, t_out.size // 200)
+    for i in range(1, t_out.size):
+        states[i] = solver.integrate(t_out[i])
+        if not solver.successful():
+            raise RuntimeError(f"integration failed at t = {solver.t:.6g} s ({method} status "
+                               f"{solver.get_return_code()})")
+        if bar is not None and i % chunk == 0:
+            bar.update(chunk)
+    if bar is not None:
+        bar.close()
+    return states
+
+
+def _progress_bar(total, enabled):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total - 1, unit="sample", desc="simulate", leave=False)
