@@ -181,7 +181,7 @@ BAD_FILES = {
                                      r"joint 'soil' \(child 'reaction_mass'\) has type 'floating', "
                                      r"expected 'planar'"),
     "slide without parent": ("urdf", r'<parent link="reaction_mass"/>', "",
-                             r"joint 'slide' must have parent link 'reaction_mass', got None"),
+                             r"joint 'slide' has no <parent link=\"...\"/>"),
     "prismatic axis": ("urdf", r'<axis xyz="1 0 0"/>', '<axis xyz="0 1 0"/>',
                        r"prismatic joint 'slide' axis = \[0.0, 1.0, 0.0\]: must be 1 0 0"),
     "negative inertia": ("urdf", r'izz="270833.333"', 'izz="-270833.333"',
@@ -252,7 +252,8 @@ def test_missing_urdf_file(tmp_path):
     (dict(I2=float("nan")), r"I2 = nan must be finite and > 0"),
     (dict(springs=[(0, -2, 0, 1e9), (1, -2, 0, -5.0)]), r"springs\[1\]: coefficient -5.0 is negative"),
     (dict(dampers=[(0, -2, 0, -1e6)]), r"dampers\[0\]: coefficient -1000000.0 is negative"),
-    (dict(springs=[(0, -2, 1e9)]), r"springs: expected rows \(x, y, angle, coefficient\), got shape \(1, 3\)"),
+    (dict(springs=[(0, -2, 1e9)]), r"springs\[0\] = \(0, -2, 1000000000.0\): expected 4 numbers "
+                                   r"\(x \[m\], y \[m\], angle \[rad\], k \[N/m\]\)"),
     (dict(actuator_stiffness=-1.0), r"oil_column_stiffness = -1.0 must be finite and >= 0"),
 ])
 def test_bad_parameters(bad, message):

@@ -1,0 +1,272 @@
+"""The facility: an immutable description of reaction mass, table, soil, actuator, sensors, limits.
+
+The bodies and joints come from a URDF planar chain that Pinocchio builds (``ground`` ->
+planar joint -> ``reaction_mass`` -> prismatic joint along its x axis -> ``table`` -> fixed
+joint -> optional ``specimen``, and any joints of one coordinate below the table: see
+`twin.facility.urdf`); the force elements, sensors and limits that URDF cannot say
+come from a TOML file (see ``models/eucentre.toml``). A run never mutates a `Facility`: the
+work buffers live in `twin.dynamics.Dynamics`.
+
+Conventions (the paper's): plane XY, gravity along -Y; Q1, Q2 the world-frame displacement of
+the reaction mass's centre of gravity from its unloaded reference position [m]; Q3 its
+rotation, counter-clockwise [rad]; Q4 the table's displacement along the reaction mass's x
+axis [m].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT, Dynamics
+from ..force_elements import ElementSet, LinearSoil
+from .loader import read_config
+from .parameters import checked_parameters
+from .urdf import build_model, check_joint_limits, two_body_urdf
+from .values import FacilityError, Limits, Sensor, Specimen
+
+__all__ = ["Facility", "FacilityError", "Limits", "Sensor", "Specimen", "bundled_facilities", "bundled_model",
+           "state_vector"]
+
+
+@dataclass(frozen=True, eq=False)
+class Facility:
+    """An immutable shaking-table facility (pin.Model + force elements + sensors + limits).
+
+    Build one with `Facility.eucentre`, `Facility.from_files` or `Facility.from_parameters`.
+    """
+
+    name: str
+    urdf: str = field(repr=False)
+    model: pin.Model = field(repr=False)
+    springs: ElementSet = field(repr=False)
+    dashpots: ElementSet = field(repr=False)
+    oil_column_stiffness: float
+    oil_column_damping: float
+    gravity: float
+    sensors: Mapping[str, Sensor] = field(default_factory=dict, repr=False)
+    limits: Limits = field(default_factory=Limits)
+    specimen: Specimen | None = field(default=None, repr=False)
+    sources: Mapping[str, str] = field(default_factory=dict, repr=False)
+    spring_sums: LinearSoil = field(init=False, repr=False)
+    dashpot_sums: LinearSoil = field(init=False, repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "sensors", MappingProxyType(dict(self.sensors)))
+        object.__setattr__(self, "sources", MappingProxyType(dict(self.sources)))
+        object.__setattr__(self, "spring_sums", LinearSoil.of(self.springs))
+        object.__setattr__(self, "dashpot_sums", LinearSoil.of(self.dashpots))
+
+    # --- constructors -------------------------------------------------------------------
+    @classmethod
+    def bundled(cls, name: str) -> "Facility":
+        """A bundled facility by name: the stem of a ``models/*.toml`` file (``eucentre``,
+        ``eucentre_rocking``, ...); see `bundled_facilities`."""
+        available = bundled_facilities()
+        if name not in available:
+            raise FacilityError(f"no bundled facility '{name}': the bundled ones are {', '.join(available)}")
+        with resources.as_file(bundled_model(f"{name}.toml")) as config:
+            return cls.from_files(None, config)
+
+    @classmethod
+    def eucentre(cls) -> "Facility":
+        """The EUCENTRE (Pavia) table with the paper's 60 t payload (bundled model files)."""
+        return cls.bundled("eucentre")
+
+    @classmethod
+    def from_files(cls, urdf_path, config_path) -> "Facility":
+        """Read a facility from a URDF file and a TOML file of force elements.
+
+        ``urdf_path`` may be None: the TOML's ``urdf`` field (relative to the TOML) names it.
+        """
+        config_path = Path(config_path)
+        config = read_config(config_path, urdf_required=urdf_path is None)
+        named_urdf = config.pop("urdf")
+        urdf_path = Path(urdf_path) if urdf_path is not None else named_urdf
+        try:
+            urdf = urdf_path.read_text()
+        except OSError as err:
+            raise FacilityError(f"{urdf_path}: cannot read the URDF file ({err.strerror})") from None
+        model, specimen = build_model(urdf, str(urdf_path))
+        check_joint_limits(model, config["limits"], urdf_path, config_path)
+        return cls._checked(urdf=urdf, model=model, specimen=specimen,
+                            sources={"urdf": str(urdf_path), "config": str(config_path)},
+                            where=str(config_path), **config)
+
+    @classmethod
+    def from_parameters(cls, m1, I1, m2, I2, table_offset=(0.0, 0.0), springs=(), dampers=(),
+                        actuator_stiffness=0.0, actuator_damping=0.0, gravity=9.81, *,
+                        sensors=None, limits=None, name="two-body facility") -> "Facility":
+        """A two-body facility from its parameters (checks them all, then generates the URDF).
+
+        Parameters
+        ----------
+        m1 : float
+            Reaction mass [kg].
+        I1 : float
+            Reaction mass's moment of inertia about z at its centre of gravity [kg m^2].
+        m2, I2 : float
+            Table (+ payload) mass [kg] and moment of inertia about its centre of gravity [kg m^2].
+        table_offset : (a, b)
+            The table's centre of gravity in the reaction-mass frame when Q4 = 0 [m].
+        springs, dampers : sequence of (x [m], y [m], angle [rad], k [N/m] or c [N s/m])
+            Soil elements in the reaction-mass frame about its centre of gravity.
+        actuator_stiffness, actuator_damping : float
+            Oil column k4 [N/m] and d4 [N s/m].
+        gravity : float
+            Acceleration of gravity, along -y [m/s^2].
+        sensors : mapping name -> (x, y) [m], optional
+        limits : Limits, optional
+        name : str
+        """
+        p = checked_parameters(m1=m1, I1=I1, m2=m2, I2=I2, table_offset=table_offset, springs=springs,
+                               dampers=dampers, actuator_stiffness=actuator_stiffness,
+                               actuator_damping=actuator_damping, gravity=gravity, sensors=sensors,
+                               limits=limits, name=name)
+        urdf = two_body_urdf(p["m1"], p["I1"], p["m2"], p["I2"], p["table_offset"])
+        model, specimen = build_model(urdf, "from_parameters")
+        return cls._checked(
+            name=p["name"], urdf=urdf, model=model, springs=p["springs"], dashpots=p["dampers"],
+            oil_column_stiffness=p["actuator_stiffness"], oil_column_damping=p["actuator_damping"],
+            gravity=p["gravity"], sensors=p["sensors"], limits=p["limits"], specimen=specimen,
+            sources={"urdf": "generated by Facility.from_parameters"}, where="from_parameters",
+        )
+
+    def __reduce__(self):
+        # pickles as its text and values (the read-only mappings and pin.Model are rebuilt),
+        # so a facility travels to process-pool and cluster workers
+        return _unpickle_facility, (self._values(),)
+
+    def _values(self) -> dict:
+        values = {name: getattr(self, name) for name in _VALUE_FIELDS}
+        values.update(sensors=dict(self.sensors), sources=dict(self.sources))
+        return values
+
+    def modified(self, *, note: str, **changes) -> "Facility":
+        """A copy with ``changes`` to its values, checked like a new facility.
+
+        ``changes``: any of name, urdf (the bodies are rebuilt from it), springs, dashpots
+        (`ElementSet`), oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity
+        [m/s^2], sensors, limits. ``note`` [text] says what changed; it is kept in ``sources``.
+        """
+        allowed = set(_VALUE_FIELDS) | {"sensors"}
+        unknown = sorted(set(changes) - allowed)
+        if unknown:
+            raise ValueError(f"Facility.modified: unknown field(s) {unknown}; expected some of {sorted(allowed)}")
+        values = {**self._values(), **changes}
+        values["sources"] = {**values["sources"], "modified": note}
+        return _unpickle_facility(values)
+
+    @classmethod
+    def _checked(cls, *, where, **kwargs) -> "Facility":
+        for key in ("oil_column_stiffness", "oil_column_damping"):
+            value = kwargs[key]
+            if not (math.isfinite(value) and value >= 0):
+                raise FacilityError(f"{where}: {key} = {value!r} must be finite and >= 0")
+        if not (math.isfinite(kwargs["gravity"]) and kwargs["gravity"] >= 0):
+            raise FacilityError(f"{where}: gravity = {kwargs['gravity']!r} must be finite and >= 0")
+        kwargs["model"].gravity = pin.Motion(np.array([0.0, -kwargs["gravity"], 0, 0, 0, 0]))
+        return cls(**kwargs)
+
+    # --- derived quantities -----------------------------------------------------------------
+    @property
+    def reaction_mass_mass(self) -> float:
+        """m_I, the reaction mass [kg]."""
+        return float(self.model.inertias[REACTION_MASS_JOINT].mass)
+
+    @property
+    def reaction_mass_inertia(self) -> float:
+        """I_I, the reaction mass's moment of inertia about z at its centre of gravity [kg m^2]."""
+        return float(self.model.inertias[REACTION_MASS_JOINT].inertia[2, 2])
+
+    @property
+    def table_mass(self) -> float:
+        """m_II, the table body plus the links fixed to it (the specimen) [kg]."""
+        return float(self.model.inertias[TABLE_JOINT].mass)
+
+    @property
+    def table_inertia(self) -> float:
+        """I_II, table body plus fixed links about z at their common centre of gravity [kg m^2]."""
+        return float(self.model.inertias[TABLE_JOINT].inertia[2, 2])
+
+    @property
+    def table_offset(self) -> np.ndarray:
+        """(a, b): centre of gravity of table plus fixed links in the reaction-mass frame at Q4 = 0 [m]."""
+        placement, inertia = self.model.jointPlacements[TABLE_JOINT], self.model.inertias[TABLE_JOINT]
+        return placement.act(inertia.lever)[:2].copy()
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of every body [kg]: m_I + m_II, plus the links of any joints below the table."""
+        return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
+
+    def accelerations(self, q, qd, actuator_force: float = 0.0, *, external=None) -> np.ndarray:
+        """Q1'', Q2'', Q3'', Q4'' from Pinocchio's ABA with the soil and the actuator.
+
+        Parameters
+        ----------
+        q : (4,) Q1 [m], Q2 [m], Q3 [rad], Q4 [m] (paper convention).
+        qd : (4,) their rates [m/s, m/s, rad/s, m/s].
+        actuator_force : float
+            Force of the actuator [N], +F on the table along the slide and -F on the reaction
+            mass; the oil column -k4 Q4 - d4 Q4' acts in parallel.
+        external : (4,), optional
+            Further generalised forces on (Q1, Q2, Q3, Q4) [N, N, N m, N]: world-frame force
+            and moment on the reaction mass's centre of gravity, force on the table along the slide.
+
+        Returns
+        -------
+        ndarray (4,) [m/s^2, m/s^2, rad/s^2, m/s^2]
+        """
+        q, qd = state_vector(q, "q"), state_vector(qd, "qd")
+        if not math.isfinite(actuator_force):
+            raise ValueError(f"actuator_force = {actuator_force!r}: must be finite [N]")
+        if external is not None:
+            external = state_vector(external, "external").tolist()
+        return np.array(Dynamics(self).accelerations(*q, *qd, float(actuator_force), external))
+
+
+_VALUE_FIELDS = ("name", "urdf", "springs", "dashpots", "oil_column_stiffness", "oil_column_damping",
+                 "gravity", "limits")
+
+
+def _unpickle_facility(values):
+    """A facility from the values of `Facility._values` (its bodies rebuilt from the URDF)."""
+    values = dict(values)
+    model, specimen = build_model(values["urdf"], values["name"])
+    return Facility._checked(model=model, specimen=specimen, where=values["name"], **values)
+
+
+def bundled_model(name: str):
+    """A file of the bundled models: in the installed package (``twin.models``) or, when running
+    from a source checkout, in its ``models/`` folder."""
+    return _models_folder() / name
+
+
+def _models_folder():
+    try:
+        return resources.files("twin.models")
+    except ModuleNotFoundError:  # a source checkout: twin/facility/facility.py -> models/
+        return Path(__file__).resolve().parents[2] / "models"
+
+
+def bundled_facilities() -> list[str]:
+    """Names of the bundled facilities (the ``models/*.toml`` files), sorted."""
+    return sorted(entry.name[:-len(".toml")] for entry in _models_folder().iterdir()
+                  if entry.name.endswith(".toml"))
+
+
+def state_vector(value, name: str) -> np.ndarray:
+    """``value`` as 4 finite floats, one per Q1..Q4, or a ValueError naming ``name``."""
+    v = np.asarray(value, dtype=float)
+    if v.shape != (4,):
+        raise ValueError(f"{name}: expected 4 values (one per Q1, Q2, Q3, Q4), got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} = {v.tolist()}: values must be finite")
+    return v

@@ -1,0 +1,158 @@
+"""The facility file's schema: a TOML of force elements, actuator, sensors and limits.
+
+Every quantity is a ``{value, unit, source}`` table in SI units (`_UNITS`); each table may hold
+only the keys of `_KEYS`, so a misspelt key or a value in other units is an error naming the
+file and the field, never a silent default. See ``models/eucentre.toml``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+from ..force_elements import ElementSet
+from .values import LIMIT_UNITS, FacilityError, Limits, Sensor
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["read_config"]
+
+
+def read_config(path: Path, *, urdf_required: bool) -> dict:
+    """The facility file's values, checked: name, urdf (the path it names, relative to the file;
+    None when absent and not ``urdf_required``), springs, dashpots (`ElementSet`), oil_column_stiffness [N/m], oil_column_damping
+    [N s/m], gravity [m/s^2], sensors (name -> `Sensor`), limits (`Limits`)."""
+    config = _read_toml(path)
+    _check_schema(config, path)
+    return dict(
+        name=_field(config, "name", path, str) if "name" in config else path.stem,
+        urdf=path.parent / _field(config, "urdf", path, str) if urdf_required or "urdf" in config else None,
+        springs=_element_groups(config, "springs", "k", path),
+        dashpots=_element_groups(config, "dashpots", "c", path),
+        oil_column_stiffness=_quantity(config, "actuator.oil_column_stiffness", path),
+        oil_column_damping=_quantity(config, "actuator.oil_column_damping", path),
+        gravity=_quantity(config, "gravity", path),
+        sensors=_sensors(config, path),
+        limits=Limits(**{name: _quantity(config, f"limits.{name}", path, required=False)
+                         for name in Limits.__dataclass_fields__}),
+    )
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except OSError as err:
+        raise FacilityError(f"{path}: cannot read the facility file ({err.strerror})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise FacilityError(f"{path}: malformed TOML ({err})") from None
+
+
+def _lookup(config, dotted, path, required=True):
+    node = config
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            if required:
+                raise FacilityError(f"{path}: missing field '{dotted}'")
+            return None
+        node = node[part]
+    return node
+
+
+def _field(config, dotted, path, kind):
+    value = _lookup(config, dotted, path)
+    if not isinstance(value, kind):
+        raise FacilityError(f"{path}: field '{dotted}' = {value!r} must be a {kind.__name__}")
+    return value
+
+
+# The facility file's quantities with their SI units, and the keys each table may hold: a
+# misspelt key or a value in other units is an error, not a silent default.
+_UNITS = {"gravity": "m/s^2", "actuator.oil_column_stiffness": "N/m",
+          "actuator.oil_column_damping": "N s/m",
+          **{f"limits.{name}": unit for name, unit in LIMIT_UNITS.items()}}
+_KEYS = {"": {"name", "urdf", "gravity", "actuator", "soil", "sensors", "limits"},
+         "actuator": {"oil_column_stiffness", "oil_column_damping"}, "soil": {"springs", "dashpots"},
+         "limits": set(Limits.__dataclass_fields__)}
+
+
+def _check_keys(node, allowed, where, path):
+    unknown = sorted(set(node) - set(allowed)) if isinstance(node, dict) else []
+    if unknown:
+        raise FacilityError(f"{path}: unknown field(s) {', '.join(repr(f'{where}{k}') for k in unknown)} "
+                            f"(expected some of {sorted(allowed)})")
+
+
+def _check_schema(config, path):
+    for section, allowed in _KEYS.items():
+        _check_keys(config if not section else config.get(section, {}), allowed,
+                    f"{section}." if section else "", path)
+
+
+def _quantity(config, dotted, path, required=True):
+    """A ``{value, unit, source}`` table; the value must be a finite number >= 0 in `_UNITS`."""
+    node = _lookup(config, dotted, path, required)
+    if node is None:
+        return None
+    if not isinstance(node, dict) or "value" not in node:
+        raise FacilityError(f"{path}: field '{dotted}' must be a table with 'value' (and 'unit', 'source')")
+    _check_keys(node, ("value", "unit", "source"), f"{dotted}.", path)
+    if node.get("unit") != _UNITS[dotted]:
+        raise FacilityError(f"{path}: field '{dotted}.unit' = {node.get('unit')!r}: expected "
+                            f"{_UNITS[dotted]!r} (the file holds SI values)")
+    value = node["value"]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise FacilityError(f"{path}: field '{dotted}.value' = {value!r} must be a finite number")
+    if value < 0:
+        raise FacilityError(f"{path}: field '{dotted}.value' = {value!r} is negative; it must be >= 0")
+    return float(value)
+
+
+def _element_groups(config, kind, coefficient, path) -> ElementSet:
+    groups = _lookup(config, f"soil.{kind}", path, required=False) or []
+    if not isinstance(groups, list):
+        raise FacilityError(f"{path}: field 'soil.{kind}' must be an array of tables ([[soil.{kind}]])")
+    rows = []
+    for g, group in enumerate(groups):
+        where = f"soil.{kind}[{g}]"
+        if not isinstance(group, dict):
+            raise FacilityError(f"{path}: field '{where}' = {group!r} must be a table ([[soil.{kind}]])")
+        _check_keys(group, ("source", "x", "y", "angle_deg", coefficient), f"{where}.", path)
+        columns = []
+        for key in ("x", "y", "angle_deg", coefficient):
+            values = group.get(key)
+            if not isinstance(values, list) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+                raise FacilityError(f"{path}: field '{where}.{key}' = {values!r} must be a list of numbers")
+            columns.append(values)
+        lengths = {len(c) for c in columns}
+        if len(lengths) != 1:
+            raise FacilityError(f"{path}: {where}: columns x, y, angle_deg, {coefficient} have different "
+                                f"lengths {[len(c) for c in columns]}")
+        for i, (x, y, angle, w) in enumerate(zip(*columns)):
+            if not all(math.isfinite(v) for v in (x, y, angle, w)):
+                raise FacilityError(f"{path}: {where} element {i}: values must be finite, got "
+                                    f"x={x!r}, y={y!r}, angle_deg={angle!r}, {coefficient}={w!r}")
+            if w < 0:
+                what = "stiffness" if coefficient == "k" else "damping"
+                raise FacilityError(f"{path}: field '{where}.{coefficient}[{i}]' = {w!r}: negative {what}; "
+                                    "it must be >= 0")
+            rows.append((x, y, math.radians(angle), w))
+    return ElementSet.from_rows(rows, kind[:-1])
+
+
+def _sensors(config, path) -> dict:
+    table = _lookup(config, "sensors", path, required=False) or {}
+    if not isinstance(table, dict):
+        raise FacilityError(f"{path}: field 'sensors' = {table!r} must be a table of sensors ([sensors.NAME])")
+    sensors = {}
+    for name, spec in table.items():
+        _check_keys(spec, ("label", "x", "y", "source"), f"sensors.{name}.", path)
+        x, y = spec.get("x") if isinstance(spec, dict) else None, spec.get("y") if isinstance(spec, dict) else None
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (x, y)):
+            raise FacilityError(f"{path}: sensor '{name}' needs finite numbers x and y, got x={x!r}, y={y!r}")
+        sensors[name] = Sensor(name, str(spec.get("label", name)), (float(x), float(y)))
+    return sensors

@@ -1,0 +1,58 @@
+"""The facility's value types and its error, shared by the `Facility` class and its readers."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["FacilityError", "Limits", "Sensor", "Specimen"]
+
+
+class FacilityError(ValueError):
+    """A facility file or parameter is malformed or non-physical; the message names it."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Facility capacities; ``None`` where unknown (that check is then skipped).
+
+    stroke [m] and velocity [m/s] of the table relative to the reaction mass (|Q4|, |Q4'|);
+    acceleration [m/s^2], the table's absolute horizontal acceleration; actuator_force [N];
+    overturning_moment [N m] of the specimen on the top plate.
+    """
+
+    stroke: float | None = None
+    velocity: float | None = None
+    acceleration: float | None = None
+    actuator_force: float | None = None
+    overturning_moment: float | None = None
+
+
+# the unit of each limit, for the facility file's schema and the parameters' messages
+LIMIT_UNITS = {"stroke": "m", "velocity": "m/s", "acceleration": "m/s^2", "actuator_force": "N",
+               "overturning_moment": "N m"}
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A point of the reaction mass where motion is recorded.
+
+    position : (x, y) in the reaction-mass frame, about its centre of gravity [m].
+    """
+
+    name: str
+    label: str
+    position: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Specimen:
+    """The payload rigidly fixed to the table (the URDF's link ``specimen`` on a fixed joint).
+
+    mass [kg]; centre_of_mass (x, y) and plate_point (x, y), the point of the top plate
+    below the specimen, both in the table joint's frame [m]; inertia about its centre of
+    mass, about z [kg m^2].
+    """
+
+    mass: float
+    centre_of_mass: tuple[float, float]
+    plate_point: tuple[float, float]
+    inertia: float
