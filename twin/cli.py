@@ -14,10 +14,11 @@ from .simulation import simulate
 
 
 def load_facility(spec: str) -> Facility:
-    """``"eucentre"`` (the bundled model) or the path of a facility TOML file."""
-    if spec == "eucentre":
-        return Facility.eucentre()
-    return Facility.from_files(None, spec)
+    """A bundled facility by name (``eucentre``, ``eucentre_rocking``, ...; an unknown name is an
+    error listing them) or the path of a facility ``.toml`` file."""
+    if Path(spec).suffix == ".toml":
+        return Facility.from_files(None, spec)
+    return Facility.bundled(spec)
 
 
 def load_record(path):
