@@ -80,6 +80,14 @@ def test_two_storey_frame_builds_with_the_masses_in_its_joints(tmp_path, eucentr
     np.testing.assert_allclose(M, expected, rtol=1e-14)
 
 
+def test_four_coordinate_accelerations_refuse_extra_joints(tmp_path):
+    facility = facility_of(two_storey(), tmp_path)
+    with pytest.raises(FacilityError, match=r"^Facility.accelerations: 'EUCENTRE uniaxial shaking table, Pavia' "
+                                            r"has 6 coordinates \(joints below the table: \['drift_a', 'drift_b'\]\); "
+                                            r"this route takes Q1..Q4 only"):
+        facility.accelerations(np.zeros(4), np.zeros(4))
+
+
 def test_rocking_block_on_a_revolute_joint(tmp_path):
     m, h, izz = 12000.0, 1.5, 9000.0  # block's mass [kg], centre of mass above the pivot [m], inertia [kg m^2]
     # rpy free: a half turn about x flips the joint frame, so axis 0 0 1 is the world's -z (still planar)

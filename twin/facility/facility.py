@@ -24,7 +24,7 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT, Dynamics
+from ..dynamics import REACTION_MASS_JOINT, SLIDE_INDEX, TABLE_JOINT, Dynamics
 from ..force_elements import ElementSet, LinearSoil
 from .loader import read_config
 from .parameters import checked_parameters
@@ -224,6 +224,10 @@ class Facility:
         -------
         ndarray (4,) [m/s^2, m/s^2, rad/s^2, m/s^2]
         """
+        if self.model.nv != SLIDE_INDEX + 1:
+            extra = [self.model.names[j] for j in range(TABLE_JOINT + 1, self.model.njoints)]
+            raise FacilityError(f"Facility.accelerations: '{self.name}' has {self.model.nv} coordinates (joints "
+                                f"below the table: {extra}); this route takes Q1..Q4 only")
         q, qd = state_vector(q, "q"), state_vector(qd, "qd")
         if not math.isfinite(actuator_force):
             raise ValueError(f"actuator_force = {actuator_force!r}: must be finite [N]")
