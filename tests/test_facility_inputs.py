@@ -281,11 +281,17 @@ def test_good_parameters_build_with_the_given_numbers():
     assert same.spring_sums == facility.spring_sums and same.reaction_mass_mass == 2e6
 
 
-def test_sensors_that_are_not_a_table(tmp_path):
+@pytest.mark.parametrize("section, pattern", [
+    ("sensors", r"\[sensors\.[A-D]\].*?(?=\n\[limits)"),
+    ("soil", r"\[\[soil\.springs\]\].*?(?=# Sensor points)"),
+    ("limits", r"\[limits\..*"),
+])
+def test_a_section_that_is_not_a_table(tmp_path, section, pattern):
+    # e.g. `soil = 5` must not load as a facility without soil
     toml_path = tmp_path / "eucentre.toml"
-    text = BUNDLED_TOML.read_text().replace('urdf = "urdf/eucentre.urdf"', f'urdf = "{BUNDLED_URDF}"\nsensors = 5')
-    toml_path.write_text(re.sub(r"\[sensors\.[A-D]\].*?(?=\n\[limits)", "", text, flags=re.S))
-    with pytest.raises(FacilityError, match=re.escape(str(toml_path)) + r": field 'sensors' = 5 must be a table"):
+    text = BUNDLED_TOML.read_text().replace('urdf = "urdf/eucentre.urdf"', f'urdf = "{BUNDLED_URDF}"\n{section} = 5')
+    toml_path.write_text(re.sub(pattern, "", text, flags=re.S))
+    with pytest.raises(FacilityError, match=re.escape(str(toml_path)) + rf": field '{section}' = 5 must be a table"):
         Facility.from_files(None, toml_path)
 
 

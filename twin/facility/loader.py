@@ -23,8 +23,9 @@ __all__ = ["read_config"]
 
 def read_config(path: Path, *, urdf_required: bool) -> dict:
     """The facility file's values, checked: name, urdf (the path it names, relative to the file;
-    None when absent and not ``urdf_required``), springs, dashpots (`ElementSet`), oil_column_stiffness [N/m], oil_column_damping
-    [N s/m], gravity [m/s^2], sensors (name -> `Sensor`), limits (`Limits`)."""
+    None when absent and not ``urdf_required``), springs, dashpots (`ElementSet`),
+    oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity [m/s^2], sensors (name ->
+    `Sensor`), limits (`Limits`)."""
     config = _read_toml(path)
     _check_schema(config, path)
     return dict(
@@ -88,8 +89,10 @@ def _check_keys(node, allowed, where, path):
 
 def _check_schema(config, path):
     for section, allowed in _KEYS.items():
-        _check_keys(config if not section else config.get(section, {}), allowed,
-                    f"{section}." if section else "", path)
+        node = config if not section else config.get(section, {})
+        if not isinstance(node, dict):
+            raise FacilityError(f"{path}: field '{section}' = {node!r} must be a table ([{section}])")
+        _check_keys(node, allowed, f"{section}." if section else "", path)
 
 
 def _quantity(config, dotted, path, required=True):
