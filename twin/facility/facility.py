@@ -39,7 +39,8 @@ __all__ = ["Facility", "FacilityError", "Limits", "Sensor", "Specimen", "bundled
 class Facility:
     """An immutable shaking-table facility (pin.Model + force elements + sensors + limits).
 
-    Build one with `Facility.eucentre`, `Facility.from_files` or `Facility.from_parameters`.
+    Build one with `Facility.bundled` (or `Facility.eucentre`), `Facility.from_files` or
+    `Facility.from_parameters`.
     """
 
     name: str
