@@ -295,6 +295,18 @@ def test_a_section_that_is_not_a_table(tmp_path, section, pattern):
         Facility.from_files(None, toml_path)
 
 
+def test_files_that_are_not_text(tmp_path):
+    toml_path, urdf_path = tmp_path / "binary.toml", tmp_path / "binary.urdf"
+    toml_path.write_bytes(b'name = "\xff\xfe"\n')
+    urdf_path.write_bytes(b'<robot name="\xff"/>')
+    with pytest.raises(FacilityError, match=re.escape(f"{toml_path}: not a UTF-8 text file (byte 8), so not TOML")):
+        Facility.from_files(None, toml_path)
+    with pytest.raises(FacilityError, match=re.escape(f"{urdf_path}: not a UTF-8 text file (byte 13), so not a URDF")):
+        Facility.from_files(urdf_path, BUNDLED_TOML)
+    with pytest.raises(FacilityError, match=re.escape(f"{tmp_path}: cannot read the URDF file (Is a directory)")):
+        Facility.from_files(tmp_path, BUNDLED_TOML)
+
+
 # --------------------------------------------------------------------------- bundled facilities
 
 def test_every_models_toml_is_a_bundled_facility():

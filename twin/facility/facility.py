@@ -91,9 +91,11 @@ class Facility:
         named_urdf = config.pop("urdf")
         urdf_path = Path(urdf_path) if urdf_path is not None else named_urdf
         try:
-            urdf = urdf_path.read_text()
+            urdf = urdf_path.read_text(encoding="utf-8")
         except OSError as err:
             raise FacilityError(f"{urdf_path}: cannot read the URDF file ({err.strerror})") from None
+        except UnicodeDecodeError as err:
+            raise FacilityError(f"{urdf_path}: not a UTF-8 text file (byte {err.start}), so not a URDF") from None
         model, specimen = build_model(urdf, str(urdf_path))
         check_joint_limits(model, config["limits"], urdf_path, config_path)
         return cls._checked(urdf=urdf, model=model, specimen=specimen,

@@ -50,6 +50,8 @@ def _read_toml(path: Path) -> dict:
         raise FacilityError(f"{path}: cannot read the facility file ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
         raise FacilityError(f"{path}: malformed TOML ({err})") from None
+    except UnicodeDecodeError as err:
+        raise FacilityError(f"{path}: not a UTF-8 text file (byte {err.start}), so not TOML") from None
 
 
 def _lookup(config, dotted, path, required=True):
