@@ -161,3 +161,83 @@ def test_summary_failure_leaves_no_csv(tmp_path, monkeypatch):
     monkeypatch.setattr(twin.results.Result, "summary", lambda self: {"peak": float("nan")})
     assert main(["simulate", "--t-end", "1", "--quiet", "--out", str(tmp_path)]) == 2
     assert list(tmp_path.iterdir()) == []
+
+
+def test_version(capsys):
+    # the installed distribution's version (an independent route from twin.__version__)
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out == f"twin {version('twin')}\n" == "twin 0.1.0\n"
+
+
+@pytest.mark.parametrize("args, given", [
+    (["--height", "3"], "--height"),
+    (["--footprint", "1", "2"], "--footprint"),
+    (["--height", "3", "--footprint", "1", "2"], "--height and --footprint"),
+])
+def test_payload_geometry_without_mass_is_an_error(capsys, args, given):
+    assert main(["check", *args]) == 2
+    printed = capsys.readouterr()
+    assert printed.err == (f"twin: error: {given} given without --mass: a payload needs its mass [kg] "
+                           "(without --mass the facility's own specimen is planned)\n")
+    assert printed.out == ""  # refused before any run
+
+
+def test_mass_alone_takes_the_default_payload_geometry(tmp_path, capsys):
+    record = str(short_record_file(tmp_path, n=200))
+    assert main(["check", "--record", record, "--no-search", "--mass", "6e4"]) == 0
+    default = capsys.readouterr().out
+    assert main(["check", "--record", record, "--no-search", "--mass", "6e4", "--height", "1.2",
+                 "--footprint", "2.4", "2.4"]) == 0
+    assert capsys.readouterr().out == default
+    assert main(["check", "--record", record, "--no-search", "--mass", "6e4", "--height", "3"]) == 0
+    assert capsys.readouterr().out != default
+
+
+def break_modes(monkeypatch, error):
+    import twin.cli
+
+    def broken(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(twin.cli, "modes", broken)
+
+
+BUG_MESSAGE = ("twin: internal error ({}): this is a bug in twin, please report it with the command "
+               "line{}\n")
+
+
+@pytest.mark.parametrize("error, shown", [
+    (KeyError("Q9"), "KeyError: 'Q9'"),
+    # a RuntimeError that is not the integrator giving up is a bug too, not exit 3
+    (RuntimeError("eigenvalues not sorted\nsecond line"), "RuntimeError: eigenvalues not sorted"),
+])
+def test_internal_error_exits_4_without_traceback(capsys, monkeypatch, error, shown):
+    break_modes(monkeypatch, error)
+    assert main(["modes"]) == 4
+    assert capsys.readouterr().err == BUG_MESSAGE.format(shown, "; rerun with --debug for the traceback")
+
+
+@pytest.mark.parametrize("argv", [["--debug", "modes"], ["modes", "--debug"]])
+def test_debug_prints_the_traceback(capsys, monkeypatch, argv):
+    break_modes(monkeypatch, KeyError("Q9"))
+    assert main(argv) == 4
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback (most recent call last):\n") and "in broken\n" in err
+    assert err.endswith("KeyError: 'Q9'\n" + BUG_MESSAGE.format("KeyError: 'Q9'", ""))
+
+
+def test_internal_error_inside_a_run_exits_4(tmp_path, capsys, monkeypatch):
+    # deep in the API (the limit checks after the integration), not in the CLI
+    import twin.results
+
+    def broken(self):
+        raise KeyError("stroke")
+
+    monkeypatch.setattr(twin.results.Result, "limit_checks", broken)
+    assert main(["simulate", "--t-end", "1", "--quiet", "--out", str(tmp_path / "o")]) == 4
+    assert capsys.readouterr().err == BUG_MESSAGE.format("KeyError: 'stroke'",
+                                                         "; rerun with --debug for the traceback")

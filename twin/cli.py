@@ -1,16 +1,32 @@
-"""The command line: a thin layer over the public API (``twin simulate | check | modes | view``)."""
+"""The command line: a thin layer over the public API (``twin simulate | check | modes | view``).
+
+Exit codes: 0 done (every limit holds), 1 a limit is exceeded, 2 bad input, 3 the run failed
+(the integrator gave up, or the viewer's server did not start), 4 an internal error (a bug in
+twin: a one-line message, the traceback with ``--debug``).
+"""
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from pathlib import Path
 
+from . import __version__
 from .analysis.modes import format_modes, modes
 from .facility import Facility, FacilityError
 from .planning import Payload, plan
 from .records import DEFAULT_RECORD_NOTE, RecordError, el_centro, read_record
 from .results import format_limit_table
 from .simulation import simulate
+
+__all__ = ["build_parser", "format_peak_table", "load_facility", "load_record", "main"]
+
+# How both kernels (twin.simulation.integrate_on_grid, src/twin_kernel.cpp) report an
+# integrator that gave up; any other RuntimeError is a bug.
+INTEGRATION_FAILED = "integration failed"
+# The default payload geometry of `twin check --mass` [m].
+DEFAULT_PAYLOAD_HEIGHT = 1.2
+DEFAULT_PAYLOAD_FOOTPRINT = (2.4, 2.4)
 
 
 def load_facility(spec: str) -> Facility:
@@ -52,15 +68,28 @@ def _simulate(args) -> int:
 
 
 def _check(args) -> int:
+    payload = _payload(args)
     facility = load_facility(args.facility)
     record = load_record(args.record)
     if args.record is None:
         print(f"record: {DEFAULT_RECORD_NOTE}")
-    payload = None if args.mass is None else Payload(args.mass, args.height, tuple(args.footprint))
     planned = plan(facility, record, payload=payload, scale=args.scale, drive=args.drive,
                    find_max_scale=not args.no_search)
     print(planned.format())
     return 0 if planned.passed else 1
+
+
+def _payload(args):
+    """The `Payload` of ``--mass/--height/--footprint``, or None (the facility's own specimen)."""
+    if args.mass is not None:
+        return Payload(args.mass, DEFAULT_PAYLOAD_HEIGHT if args.height is None else args.height,
+                       DEFAULT_PAYLOAD_FOOTPRINT if args.footprint is None else tuple(args.footprint))
+    given = [option for option, value in (("--height", args.height), ("--footprint", args.footprint))
+             if value is not None]
+    if given:
+        raise ValueError(f"{' and '.join(given)} given without --mass: a payload needs its mass [kg] "
+                         "(without --mass the facility's own specimen is planned)")
+    return None
 
 
 def _modes(args) -> int:
@@ -79,8 +108,12 @@ def _view(args) -> int:
                           t_end=args.t_end, progress=False)
     if args.html:
         print(f"wrote {viz.export_html(facility, result, args.html, exaggeration=args.exaggeration)}")
-    else:
+        return 0
+    try:
         viz.run_viewer(facility, result, exaggeration=args.exaggeration, duration=args.duration)
+    except viz.ServerError as err:  # the environment, not twin: a failed run, not a bug
+        print(f"twin: viewer failed: {err}", file=sys.stderr)
+        return 3
     return 0
 
 
@@ -98,8 +131,15 @@ def format_peak_table(result) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="twin", description="Digital twin of a shaking-table facility.")
+    parser.add_argument("--version", action="version", version=f"twin {__version__}")
+    debug_help = "on an internal error, print the full traceback"
+    parser.add_argument("--debug", action="store_true", help=debug_help)
+    # also accepted after the command; SUPPRESS keeps the global value when it is not given there
+    after_command = argparse.ArgumentParser(add_help=False)
+    after_command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     commands = parser.add_subparsers(dest="command", required=True)
-    run = commands.add_parser("simulate", help="run a record on a facility; write response.csv and summary.json")
+    run = commands.add_parser("simulate", parents=[after_command],
+                                  help="run a record on a facility; write response.csv and summary.json")
     _facility_and_record(run)
     run.add_argument("--t-end", type=float, default=None, help="end of the run [s] (default: the record's)")
     run.add_argument("--rtol", type=float, default=1e-6, help="integrator relative tolerance")
@@ -111,21 +151,27 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--html", action="store_true", help="also write the animation OUT/animation.html")
     run.set_defaults(func=_simulate)
 
-    check = commands.add_parser("check", help="plan a test: predicted demands against the facility's limits")
+    check = commands.add_parser("check", parents=[after_command],
+                                  help="plan a test: predicted demands against the facility's limits")
     _facility_and_record(check)
     check.add_argument("--mass", type=float, default=None,
                        help="specimen mass [kg] (default: the facility's own specimen)")
-    check.add_argument("--height", type=float, default=1.2, help="specimen centre of mass above the plate [m]")
-    check.add_argument("--footprint", type=float, nargs=2, default=(2.4, 2.4), metavar=("X", "Z"),
-                       help="specimen footprint along and across the stroke [m]")
+    check.add_argument("--height", type=float, default=None,
+                       help="with --mass: specimen centre of mass above the plate [m] "
+                            f"(default {DEFAULT_PAYLOAD_HEIGHT:g})")
+    check.add_argument("--footprint", type=float, nargs=2, default=None, metavar=("X", "Z"),
+                       help="with --mass: specimen footprint along and across the stroke [m] "
+                            "(default {:g} {:g})".format(*DEFAULT_PAYLOAD_FOOTPRINT))
     check.add_argument("--no-search", action="store_true", help="skip the search for the largest admissible scale")
     check.set_defaults(func=_check)
 
-    modal = commands.add_parser("modes", help="natural frequencies, damping ratios and mode shapes")
+    modal = commands.add_parser("modes", parents=[after_command],
+                                  help="natural frequencies, damping ratios and mode shapes")
     modal.add_argument("--facility", default="eucentre", help="'eucentre' or a facility TOML file")
     modal.set_defaults(func=_modes)
 
-    view = commands.add_parser("view", help="the facility in meshcat: live on 127.0.0.1, or --html FILE")
+    view = commands.add_parser("view", parents=[after_command],
+                                  help="the facility in meshcat: live on 127.0.0.1, or --html FILE")
     _facility_and_record(view)
     view.add_argument("--animate", action="store_true", help="run the bundled record and animate it")
     view.add_argument("--t-end", type=float, default=None, help="end of the run [s]")
@@ -145,15 +191,24 @@ def _facility_and_record(command):
 
 
 def main(argv=None) -> int:
+    """Run the ``twin`` command on `argv` (default: ``sys.argv[1:]``); the exit code."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except (FacilityError, RecordError, ValueError, OSError) as err:
         print(f"twin: error: {err}", file=sys.stderr)
         return 2
-    except RuntimeError as err:  # the integrator gave up: nothing was written
-        print(f"twin: run failed: {err}", file=sys.stderr)
-        return 3
+    except Exception as err:
+        if isinstance(err, RuntimeError) and str(err).startswith(INTEGRATION_FAILED):
+            print(f"twin: run failed: {err}", file=sys.stderr)  # nothing was written
+            return 3
+        if args.debug:
+            traceback.print_exc()
+        hint = "" if args.debug else "; rerun with --debug for the traceback"
+        message = str(err).splitlines()[0] if str(err) else ""
+        print(f"twin: internal error ({type(err).__name__}: {message}): this is a bug in twin, "
+              f"please report it with the command line{hint}", file=sys.stderr)
+        return 4
 
 
 if __name__ == "__main__":
