@@ -6,8 +6,9 @@
 The table sits between the markers `START` and `END` of README.md. ``--check`` reruns the
 measurement and compares it with the table: the right-hand-side evaluations exactly (the
 integration is deterministic), the real-time factors and the speed-ups within ``--factor``
-either way (wall times vary with the machine and its load: a run on the README's 2-core machine
-at load average 0.9 came within 1.4x of the table's figures).
+either way. Wall times vary with the machine and its load: on the README's 2-core machine a run
+at load average 0.9 came within 1.4x of the table's figures, one beside other jobs 2.3x slower;
+check on an idle machine.
 """
 import argparse
 import math

@@ -241,3 +241,16 @@ def test_internal_error_inside_a_run_exits_4(tmp_path, capsys, monkeypatch):
     assert main(["simulate", "--t-end", "1", "--quiet", "--out", str(tmp_path / "o")]) == 4
     assert capsys.readouterr().err == BUG_MESSAGE.format("KeyError: 'stroke'",
                                                          "; rerun with --debug for the traceback")
+
+
+def test_viewer_server_failure_exits_3(capsys, monkeypatch):
+    # the meshcat server not starting is the environment failing, not bad input and not a bug
+    from twin import viz
+
+    def no_server(*args, **kwargs):
+        raise viz.ServerError("meshcat server did not start within 20 s (port in use)")
+
+    monkeypatch.setattr(viz, "run_viewer", no_server)
+    assert main(["view", "--duration", "1"]) == 3
+    assert capsys.readouterr().err == ("twin: viewer failed: meshcat server did not start within 20 s "
+                                       "(port in use)\n")

@@ -108,9 +108,9 @@ def test_soil_layout(eucentre):
     (depth,) = quoted(r"\|k13\|/k11 = ([\d.]+) m below the centre of gravity")
     lumped = design_model.SoilImpedance.of_facility(eucentre)
     assert_printed(abs(lumped.k13) / lumped.k11, depth, "|k13|/k11 [m]")
-    lines = eucentre.springs.position[np.round(np.degrees(eucentre.springs.angle)) == 0, 1]
-    assert_printed(-lines.max(), depth, "depth of the horizontal springs [m]")
-    assert np.ptp(lines) == 0
+    heights = eucentre.springs.position[np.round(np.degrees(eucentre.springs.angle)) == 0, 1]
+    assert_printed(-heights.max(), depth, "depth of the horizontal springs [m]")
+    assert np.ptp(heights) == 0
     (height,) = quoted(r"because the twin's table sits ([\d.]+) m above the reaction mass's centre of gravity")
     assert_printed(eucentre.table_offset[1], height, "table above the centre of gravity [m]")
 
@@ -169,7 +169,7 @@ def test_table_tracking(stroke_run, force_run):
 
 
 @pytest.mark.xfail(strict=True, reason="README.md says 0.97; the twin gives 0.9647, which prints as 0.96 "
-                                       "(0.965 rounded twice): remove this mark when the README says 0.96")
+                                       "(Tracking.format prints 0.965): remove this mark when the README says 0.96")
 def test_table_tracking_long_periods(stroke_run):
     (long,) = quoted(r"\(0\.02–0\.1 s\) … ([\d.]+) \(1–4 s\)")
     assert_printed(twin.table_tracking(stroke_run).band_ratios[-1][2], long, "stroke drive's PSA ratio at 1-4 s")

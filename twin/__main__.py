@@ -1,3 +1,4 @@
+"""``python -m twin``: the ``twin`` command."""
 import sys
 
 from .cli import main
