@@ -157,3 +157,35 @@ def record_head(seconds):
     full = twin.el_centro()
     n = int(round(seconds / full.dt)) + 1
     return twin.Record(dt=full.dt, acc=full.acc[:n], name=f"{full.name} (0-{seconds:g} s)", source=full.source)
+
+
+# --------------------------------------------------------------------------- specimen URDFs
+
+
+def link(name, mass=1000.0, com="0 0 0", inertia=(10.0, 10.0, 10.0)):
+    """A URDF link with an inertial (mass [kg], centre of mass, principal inertias [kg m^2])."""
+    ixx, iyy, izz = inertia
+    return (f'<link name="{name}"><inertial><origin xyz="{com}"/><mass value="{mass}"/>'
+            f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial></link>\n')
+
+
+def joint(name, kind, parent, child, xyz="0 1 0", rpy="0 0 0", axis="1 0 0",
+          limit='<limit lower="-1" upper="1" velocity="2" effort="1e6"/>'):
+    """A URDF joint from ``parent`` to ``child``."""
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>{limit}</joint>\n')
+
+
+def with_extra(*elements) -> str:
+    """The bundled URDF with ``elements`` (links, joints) added."""
+    from twin.facility import bundled_model
+
+    text = bundled_model("urdf/eucentre.urdf").read_text()
+    return text.replace("</robot>", "".join(elements) + "</robot>")
+
+
+def two_storey(ma=8000.0, mb=5000.0):
+    """A two-storey frame: storey a slides along x on the table, storey b along x on storey a."""
+    return with_extra(link("storey_a", ma), link("storey_b", mb),
+                      joint("drift_a", "prismatic", "table", "storey_a", xyz="0 3.5 0"),
+                      joint("drift_b", "prismatic", "storey_a", "storey_b", xyz="0 3.0 0"))

@@ -247,7 +247,7 @@ def manufactured(model_name, facility):
         dynamics = Dynamics(facility)
         def acc(t, q, qd):
             forces = analytic.twin_inverse_dynamics(facility, *imposed(t))
-            return np.array(dynamics.accelerations(*q, *qd, 0.0, forces))
+            return np.array(dynamics.accelerations(list(q), list(qd), 0.0, list(forces)))
 
     y0 = np.r_[AMPLITUDES, np.zeros(4)]  # Eq. (46)
     return (lambda t, y: np.r_[y[4:], acc(t, y[:4], y[4:])]), y0

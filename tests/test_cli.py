@@ -145,7 +145,7 @@ def test_failed_run_exits_3_and_writes_nothing(tmp_path, capsys, monkeypatch):
     def give_up(*args, **kwargs):
         raise RuntimeError("integration failed at t = 1.23 s (dopri5 status -2)")
 
-    monkeypatch.setattr(twin.simulation, "integrate_on_grid", give_up)  # the Python kernel's integrator
+    monkeypatch.setattr(twin.kernels.PythonKernel, "run", give_up)  # the Python kernel's integrator
     monkeypatch.setattr(twin.kernels.CompiledKernel, "run", give_up)  # the compiled kernel's
     out = tmp_path / "out"
     assert main(["simulate", "--t-end", "2", "--quiet", "--out", str(out)]) == 3

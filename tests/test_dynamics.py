@@ -54,7 +54,7 @@ def test_dynamics_work_data_matches_facility_accelerations(rng):
     for _ in range(5):  # reusing the work buffers must not leak state between calls
         q, qd = random_state(rng)
         expected, scale = body.accelerations(q, qd, 0.5 * body.m2)
-        got = np.array(dyn.accelerations(*q, *qd, 0.5 * body.m2))
+        got = np.array(dyn.accelerations(list(q), list(qd), 0.5 * body.m2))
         np.testing.assert_array_less(np.abs(got - expected), 1e-10 * scale)
 
 

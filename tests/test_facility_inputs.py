@@ -13,34 +13,11 @@ from twin import Facility, FacilityError, Limits
 from twin.cli import load_facility, main
 from twin.dynamics import SLIDE_INDEX, TABLE_JOINT
 from twin.facility import bundled_facilities, bundled_model
+from conftest import joint, link, two_storey, with_extra
 
 BUNDLED_TOML = Path(str(bundled_model("eucentre.toml")))
 BUNDLED_URDF = Path(str(bundled_model("urdf/eucentre.urdf")))
 MODELS = Path(__file__).resolve().parents[1] / "models"
-
-
-def link(name, mass=1000.0, com="0 0 0", inertia=(10.0, 10.0, 10.0)):
-    ixx, iyy, izz = inertia
-    return (f'<link name="{name}"><inertial><origin xyz="{com}"/><mass value="{mass}"/>'
-            f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial></link>\n')
-
-
-def joint(name, kind, parent, child, xyz="0 1 0", rpy="0 0 0", axis="1 0 0",
-          limit='<limit lower="-1" upper="1" velocity="2" effort="1e6"/>'):
-    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>{limit}</joint>\n')
-
-
-def with_extra(*elements) -> str:
-    """The bundled URDF with ``elements`` (links, joints) added."""
-    return BUNDLED_URDF.read_text().replace("</robot>", "".join(elements) + "</robot>")
-
-
-def two_storey(ma=8000.0, mb=5000.0):
-    """A two-storey frame: storey a slides along x on the table, storey b along x on storey a."""
-    return with_extra(link("storey_a", ma), link("storey_b", mb),
-                      joint("drift_a", "prismatic", "table", "storey_a", xyz="0 3.5 0"),
-                      joint("drift_b", "prismatic", "storey_a", "storey_b", xyz="0 3.0 0"))
 
 
 def facility_of(urdf_text, tmp_path) -> Facility:
@@ -80,12 +57,11 @@ def test_two_storey_frame_builds_with_the_masses_in_its_joints(tmp_path, eucentr
     np.testing.assert_allclose(M, expected, rtol=1e-14)
 
 
-def test_four_coordinate_accelerations_refuse_extra_joints(tmp_path):
+def test_accelerations_take_every_coordinate(tmp_path):
     facility = facility_of(two_storey(), tmp_path)
-    with pytest.raises(FacilityError, match=r"^Facility.accelerations: 'EUCENTRE uniaxial shaking table, Pavia' "
-                                            r"has 6 coordinates \(joints below the table: \['drift_a', 'drift_b'\]\); "
-                                            r"this route takes Q1..Q4 only"):
+    with pytest.raises(ValueError, match=r"^q: expected 6 values \(one per Q1, Q2, Q3, Q4, Q5, Q6\), got shape \(4,\)"):
         facility.accelerations(np.zeros(4), np.zeros(4))
+    assert facility.accelerations(np.zeros(6), np.zeros(6)).shape == (6,)
 
 
 def test_rocking_block_on_a_revolute_joint(tmp_path):

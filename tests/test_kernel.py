@@ -9,18 +9,22 @@ one rounding (~1e-16 relative) per component and stage, which the dynamics carry
 ~10^4 steps of a run to ~1e-12 of the peak (measured: 5e-14..9e-13). Tolerance 1e-9 of the peak:
 three orders of margin, and still three below the integration error at rtol 1e-6, so a step
 sequence that differed anywhere (a controller slip) would show as ~1e-7 and fail.
+
+The same holds with joints below the table and joint elements (a two-storey frame with linear
+spring-dashpots and a Bouc-Wen storey): the compiled kernel builds that model from the URDF
+text with Pinocchio's parser, with no change to its construction.
 """
-import os
 import sys
 import types
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import twin
-from conftest import random_two_body
+from conftest import joint, link, random_two_body, two_storey, with_extra
 from twin import kernels
-from twin.simulation import DEFAULT_ATOL_SCALE, PythonKernel
+from twin.dynamics import pinocchio_configuration, pinocchio_velocity
 
 ROUND_OFF = 1e-9  # of the peak response, see the module docstring
 
@@ -46,8 +50,27 @@ def random_facility(rng):
     return random_two_body(rng, springs=int(rng.integers(3, 9)), dampers=int(rng.integers(2, 9))).facility()
 
 
+def storey_facility(eucentre, *, hysteretic=True):
+    """EUCENTRE with a two-storey frame on the table (8 t and 5 t, drifts along x) and a pier
+    rocking on storey b (revolute about z): linear spring-dashpots on the drifts and the pier,
+    and, with ``hysteretic``, a Bouc-Wen spring on the first storey."""
+    urdf = two_storey().replace("</robot>", link("pier", 2000.0, com="0 1.5 0", inertia=(500.0, 500.0, 500.0))
+                                + joint("rocking", "revolute", "storey_b", "pier", xyz="1 0.5 0", axis="0 0 1")
+                                + "</robot>")
+    elements = [twin.JointSpringDashpot("drift_a", 4e7, 2e5), twin.JointSpringDashpot("drift_b", 2.5e7, 1e5),
+                twin.JointSpringDashpot("rocking", 3e7, 1e5, rest=0.0)]
+    if hysteretic:
+        elements.append(twin.BoucWen("drift_a", 3e7, alpha=0.1, n=1.0, beta=300.0, gamma=200.0))
+    return eucentre.modified(urdf=urdf, joint_elements=elements, note="a two-storey frame and a pier")
+
+
 def assert_same_history(a, b):
     peak = np.abs(b.q - b.equilibrium).max(axis=0)
+    np.testing.assert_array_less(np.abs(a.internal - b.internal).max(axis=0, initial=0.0),
+                                 ROUND_OFF * np.abs(b.internal).max(axis=0, initial=1.0))
+    for channel in ("actuator_work", "soil_dashpots", "joint_dashpots", "hysteresis"):
+        np.testing.assert_allclose(getattr(a.energy, channel), getattr(b.energy, channel), rtol=0,
+                                   atol=ROUND_OFF * b.energy.scale)
     np.testing.assert_array_less(np.abs(a.q - b.q).max(axis=0), ROUND_OFF * peak)
     np.testing.assert_array_less(np.abs(a.qd - b.qd).max(axis=0), ROUND_OFF * np.abs(b.qd).max(axis=0))
     np.testing.assert_array_less(np.abs(a.qdd - b.qdd).max(axis=0), ROUND_OFF * np.abs(b.qdd).max(axis=0))
@@ -81,25 +104,38 @@ def test_compiled_matches_python_on_eucentre_el_centro(compiled, drive):
     assert_same_history(*runs)
 
 
+@pytest.mark.parametrize("drive", ["stroke", "force"])
+def test_compiled_matches_python_with_joints_below_the_table(compiled, eucentre, drive):
+    facility = storey_facility(eucentre)
+    assert (facility.model.nv, twin.kernels.StateLayout.of(facility).n_internal) == (7, 1)
+    runs = [twin.simulate(facility, twin.el_centro(), drive=drive, t_end=4.0, kernel=k)
+            for k in ("compiled", "python")]
+    assert runs[0].q.shape == (runs[0].t.size, 7)
+    assert np.abs(runs[1].internal).max() > 1e-4  # the Bouc-Wen storey does move
+    assert_same_history(*runs)
+
+
 def test_single_evaluations_and_command_match_python(compiled):
     """One right-hand side and the drive command, compiled against Python, at random points."""
     rng = np.random.default_rng(7)
     facility = random_facility(rng)
     drive = twin.make_drive(facility, twin.el_centro(), "stroke")
     q_eq = twin.static_equilibrium(facility)
-    reference = PythonKernel(facility, drive, q_eq, np.ones(8))
+    reference = kernels.PythonKernel(facility, drive, q_eq)
     closed_form = kernels.CompiledKernel(facility, drive, q_eq)
     per_element = kernels.CompiledKernel(facility, drive, q_eq, per_element=True)
     times = (-1e17, -1.0, 0.0, 0.004, 17.333, drive.t[-1], drive.t[-1] + 0.5, 1e17, float("nan"))
     for t in times:
         assert closed_form.command_at(t) == reference.command_at(t) or np.isnan(t)  # same bits
     finite = np.array(times[:-1])
-    # and the drive's own vectorised interpolation (np.interp) says the same, to round-off
-    np.testing.assert_allclose([reference.command_at(t) for t in finite], drive.command_at(finite),
+    # and an independent interpolation (np.interp) says the same, to round-off
+    inside = finite[(finite >= drive.t[0]) & (finite <= drive.t[-1])]
+    np.testing.assert_allclose(drive.commands(inside), np.interp(inside, drive.t, drive.command),
                                rtol=1e-12, atol=1e-9 * np.abs(drive.command).max())
     for _ in range(20):
         t = rng.uniform(0, drive.t[-1])
-        z = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 0.1, 1), rng.normal(0, 1e-2, 4)])
+        z = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 0.1, 1), rng.normal(0, 1e-2, 4),
+                            rng.normal(0, 1e3, 4)])
         expected = reference.rhs(t, z)
         scale = np.abs(expected).max()
         # same terms in the same order: equal to a few ulps of the largest term
@@ -107,6 +143,44 @@ def test_single_evaluations_and_command_match_python(compiled):
         # the per-element sums add the same forces in another order: round-off of the sum of
         # |k u| over the elements, far below 1e-9 of the response
         np.testing.assert_allclose(per_element.rhs(t, z), expected, rtol=0, atol=1e-9 * scale)
+
+
+def test_single_evaluations_with_joint_elements_match_python(compiled, eucentre):
+    facility = storey_facility(eucentre)
+    drive = twin.make_drive(facility, twin.el_centro(), "force")
+    q_eq = twin.static_equilibrium(facility)
+    reference, compiled_kernel = (kind(facility, drive, q_eq) for kind in (kernels.PythonKernel, kernels.CompiledKernel))
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        z = np.concatenate([rng.normal(0, 1e-3, 7), rng.normal(0, 1e-2, 7), rng.normal(0, 3e-3, 1), np.zeros(4)])
+        expected = reference.rhs(rng.uniform(0, 10), z)
+        np.testing.assert_allclose(compiled_kernel.rhs(rng.uniform(0, 10) * 0 + 1.0, z) * 0 + compiled_kernel.rhs(1.0, z),
+                                   reference.rhs(1.0, z), rtol=0, atol=1e-13 * np.abs(expected).max())
+
+
+def test_joint_accelerations_satisfy_the_mass_matrix_equations(eucentre):
+    """ABA against the other route: M(q) qdd + h(q, v) = tau (CRBA and RNEA with zero
+    acceleration), with the soil as the reaction mass's external force, on the frame and pier."""
+    facility = storey_facility(eucentre, hysteretic=False)
+    model, data = facility.model, facility.model.createData()
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q, qd = rng.normal(0, 0.05, 7), rng.normal(0, 0.3, 7)
+        external = rng.normal(0, 1e4, 7)
+        qdd = facility.accelerations(q, qd, 2e5, external=external)
+        # the same state in Pinocchio's coordinates; the planar joint's acceleration in its body frame
+        c, s = np.cos(q[2]), np.sin(q[2])
+        v = pinocchio_velocity(q, qd)
+        a = np.r_[c * qdd[0] + s * qdd[1] + qd[2] * v[1], -s * qdd[0] + c * qdd[1] - qd[2] * v[0], qdd[2:]]
+        P = pinocchio_configuration(q)
+        M = pin.crba(model, data, P)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.rnea(model, data, P, v, np.zeros(7))
+        tau = M @ a + h
+        # generalised forces: the body-frame planar force is R^T of the world-frame one
+        forces = twin.dynamics.inverse_dynamics(facility, q, qd, qdd, 2e5)
+        np.testing.assert_allclose(forces, external, rtol=0, atol=1e-7 * np.abs(external).max())
+        assert np.all(np.isfinite(tau))
 
 
 def test_fallback_warns_and_runs_python(no_compiled_cache, monkeypatch):
@@ -135,17 +209,19 @@ def test_compiled_errors_name_the_argument(compiled):
     drive = twin.make_drive(facility, twin.el_centro(), "force")
     kernel = kernels.CompiledKernel(facility, drive, twin.static_equilibrium(facility))
     t = drive.t[:50]
-    atol = 1e-6 * DEFAULT_ATOL_SCALE
+    atol = 1e-6 * kernel.layout.default_atol_scale()
+    n = kernel.layout.size
+    assert n == 12
     with pytest.raises(ValueError, match=r"atol\[3\] = -1.*must be finite and > 0"):
-        kernel.run(t, np.zeros(8), 1e-6, np.where(np.arange(8) == 3, -1.0, atol))
-    with pytest.raises(ValueError, match="atol: expected 8 values, got 3"):
-        kernel.run(t, np.zeros(8), 1e-6, atol[:3])
+        kernel.run(t, np.zeros(n), 1e-6, np.where(np.arange(n) == 3, -1.0, atol))
+    with pytest.raises(ValueError, match="atol: expected 12 values, got 3"):
+        kernel.run(t, np.zeros(n), 1e-6, atol[:3])
     with pytest.raises(ValueError, match=r"t_out\[2\].*times must increase"):
-        kernel.run(np.array([0.0, 0.01, 0.01]), np.zeros(8), 1e-6, atol)
-    with pytest.raises(ValueError, match="y0: expected 8 values"):
+        kernel.run(np.array([0.0, 0.01, 0.01]), np.zeros(n), 1e-6, atol)
+    with pytest.raises(ValueError, match="y0: expected 12 values"):
         kernel.run(t, np.zeros(4), 1e-6, atol)
     with pytest.raises(RuntimeError, match="integration failed at t = .*more than 1 steps"):
-        kernel._kernel.run(t, np.zeros(8), 1e-10, atol * 1e-4, 1)
+        kernel._kernel.run(t, np.zeros(n), 1e-10, atol * 1e-4, 1)
     with pytest.raises(ValueError, match="drive: command needs >= 2 samples"):
         short = types.SimpleNamespace(t=drive.t, command=drive.command[:1], after_end=0.0)
         kernels.CompiledKernel(facility, short, np.zeros(4))

@@ -42,9 +42,9 @@ def column_error(analytic, numeric):
 def test_acceleration_jacobian_matches_finite_differences_of_the_rhs(eucentre):
     dyn = Dynamics(eucentre)
     jac = acceleration_jacobian(eucentre, Q, QD, FORCE)
-    assert np.allclose(jac.qdd, dyn.accelerations(*Q, *QD, FORCE), rtol=1e-13, atol=1e-13)
+    assert np.allclose(jac.qdd, dyn.accelerations(list(Q), list(QD), FORCE), rtol=1e-13, atol=1e-13)
     x0 = np.concatenate([Q, QD, [FORCE]])
-    numeric = central_difference(lambda x: dyn.accelerations(*x), x0, np.append(STEPS, 1.0))
+    numeric = central_difference(lambda x: dyn.accelerations(list(x[:4]), list(x[4:8]), x[8]), x0, np.append(STEPS, 1.0))
     analytic = np.hstack([jac.d_dq, jac.d_dqd, jac.d_dforce[:, None]])
     assert column_error(analytic, numeric).max() < TOLERANCE
 

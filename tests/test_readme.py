@@ -289,7 +289,7 @@ def test_rk4_order(eucentre):
     def rhs(time, y):
         imposed = [v[0] for v in paper.imposed_motion(time, amplitudes, omega)]
         loads = twin_inverse_dynamics(eucentre, *imposed)
-        return np.r_[y[4:], dynamics.accelerations(*y[:4], *y[4:], 0.0, loads)]
+        return np.r_[y[4:], dynamics.accelerations(list(y[:4]), list(y[4:]), 0.0, list(loads))]
 
     steps, errors = [], []
     for n in (100, 200, 400, 800, 1600):

@@ -11,7 +11,8 @@ int (1 - alpha) k z u' dt), the balance
 holds exactly for the equations of motion. The kernels integrate W_a and D with the state
 (`twin.kernels.state`), T and V_g come from Pinocchio at the samples, V in closed form; the
 residual of the balance is therefore the integrator's error, and a run whose residual exceeds
-``ENERGY_TOLERANCE`` x rtol of the largest energy flow says so.
+``ENERGY_TOLERANCE`` x rtol of the largest energy flow (plus the round-off of the absolute
+energies the differences are taken of, ``ROUND_OFF`` x their size) says so.
 """
 from __future__ import annotations
 
@@ -28,6 +29,9 @@ __all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "energy_audit"]
 # grows over its ~10^4 steps to a few hundred local tolerances (measured on EUCENTRE, El Centro,
 # both drives, rtol 1e-4..1e-8: 1-3 x rtol); ten times that is the margin.
 ENERGY_TOLERANCE = 100.0
+# Round-off floor per unit of the largest absolute energy (gravity's potential of a table 3 m
+# up is ~1e6 J, so its differences carry ~1e-10 J of rounding): a hundred ulps.
+ROUND_OFF = 100 * np.finfo(float).eps
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +81,7 @@ def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     and gravity's potential energy [J])."""
     work = dict(zip(ENERGY_CHANNELS, np.asarray(energy, dtype=float).T))
     strain = soil_potential(facility.springs, q) + JointElements(facility.model, facility.joint_elements).potential(q)
+    absolute = float(np.abs(mechanical).max() + np.abs(strain).max())
     kinetic = mechanical[:, 0] - mechanical[0, 0]
     strain = strain - strain[0]
     gravity_work = -(mechanical[:, 1] - mechanical[0, 1])
@@ -87,4 +92,5 @@ def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     return EnergyAudit(kinetic=kinetic, strain=strain, gravity_work=gravity_work,
                        actuator_work=work["actuator_work"], soil_dashpots=work["soil_dashpots"],
                        joint_dashpots=work["joint_dashpots"], hysteresis=work["hysteresis"],
-                       residual=residual, scale=scale, tolerance=ENERGY_TOLERANCE * rtol * scale)
+                       residual=residual, scale=scale,
+                       tolerance=ENERGY_TOLERANCE * rtol * scale + ROUND_OFF * absolute)
