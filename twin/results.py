@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -17,6 +15,7 @@ from typing import Mapping
 import numpy as np
 
 from .facility import Facility
+from .files import write_atomic, write_together
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
 
 COORDINATES = ("Q1", "Q2", "Q3", "Q4")
@@ -203,43 +202,11 @@ class Result:
         """Write the run as one self-contained HTML animation (`twin.viz.export_html`, which
         takes ``options``): the reaction mass's motion ``exaggeration`` [-] times larger
         (default `twin.viz.EXAGGERATION`), the table's stroke at true scale."""
-        from . import viz
+        from . import viz  # lazy: meshcat and pinocchio.visualize add 0.3-0.45 s to `import twin`
 
         if exaggeration is not None:
             options["exaggeration"] = exaggeration
         return viz.export_html(self.facility, self, path, **options)
-
-
-def write_atomic(path, write) -> Path:
-    """Call ``write(file)`` on a temporary file beside ``path``, then move it into place:
-    a failed write never leaves a half-written ``path``."""
-    return write_together({path: write})[0]
-
-
-def write_together(writers) -> list:
-    """`write_atomic` for several files (path -> write function): every file is written to its
-    temporary first, and only then are they moved into place, so a failure in any of them
-    leaves none of them new."""
-    umask = os.umask(0)
-    os.umask(umask)
-    written = []
-    try:
-        for path, write in writers.items():
-            path = Path(path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            written.append((tmp, path))
-            with os.fdopen(fd, "w", newline="") as f:
-                write(f)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
-        for tmp, path in written:
-            os.replace(tmp, path)
-    except BaseException:
-        for tmp, _ in written:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        raise
-    return [path for _, path in written]
 
 
 def format_limit_table(checks) -> str:

@@ -18,7 +18,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .. import records
-from ..results import COORDINATES, write_atomic
+from ..files import write_atomic
+from ..results import COORDINATES
 
 SPECTRUM_DAMPING = 0.05
 """Damping ratio of the response spectra [-]."""

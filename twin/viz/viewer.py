@@ -21,7 +21,7 @@ import umsgpack
 from meshcat.servers.tree import SceneTree, find_node
 from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 
-from ..results import write_atomic
+from ..files import write_atomic
 from .scene import EXAGGERATION, MAX_FPS, MAX_FRAMES, Scene
 from .server import MeshcatServer, scene_commands, shared_server
 

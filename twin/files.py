@@ -1,0 +1,40 @@
+"""Writing files atomically: a failed write never leaves a half-written or half-replaced file."""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["write_atomic", "write_together"]
+
+
+def write_atomic(path, write) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then move it into place:
+    a failed write never leaves a half-written ``path``."""
+    return write_together({path: write})[0]
+
+
+def write_together(writers) -> list:
+    """`write_atomic` for several files (path -> write function): every file is written to its
+    temporary first, and only then are they moved into place, so a failure in any of them
+    leaves none of them new."""
+    umask = os.umask(0)
+    os.umask(umask)
+    written = []
+    try:
+        for path, write in writers.items():
+            path = Path(path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            written.append((tmp, path))
+            with os.fdopen(fd, "w", newline="") as f:
+                write(f)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
+        for tmp, path in written:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in written:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        raise
+    return [path for _, path in written]
