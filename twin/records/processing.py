@@ -1,0 +1,378 @@
+"""Processing ground-motion records: integration, baseline correction, the reference motion
+the drives follow, band-pass filtering, resampling, scaling and response spectra.
+
+Everything here is SI: time [s], acceleration [m/s^2], velocity [m/s], displacement [m].
+Arrays hold time on axis 0 (``n`` samples, ``t[i] = i * dt``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid
+
+from .readers import Record, RecordError
+
+__all__ = ["ReferenceMotion", "bandpass", "baseline_correct", "integrate", "reference_motion",
+           "resample", "response_spectrum", "scaled_to_pga"]
+
+def _check_dt(dt, where):
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        raise RecordError(f"{where}: dt={dt!r} is not a number [s]") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise RecordError(f"{where}: dt={dt!r} must be finite and > 0 [s]")
+    return value
+
+
+def _history(acc, dt, where, *, min_samples=1):
+    """(dt [s], acc as a 1-D float array) checked for ``where``."""
+    step = _check_dt(dt, where)
+    a = np.asarray(acc, dtype=float)
+    if a.ndim != 1 or a.size < min_samples:
+        raise RecordError(f"{where}: acc must be 1-D with >= {min_samples} samples, got shape {a.shape}")
+    return step, a
+
+
+def integrate(acc, dt):
+    """Velocity and displacement of an acceleration history by the cumulative trapezoid rule.
+
+    Both start from 0 at the first sample. The error is O(dt^2).
+
+    Parameters
+    ----------
+    acc : array_like, shape (n, ...)
+        Acceleration [m/s^2], time on axis 0.
+    dt : float
+        Sample interval [s].
+
+    Returns
+    -------
+    vel : numpy.ndarray, shape (n, ...)
+        Velocity [m/s].
+    disp : numpy.ndarray, shape (n, ...)
+        Displacement [m].
+    """
+    step = _check_dt(dt, "integrate")
+    a = np.asarray(acc, dtype=float)
+    if a.ndim < 1 or a.shape[0] < 1:
+        raise RecordError(f"integrate: acc needs at least 1 sample on axis 0, got shape {a.shape}")
+    vel = cumulative_trapezoid(a, dx=step, axis=0, initial=0.0)
+    disp = cumulative_trapezoid(vel, dx=step, axis=0, initial=0.0)
+    return vel, disp
+
+
+def baseline_correct(acc, dt, *, degree=6) -> np.ndarray:
+    """Remove a polynomial baseline drift from an acceleration record.
+
+    The record is integrated twice (`integrate`) to the displacement d(t). A polynomial
+
+        p(t) = sum_{k=2..degree} a_k (t/T)^k,     T = (n - 1) dt,
+
+    is fitted to d by least squares, subject to the corrected record ending at rest where it
+    started (displacement and velocity 0 at T), and ``acc - p''(t)`` is returned. p has no
+    constant or linear term, so p(0) = p'(0) = 0: the correction does not change the initial
+    displacement and velocity, both 0. A reference stroke built from it therefore starts and
+    ends at the table's centre. Time is scaled by T to keep the fit well conditioned.
+
+    The fit compares d with the trapezoid double integral of each p_k'' (which is (t/T)^k up
+    to O(dt^2)) rather than with (t/T)^k itself. The corrected record's displacement by
+    `integrate` is then exactly the least-squares residual, so the correction is idempotent
+    to round-off, and an acceleration that is a sampled p''(t) is corrected to 0.
+
+    Parameters
+    ----------
+    acc : array_like, shape (n,)
+        Acceleration [m/s^2].
+    dt : float
+        Sample interval [s].
+    degree : int
+        Highest power of the baseline polynomial [-], >= 2 and < n.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        Corrected acceleration [m/s^2].
+    """
+    step, a = _history(acc, dt, "baseline_correct")
+    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 2:
+        raise RecordError(f"baseline_correct: degree={degree!r} must be an integer >= 2")
+    n = a.size
+    if n <= degree:
+        raise RecordError(
+            f"baseline_correct: degree={degree} needs more than {degree} samples, got {n}"
+        )
+    T = (n - 1) * step
+    tau = np.arange(n) / (n - 1)  # t / T
+    k = np.arange(2, degree + 1)
+    # d^2/dt^2 (t/T)^k = k (k - 1) (t/T)^(k-2) / T^2, one column per power: shape (n, degree-1)
+    basis_acc = (k * (k - 1)) * tau[:, None] ** (k - 2) / T**2
+    basis_vel, basis_disp = integrate(basis_acc, step)
+    vel, disp = integrate(a, step)
+    # least squares with the two end conditions as equality constraints (KKT system)
+    m = k.size
+    constraints = np.vstack([basis_disp[-1], basis_vel[-1]])
+    kkt = np.zeros((m + 2, m + 2))
+    kkt[:m, :m] = basis_disp.T @ basis_disp
+    kkt[:m, m:] = constraints.T
+    kkt[m:, :m] = constraints
+    rhs = np.concatenate([basis_disp.T @ disp, [disp[-1], vel[-1]]])
+    coef = np.linalg.solve(kkt, rhs)[:m]
+    return a - basis_acc @ coef
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceMotion:
+    """The ground motion a drive reproduces, sampled on the record's time grid.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (n,)
+        Time [s], starting at 0.
+    acc : numpy.ndarray, shape (n,)
+        Acceleration [m/s^2], scaled and baseline-corrected.
+    vel : numpy.ndarray, shape (n,)
+        Velocity [m/s], trapezoid integral of `acc` from 0.
+    disp : numpy.ndarray, shape (n,)
+        Displacement [m], trapezoid integral of `vel` from 0.
+    name : str
+        Label of the record it was made from, with its scale.
+    """
+
+    t: np.ndarray
+    acc: np.ndarray
+    vel: np.ndarray
+    disp: np.ndarray
+    name: str = ""
+
+    def __post_init__(self):
+        n = None
+        for field in ("t", "acc", "vel", "disp"):
+            value = np.array(getattr(self, field), dtype=float)
+            if value.ndim != 1 or (n is not None and value.size != n):
+                raise RecordError(
+                    f"ReferenceMotion {field} must be 1-D with the length of t, "
+                    f"got shape {value.shape}"
+                )
+            n = value.size
+            value.flags.writeable = False
+            object.__setattr__(self, field, value)
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.size)
+
+    @property
+    def dt(self) -> float:
+        """Sample interval [s]."""
+        return float(self.t[1] - self.t[0])
+
+
+def reference_motion(record, *, scale=1.0) -> ReferenceMotion:
+    """Scale, baseline-correct (`baseline_correct`, degree 6) and integrate a record.
+
+    Parameters
+    ----------
+    record : Record
+        Ground-acceleration record.
+    scale : float
+        Amplitude factor applied to the record [-].
+
+    Returns
+    -------
+    ReferenceMotion
+        t [s], acc [m/s^2], vel [m/s], disp [m] on the record's time grid; vel and disp are
+        the `integrate` of the corrected acc, so all three are consistent.
+    """
+    if not isinstance(record, Record):
+        raise TypeError(f"reference_motion: record must be a Record, got {type(record).__name__}")
+    rec = record.scaled(scale)
+    acc = baseline_correct(rec.acc, rec.dt)
+    vel, disp = integrate(acc, rec.dt)
+    return ReferenceMotion(t=rec.t, acc=acc, vel=vel, disp=disp, name=rec.name)
+
+
+# --------------------------------------------------------------------------- processing
+
+
+def bandpass(acc, dt, *, low=0.1, high=25.0, order=4, taper=0.02) -> np.ndarray:
+    """Zero-phase Butterworth band-pass of an acceleration record, to apply before integrating.
+
+    The record is multiplied by a cosine (Tukey) taper over a fraction `taper` of its length at
+    each end, padded with zeros at both ends over ``1.5 order / low`` seconds (the transient of
+    the high-pass, after Converse & Boore's rule for acausal filters), filtered forward and
+    backward with `scipy.signal.sosfiltfilt` and cut back to the record's samples. Filtering
+    twice squares the magnitude: the gain is ``|H(f)|^2``, 1/2 at each corner (-6 dB), and the
+    phase is zero.
+
+    Parameters
+    ----------
+    acc : array_like, shape (n,)
+        Acceleration [m/s^2].
+    dt : float
+        Sample interval [s].
+    low : float or None
+        High-pass corner [Hz] (default 0.1 Hz); None for no high-pass.
+    high : float or None
+        Low-pass corner [Hz] (default 25 Hz, the band a large table reproduces); it must be
+        below the Nyquist frequency 1/(2 dt); None for no low-pass.
+    order : int
+        Order of each Butterworth stage [-] (default 4; 8 in effect after the two passes).
+    taper : float
+        Fraction of the record tapered at each end [-], in [0, 0.5] (default 0.02: 1.1 s of
+        El Centro 1940, whose strong motion starts within 2 s; 0.05 would cut 13 % off its
+        spectrum near 0.25 s).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        Filtered acceleration [m/s^2].
+    """
+    from scipy import signal  # imported here: scipy.signal costs 0.5 s at import
+
+    step, a = _history(acc, dt, "bandpass", min_samples=2)
+    nyquist = 0.5 / step
+    for label, corner in (("low", low), ("high", high)):
+        if corner is not None and not (math.isfinite(corner) and 0.0 < corner < nyquist):
+            raise RecordError(
+                f"bandpass: {label}={corner!r} Hz must be > 0 and below the Nyquist frequency "
+                f"{nyquist:g} Hz (dt={step:g} s); pass {label}=None to omit that stage"
+            )
+    if low is not None and high is not None and not low < high:
+        raise RecordError(f"bandpass: low={low!r} Hz must be below high={high!r} Hz")
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        raise RecordError(f"bandpass: order={order!r} must be an integer >= 1")
+    if not (math.isfinite(taper) and 0.0 <= taper <= 0.5):
+        raise RecordError(f"bandpass: taper={taper!r} must be a fraction in [0, 0.5]")
+    if low is None and high is None:
+        return a.copy()
+    if low is None:
+        sos = signal.butter(order, high, btype="lowpass", fs=1.0 / step, output="sos")
+    elif high is None:
+        sos = signal.butter(order, low, btype="highpass", fs=1.0 / step, output="sos")
+    else:
+        sos = signal.butter(order, (low, high), btype="bandpass", fs=1.0 / step, output="sos")
+    pad = int(math.ceil(1.5 * order / (low if low is not None else high) / step))
+    padded = np.concatenate([np.zeros(pad), a * signal.windows.tukey(a.size, 2.0 * taper),
+                             np.zeros(pad)])
+    return signal.sosfiltfilt(sos, padded, padtype=None)[pad:pad + a.size]
+
+
+def resample(record, dt, *, max_denominator=1000) -> Record:
+    """The record on a new sample interval, by polyphase FIR resampling (anti-aliased).
+
+    The ratio ``record.dt / dt`` is taken as a fraction up/down with down <= `max_denominator`
+    and must reproduce `dt` to 1e-9 relative; `scipy.signal.resample_poly` then low-passes at
+    the smaller of the two Nyquist frequencies (Kaiser window), so content above the new
+    Nyquist frequency is removed, not folded back.
+
+    Parameters
+    ----------
+    record : Record
+    dt : float
+        New sample interval [s].
+    max_denominator : int
+        Largest up or down factor tried [-].
+
+    Returns
+    -------
+    Record
+        ``ceil(n up / down)`` samples at `dt`, first sample at t = 0.
+    """
+    from scipy import signal  # imported here: scipy.signal costs 0.5 s at import
+
+    if not isinstance(record, Record):
+        raise TypeError(f"resample: record must be a Record, got {type(record).__name__}")
+    step = _check_dt(dt, "resample")
+    ratio = Fraction(record.dt / step).limit_denominator(max_denominator)
+    up, down = ratio.numerator, ratio.denominator
+    if up == 0 or up > max_denominator or abs(record.dt * down / up - step) > 1e-9 * step:
+        raise RecordError(
+            f"resample: dt={step!r} s is not a simple fraction of the record's dt={record.dt!r} s "
+            f"(factors up to {max_denominator})"
+        )
+    acc = signal.resample_poly(record.acc, up, down) if (up, down) != (1, 1) else record.acc
+    name = f"{record.name} @dt={step:g}s" if record.name else f"@dt={step:g}s"
+    return Record(step, acc, name=name, source=record.source)
+
+
+def scaled_to_pga(record, pga) -> Record:
+    """The record scaled so that its peak ground acceleration is `pga` [m/s^2] (> 0)."""
+    if not isinstance(record, Record):
+        raise TypeError(f"scaled_to_pga: record must be a Record, got {type(record).__name__}")
+    if not (isinstance(pga, (int, float)) and math.isfinite(pga) and pga > 0.0):
+        raise RecordError(f"scaled_to_pga: pga={pga!r} must be a finite number > 0 [m/s^2]")
+    if record.pga == 0.0:
+        raise RecordError(f"scaled_to_pga: record {record.name!r} is all zeros; it cannot be scaled")
+    return record.scaled(pga / record.pga)
+
+
+def response_spectrum(acc, dt, periods, *, damping=0.05) -> np.ndarray:
+    """Pseudo-acceleration response spectrum ``PSA(T) = w^2 max_t |u(t)|``, w = 2 pi / T.
+
+    u is the relative displacement of a linear oscillator ``u'' + 2 z w u' + w^2 u = -a_g(t)``
+    at rest before the record. The excitation is taken piecewise linear between samples (zero
+    before t = 0, rising to acc[0] over the step before) and the oscillator is advanced by the
+    exact solution over each step (Nigam & Jennings 1969): ``x_{k+1} = Phi x_k + B0 a_k +
+    B1 a_{k+1}`` with ``Phi = exp(F dt)`` and B0, B1 from the integrals of Phi against the
+    linear ramp. That recurrence is a second-order IIR filter of u, run by
+    `scipy.signal.lfilter` (compiled loop over time, one call per period). The peak is taken
+    over the record's duration.
+
+    Parameters
+    ----------
+    acc : array_like, shape (n,)
+        Ground acceleration [m/s^2].
+    dt : float
+        Sample interval [s].
+    periods : array_like, shape (n_periods,)
+        Oscillator periods [s], > 0.
+    damping : float
+        Fraction of critical damping z [-], in [0, 1) (default 0.05).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_periods,)
+        PSA [m/s^2].
+    """
+    from scipy import signal  # imported here: scipy.signal costs 0.5 s at import
+
+    step, a = _history(acc, dt, "response_spectrum")
+    T = np.atleast_1d(np.asarray(periods, dtype=float))
+    if T.ndim != 1 or not np.all(np.isfinite(T) & (T > 0.0)):
+        raise RecordError(f"response_spectrum: periods must be finite and > 0 [s], got {periods!r}")
+    if not (math.isfinite(damping) and 0.0 <= damping < 1.0):
+        raise RecordError(f"response_spectrum: damping={damping!r} must be in [0, 1)")
+    b, den = _oscillator_filters(2.0 * np.pi / T, damping, step)
+    peak = np.array([np.abs(signal.lfilter(b[i], den[i], a)).max() for i in range(T.size)])
+    return (2.0 * np.pi / T) ** 2 * peak
+
+
+def _oscillator_filters(w, z, h):
+    """IIR coefficients (numerator, denominator), each (n_periods x 3), of the exact
+    piecewise-linear recurrence of u for ground acceleration input (see `response_spectrum`)."""
+    wd = w * np.sqrt(1.0 - z * z)
+    e = np.exp(-z * w * h)
+    cs, sn = np.cos(wd * h), np.sin(wd * h)
+    # Phi = exp(F h), F = [[0, 1], [-w^2, -2 z w]]
+    p11 = e * (cs + z * w / wd * sn)
+    p12 = e * sn / wd
+    p21 = -e * w * w / wd * sn
+    p22 = e * (cs - z * w / wd * sn)
+    # J0 g = F^-1 (Phi - I) g and J1 g = F^-1 (J0 g - h g), g = (0, -1), F^-1 = [[-2zw, -1], [w^2, 0]] / w^2
+    def f_inv(v1, v2):
+        return (-2.0 * z * w * v1 - v2) / w**2, v1
+
+    j0 = f_inv(-p12, 1.0 - p22)
+    j1 = f_inv(j0[0], j0[1] + h)
+    b1 = (j1[0] / h, j1[1] / h)             # weight of a_{k+1}
+    b0 = (j0[0] - b1[0], j0[1] - b1[1])     # weight of a_k
+    numerator = np.column_stack([b1[0], b0[0] - p22 * b1[0] + p12 * b1[1],
+                                 p12 * b0[1] - p22 * b0[0]])
+    denominator = np.column_stack([np.ones_like(w), -(p11 + p22), p11 * p22 - p12 * p21])
+    return numerator, denominator
