@@ -566,6 +566,74 @@ def test_reference_motion_bad_input():
         reference_motion(el_centro(), scale=math.nan)
 
 
+def test_reference_motion_polynomial_unchanged_on_el_centro():
+    # printed by reference_motion(el_centro()) of twin 0.1.0 (before `baseline` existed):
+    # (index, value) of the peak and of sample 1000 of each channel
+    today = {"acc": [(218, -2.753646700967606), (1000, 0.06000490379220923)],
+             "vel": [(442, -0.30920605649340954), (1000, -0.06250553473823582)],
+             "disp": [(514, -0.08628574383089006), (1000, 0.02341256025354376)]}
+    for ref in (reference_motion(el_centro()), reference_motion(el_centro(), baseline="polynomial")):
+        assert ref.baseline == "polynomial"
+        for channel, samples in today.items():
+            values = getattr(ref, channel)
+            assert int(np.argmax(np.abs(values))) == samples[0][0]
+            for i, value in samples:
+                assert values[i] == pytest.approx(value, rel=1e-12, abs=0)
+
+
+def test_reference_motion_without_baseline_is_the_record():
+    rec = el_centro()
+    ref = reference_motion(rec, scale=0.5, baseline=None)
+    assert ref.baseline is None
+    np.testing.assert_array_equal(ref.acc, rec.acc * 0.5)
+    vel, disp = integrate(rec.acc * 0.5, rec.dt)
+    np.testing.assert_array_equal(ref.vel, vel)
+    np.testing.assert_array_equal(ref.disp, disp)
+
+
+def test_reference_motion_without_baseline_closed_forms():
+    # The trapezoid rule is exact on linear integrands and over-estimates a quadratic by
+    # h^3 f'' / 12 per step, so a constant and a ramp have closed forms for `integrate`:
+    #   a = a0:    v = a0 t,       d = a0 t^2 / 2
+    #   a = c t:   v = c t^2 / 2,  d = c t^3 / 6 + c h^2 t / 12
+    # and the only difference left is round-off.
+    h, n = 0.01, 2001
+    t = np.arange(n) * h
+    a0, c = 0.3, 0.05  # [m/s^2], [m/s^3]
+    const = reference_motion(Record(h, np.full(n, a0)), baseline=None)
+    np.testing.assert_allclose(const.vel, a0 * t, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(const.disp, a0 * t**2 / 2, rtol=1e-12, atol=1e-15)
+    ramp = reference_motion(Record(h, c * t), baseline=None)
+    np.testing.assert_allclose(ramp.vel, c * t**2 / 2, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(ramp.disp, c * t**3 / 6 + c * h**2 * t / 12, rtol=1e-12, atol=1e-15)
+
+
+def test_reference_motion_without_baseline_keeps_a_mean_stroke():
+    # d = D (1 - cos w t) from rest: a = D w^2 cos w t. The trapezoid velocity is off by at
+    # most t h^2 max|a''| / 12 = t h^2 D w^4 / 12, and the displacement by the integral of
+    # that plus its own t h^2 max|v''| / 12: together below t^2 h^2 D w^4 / 12 + t h^2 D w^3 / 12.
+    D, w, h = 0.05, 2 * np.pi, 0.005  # [m], [rad/s], [s]
+    t = np.arange(2001) * h
+    ref = reference_motion(Record(h, D * w**2 * np.cos(w * t)), baseline=None)
+    bound = t**2 * h**2 * D * w**4 / 12 + t * h**2 * D * w**3 / 12
+    assert np.all(np.abs(ref.disp - D * (1 - np.cos(w * t))) <= bound + 1e-15)
+    assert ref.disp.mean() == pytest.approx(D, rel=1e-3)  # the stroke is not re-centred
+    corrected = reference_motion(Record(h, D * w**2 * np.cos(w * t)))
+    assert corrected.disp.mean() < 0.2 * D  # what the polynomial baseline does to it
+
+
+def test_reference_motion_bad_baseline():
+    for bad in ("none", "Polynomial", 0, False):
+        with pytest.raises(RecordError) as info:
+            reference_motion(el_centro(), baseline=bad)
+        assert str(info.value) == (
+            f"reference_motion: baseline={bad!r} must be one of 'polynomial', None"
+        )
+    ref = reference_motion(el_centro())
+    with pytest.raises(RecordError, match=r"^ReferenceMotion: baseline='linear' must be one of "):
+        ReferenceMotion(t=ref.t, acc=ref.acc, vel=ref.vel, disp=ref.disp, baseline="linear")
+
+
 # --------------------------------------------------------------------------- el_centro
 
 

@@ -3,6 +3,7 @@ reference motion the drives follow (`twin.records.processing`). Every public nam
 importable from here.
 """
 from .processing import (
+    BASELINES,
     ReferenceMotion,
     bandpass,
     baseline_correct,
@@ -23,7 +24,7 @@ from .readers import (
 )
 
 __all__ = [
-    "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "Record", "RecordError", "ReferenceMotion",
+    "BASELINES", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "Record", "RecordError", "ReferenceMotion",
     "bandpass", "baseline_correct", "el_centro", "integrate", "read_record", "reference_motion",
     "resample", "response_spectrum", "scaled_to_pga",
 ]

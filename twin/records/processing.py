@@ -16,8 +16,11 @@ from scipy.integrate import cumulative_trapezoid
 
 from .readers import Record, RecordError
 
-__all__ = ["ReferenceMotion", "bandpass", "baseline_correct", "integrate", "reference_motion",
+__all__ = ["BASELINES", "ReferenceMotion", "bandpass", "baseline_correct", "integrate", "reference_motion",
            "resample", "response_spectrum", "scaled_to_pga"]
+
+BASELINES = ("polynomial", None)
+"""The baseline corrections `reference_motion` offers (see there)."""
 
 def _check_dt(dt, where):
     try:
@@ -134,13 +137,15 @@ class ReferenceMotion:
     t : numpy.ndarray, shape (n,)
         Time [s], starting at 0.
     acc : numpy.ndarray, shape (n,)
-        Acceleration [m/s^2], scaled and baseline-corrected.
+        Acceleration [m/s^2], the scaled record after the correction `baseline`.
     vel : numpy.ndarray, shape (n,)
         Velocity [m/s], trapezoid integral of `acc` from 0.
     disp : numpy.ndarray, shape (n,)
         Displacement [m], trapezoid integral of `vel` from 0.
     name : str
         Label of the record it was made from, with its scale.
+    baseline : str or None
+        The correction `acc` received: one of `BASELINES` (see `reference_motion`).
     """
 
     t: np.ndarray
@@ -148,8 +153,10 @@ class ReferenceMotion:
     vel: np.ndarray
     disp: np.ndarray
     name: str = ""
+    baseline: str | None = "polynomial"
 
     def __post_init__(self):
+        _check_baseline(self.baseline, "ReferenceMotion")
         n = None
         for field in ("t", "acc", "vel", "disp"):
             value = np.array(getattr(self, field), dtype=float)
@@ -173,8 +180,8 @@ class ReferenceMotion:
         return float(self.t[1] - self.t[0])
 
 
-def reference_motion(record, *, scale=1.0) -> ReferenceMotion:
-    """Scale, baseline-correct (`baseline_correct`, degree 6) and integrate a record.
+def reference_motion(record, *, scale=1.0, baseline="polynomial") -> ReferenceMotion:
+    """Scale a record, correct its baseline and integrate it from rest.
 
     Parameters
     ----------
@@ -182,19 +189,32 @@ def reference_motion(record, *, scale=1.0) -> ReferenceMotion:
         Ground-acceleration record.
     scale : float
         Amplitude factor applied to the record [-].
+    baseline : {"polynomial", None}
+        ``"polynomial"`` (default): remove the drift with `baseline_correct` (degree 6), so the
+        stroke starts and ends at rest at the table's centre. None: the record exactly as
+        given (already processed records, test signals with a mean stroke); only the
+        integration constants are fixed, velocity and displacement 0 at the first sample.
 
     Returns
     -------
     ReferenceMotion
         t [s], acc [m/s^2], vel [m/s], disp [m] on the record's time grid; vel and disp are
-        the `integrate` of the corrected acc, so all three are consistent.
+        the `integrate` of acc, so all three are consistent.
     """
     if not isinstance(record, Record):
         raise TypeError(f"reference_motion: record must be a Record, got {type(record).__name__}")
+    _check_baseline(baseline, "reference_motion")
     rec = record.scaled(scale)
-    acc = baseline_correct(rec.acc, rec.dt)
+    acc = baseline_correct(rec.acc, rec.dt) if baseline == "polynomial" else rec.acc
     vel, disp = integrate(acc, rec.dt)
-    return ReferenceMotion(t=rec.t, acc=acc, vel=vel, disp=disp, name=rec.name)
+    return ReferenceMotion(t=rec.t, acc=acc, vel=vel, disp=disp, name=rec.name, baseline=baseline)
+
+
+def _check_baseline(baseline, where):
+    if not (baseline is None or (isinstance(baseline, str) and baseline in BASELINES)):
+        raise RecordError(
+            f"{where}: baseline={baseline!r} must be one of {', '.join(map(repr, BASELINES))}"
+        )
 
 
 # --------------------------------------------------------------------------- processing
