@@ -17,6 +17,7 @@ from .readers import (
     DEFAULT_RECORD_NOTE,
     EL_CENTRO_FILE,
     G,
+    MAX_GROUND_ACCELERATION,
     Record,
     RecordError,
     el_centro,
@@ -24,7 +25,7 @@ from .readers import (
 )
 
 __all__ = [
-    "BASELINES", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "Record", "RecordError", "ReferenceMotion",
-    "bandpass", "baseline_correct", "el_centro", "integrate", "read_record", "reference_motion",
-    "resample", "response_spectrum", "scaled_to_pga",
+    "BASELINES", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
+    "RecordError", "ReferenceMotion", "bandpass", "baseline_correct", "el_centro", "integrate",
+    "read_record", "reference_motion", "resample", "response_spectrum", "scaled_to_pga",
 ]

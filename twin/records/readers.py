@@ -6,17 +6,20 @@ Records published in g are converted on reading with `G`. Arrays hold time on ax
 
 Formats read by `read_record` (chosen from the file's content, not its extension):
 
-- PEER ``.AT2`` files, 4 header lines then free-format values (Fortran ``E`` format,
-  several per line). Line 2 is the title, line 3 states the units
-  (``ACCELERATION TIME SERIES IN UNITS OF G``), line 4 the sample count and interval in
-  either style PEER has published::
+- PEER ``.AT2`` files, 4 header lines then free-format values (Fortran ``E`` or ``D``
+  format, several per line). Line 2 is the title, line 3 states the units
+  (``ACCELERATION TIME SERIES IN UNITS OF G``; also GAL, CM/S^2, M/S^2 and their
+  spellings), line 4 the sample count and interval in either style PEER has published::
 
       NPTS=   5372, DT=   .0100 SEC,        (NGA-West2; trailing comma optional)
         4096    0.0100    NPTS, DT          (NGA-West1)
 
-- two-column text, one sample per line ``time acc`` (time [s], acc [m/s^2]), separated by
-  whitespace or commas, ``#`` starts a comment; the time column must be uniformly spaced
-  and may start anywhere.
+- two-column text, one sample per line ``time acc`` (time [s], acc [m/s^2]), ``#`` starts
+  a comment; the time column must be uniformly spaced and may start anywhere.
+
+Numbers are separated by blanks, commas or semicolons; files are UTF-8 (with or without a
+byte-order mark) or Latin-1, with any line endings. Every way of making a `Record` refuses
+an acceleration beyond `MAX_GROUND_ACCELERATION` (50 g).
 
 The bundled default record is El Centro 1940 (PEER NGA-West2 RSN6, ELC180), see
 `el_centro` and `DEFAULT_RECORD_NOTE`.
@@ -34,14 +37,19 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "Record", "RecordError", "el_centro",
-           "read_record"]
+__all__ = ["DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
+           "RecordError", "el_centro", "read_record"]
 
 G = 9.80665
 """Standard gravity [m/s^2] (CGPM 1901), used to convert records given in g."""
 
 EL_CENTRO_FILE = "RSN6_IMPVALL.I_I-ELC180-hor1.AT2"
 """File name of the bundled El Centro 1940 record inside ``twin/data``."""
+
+MAX_GROUND_ACCELERATION = 50.0 * G
+"""Largest |acceleration| a Record may hold [m/s^2]: 50 g, an order of magnitude above the
+largest peak ground acceleration recorded (about 4.4 g); beyond it a record is in the wrong
+units or corrupt."""
 
 DEFAULT_RECORD_NOTE = (
     "The paper's Coalinga 1983 record is not available here; El Centro 1940 "
@@ -53,9 +61,10 @@ DEFAULT_RECORD_NOTE = (
 _DT_RTOL = 1e-6
 
 # Acceleration units a PEER header may state -> factor to [m/s^2]. Keys are upper case
-# with the blanks removed.
+# with the blanks removed and Fortran's ** written ^.
 _UNIT_FACTORS = {
     "G": G,
+    "GAL": 0.01,
     "CM/S/S": 0.01,
     "CM/S^2": 0.01,
     "CM/S2": 0.01,
@@ -76,6 +85,12 @@ _NPTS_EQ_RE = re.compile(r"\bNPTS\s*=\s*([^\s,]*)", re.IGNORECASE)
 _DT_EQ_RE = re.compile(r"\bDT\s*=\s*([^\s,]*)", re.IGNORECASE)
 _NPTS_WORD_RE = re.compile(r"\bNPTS\b", re.IGNORECASE)
 _DT_WORD_RE = re.compile(r"\bDT\b", re.IGNORECASE)
+# Between the numbers of a data line: blanks, commas or semicolons.
+_SEPARATORS = str.maketrans(",;", "  ")
+# Fortran's double-precision exponent, 1.0D-03.
+_FORTRAN_EXPONENT_RE = re.compile(r"(?<=[0-9.])[Dd](?=[+-]?[0-9])")
+# A sign inside a token that is not an exponent's: two values printed without a blank.
+_RUN_TOGETHER_RE = re.compile(r"[0-9.][+-]")
 _HEADER_EXAMPLE = "'NPTS=   5372, DT=   .0100 SEC' or '  5372    0.0100    NPTS, DT'"
 
 
@@ -95,7 +110,8 @@ class Record:
     dt : float
         Sample interval [s], finite and > 0.
     acc : array_like, shape (n,)
-        Ground acceleration [m/s^2], n >= 2 finite samples. Stored as a read-only copy.
+        Ground acceleration [m/s^2], n >= 2 finite samples, each within
+        `MAX_GROUND_ACCELERATION` (50 g). Stored as a read-only copy.
     name : str
         Label of the record, e.g. its PEER title line.
     source : str
@@ -112,6 +128,8 @@ class Record:
         source = _check_text(self.source, "source")
         where = f"{source}: " if source else (f"{name!r}: " if name else "")
         try:
+            if isinstance(self.dt, bool):
+                raise TypeError
             dt = float(self.dt)
         except (TypeError, ValueError):
             raise RecordError(f"{where}Record dt={self.dt!r} is not a number [s]") from None
@@ -136,6 +154,16 @@ class Record:
             raise RecordError(
                 f"{where}Record acc[{i}]={float(acc[i])!r} is not finite "
                 f"({bad.size} non-finite samples)"
+            )
+        beyond = np.flatnonzero(np.abs(acc) > MAX_GROUND_ACCELERATION)
+        if beyond.size:
+            i = int(beyond[0])
+            a = float(acc[i])
+            raise RecordError(
+                f"{where}Record acc[{i}] (t={i * dt:g} s) = {a:.6g} m/s^2 ({a / G:.4g} g) is beyond "
+                f"any ground motion: |acc| must be <= {MAX_GROUND_ACCELERATION / G:g} g "
+                f"({MAX_GROUND_ACCELERATION:g} m/s^2); wrong units? ({beyond.size} of {acc.size} "
+                f"samples are beyond)"
             )
         acc.flags.writeable = False
         object.__setattr__(self, "dt", dt)
@@ -237,7 +265,8 @@ def read_record(path, *, name=None) -> Record:
     RecordError
         Missing or empty file, bad header (no NPTS/DT, DT <= 0, unknown units), NPTS not
         matching the number of values, a token that is not a number (line and token named),
-        a non-uniform time column (line named).
+        a non-uniform time column (line named), an acceleration beyond
+        `MAX_GROUND_ACCELERATION` (sample, time and value named).
     """
     if name is not None and not isinstance(name, str):
         raise RecordError(f"read_record name must be a string or None, got {name!r}")
@@ -254,7 +283,16 @@ def read_record(path, *, name=None) -> Record:
         raise RecordError(f"{src}: is a directory, not a record file") from None
     except OSError as exc:
         raise RecordError(f"{src}: cannot read the file ({exc.strerror})") from None
-    return _parse_text(raw.decode("utf-8", errors="replace"), src=src, stem=p.stem, name=name)
+    return _parse_text(_decode(raw), src=src, stem=p.stem, name=name)
+
+
+def _decode(raw):
+    """Text of a record file: UTF-8 (a byte-order mark dropped), else Latin-1, which older
+    PEER and agency files use for accented station names."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
 
 
 def _parse_text(text, *, src, stem, name):
@@ -265,9 +303,8 @@ def _parse_text(text, *, src, stem, name):
         return _parse_peer(lines, src=src, stem=stem, name=name)
     first = next(i for i, line in enumerate(lines) if line.strip())
     head = lines[first].strip()
-    token = head.replace(",", " ").split()[0]
-    if head.startswith("#") or _is_number(token):
-        return _parse_columns(text, lines, src=src, stem=stem, name=name)
+    if head.startswith("#") or _is_number(_tokens(head)[0]):
+        return _parse_columns(lines, src=src, stem=stem, name=name)
     raise RecordError(
         f"{src}, line {first + 1}: unrecognised format: {head!r} is neither a PEER .AT2 header "
         f"(no NPTS/DT in the first 4 lines) nor a row of two numbers 'time acc' "
@@ -281,6 +318,13 @@ def _looks_like_peer(lines):
     if len(lines) >= 3 and _UNITS_RE.search(lines[2]):
         return True
     return "PEER" in lines[0].upper()
+
+
+def _tokens(line):
+    """The numbers of a data line as text, Fortran ``D`` exponents written ``E``."""
+    if "D" in line or "d" in line:  # the regex on every line would triple the reading time
+        line = _FORTRAN_EXPONENT_RE.sub("E", line)
+    return line.translate(_SEPARATORS).split()
 
 
 def _is_number(token):
@@ -320,13 +364,13 @@ def _peer_units(line, src):
             f"{src}, line 3: expected the units, e.g. 'ACCELERATION TIME SERIES IN UNITS OF G', "
             f"got {text!r}"
         )
-    unit = re.sub(r"\s+", "", match.group(1)).upper().rstrip(".")
+    unit = re.sub(r"\s+", "", match.group(1)).upper().rstrip(".").replace("**", "^")
     try:
         return _UNIT_FACTORS[unit]
     except KeyError:
         raise RecordError(
             f"{src}, line 3: unknown units {match.group(1)!r} in {text!r} "
-            f"(known: G, CM/S/S, CM/S^2, M/S/S, M/S^2)"
+            f"(known: G, GAL, CM/S/S, CM/S^2, M/S/S, M/S^2)"
         ) from None
 
 
@@ -368,32 +412,30 @@ def _peer_npts_dt(line, src):
 
 
 def _peer_values(lines, src, *, first_lineno):
-    tokens = " ".join(lines).split()
-    try:
-        values = np.array(tokens, dtype=float)
-    except ValueError:
-        lineno, token = _find_token(lines, first_lineno, lambda tok: not _is_number(tok))
-        raise RecordError(f"{src}, line {lineno}: cannot read {token!r} as a number") from None
-    if not np.isfinite(values).all():
-        lineno, token = _find_token(lines, first_lineno, lambda tok: not math.isfinite(float(tok)))
-        raise RecordError(f"{src}, line {lineno}: value {token!r} is not finite")
-    return values
-
-
-def _find_token(lines, first_lineno, is_bad):
-    """Line number and text of the first token for which `is_bad` holds (error path only)."""
+    values = []
     for lineno, line in enumerate(lines, start=first_lineno):
-        for token in line.replace(",", " ").split():
-            if is_bad(token):
-                return lineno, token
-    return "?", "?"
+        for token in _tokens(line):
+            try:
+                value = float(token)
+            except ValueError:
+                raise RecordError(_not_a_number(src, lineno, token)) from None
+            if not math.isfinite(value):
+                raise RecordError(f"{src}, line {lineno}: value {token!r} is not finite")
+            values.append(value)
+    return np.array(values)
 
 
-def _parse_columns(text, lines, *, src, stem, name):
+def _not_a_number(src, lineno, token):
+    hint = " (two values run together?)" if _RUN_TOGETHER_RE.search(token) else ""
+    return f"{src}, line {lineno}: cannot read {token!r} as a number{hint}"
+
+
+def _parse_columns(lines, *, src, stem, name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # loadtxt warns on input without data rows
         try:
-            data = np.loadtxt(io.StringIO(text.replace(",", " ")), comments="#", ndmin=2)
+            rows = "\n".join(" ".join(_tokens(line.split("#", 1)[0])) for line in lines)
+            data = np.loadtxt(io.StringIO(rows), ndmin=2)
         except ValueError:
             data = None
     if data is None or (data.size and data.shape[1] != 2):
@@ -413,8 +455,8 @@ def _parse_columns(text, lines, *, src, stem, name):
         i = int(np.flatnonzero(steps <= 0.0)[0])
         lineno = _data_line_numbers(lines)[i + 1]
         raise RecordError(
-            f"{src}, line {lineno}: time column must increase, t={t[i + 1]!r} s follows "
-            f"t={t[i]!r} s"
+            f"{src}, line {lineno}: time column must increase, t={float(t[i + 1])!r} s follows "
+            f"t={float(t[i])!r} s"
         )
     dt = (t[-1] - t[0]) / (t.size - 1)
     off = np.abs(steps - dt) > _DT_RTOL * dt
@@ -431,15 +473,15 @@ def _parse_columns(text, lines, *, src, stem, name):
 
 def _data_line_numbers(lines):
     """1-based line numbers of the data rows of a two-column file (error path only)."""
-    return [i for i, line in enumerate(lines, start=1) if line.split("#", 1)[0].strip(" \t,")]
+    return [i for i, line in enumerate(lines, start=1) if _tokens(line.split("#", 1)[0])]
 
 
 def _raise_bad_row(lines, src):
     for lineno in _data_line_numbers(lines):
-        tokens = lines[lineno - 1].split("#", 1)[0].replace(",", " ").split()
+        tokens = _tokens(lines[lineno - 1].split("#", 1)[0])
         for token in tokens:
             if not _is_number(token):
-                raise RecordError(f"{src}, line {lineno}: cannot read {token!r} as a number")
+                raise RecordError(_not_a_number(src, lineno, token))
         if len(tokens) != 2:
             raise RecordError(
                 f"{src}, line {lineno}: expected 2 columns 'time acc', got {len(tokens)}: "
@@ -457,7 +499,7 @@ def el_centro() -> Record:
     """
     resource = resources.files("twin") / "data" / EL_CENTRO_FILE
     try:
-        text = resource.read_text(encoding="utf-8", errors="replace")
+        text = _decode(resource.read_bytes())
     except FileNotFoundError:
         raise RecordError(
             f"{resource}: bundled record missing (is twin/data installed as package data?)"
