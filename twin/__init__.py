@@ -7,23 +7,25 @@ Quick start::
     result = twin.simulate(facility, twin.el_centro())
     result.peaks()["Q1"], result.limit_checks()
 """
-from .analysis.calibration import calibrate
+from .analysis.calibration import Calibration, calibrate
 from .analysis.equilibrium import static_equilibrium
-from .analysis.linearize import linearize
-from .analysis.modes import modes
+from .analysis.linearize import LinearModel, linearize
+from .analysis.modes import FrequencyResponse, Mode, modes
+from .analysis.sensitivity import Sensitivity
 from .analysis.sweep import sweep
 from .drive import Drive, make_drive
 from .facility import Facility, FacilityError, Limits, Sensor, Specimen
-from .records import Record, RecordError, el_centro, read_record, reference_motion
-from .planning import Payload, plan
+from .planning import Payload, Plan, plan
+from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
 from .simulation import simulate
-from .tracking import table_tracking
+from .tracking import Tracking, table_tracking
 
 __all__ = [
-    "Drive", "Facility", "FacilityError", "LimitCheck", "Limits", "Payload", "Peak", "Record",
-    "RecordError", "Result", "Sensor", "Specimen", "calibrate", "el_centro", "linearize",
-    "make_drive", "modes", "plan", "read_record", "reference_motion", "simulate",
-    "static_equilibrium", "sweep", "table_tracking",
+    "Calibration", "Drive", "Facility", "FacilityError", "FrequencyResponse", "LimitCheck",
+    "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
+    "ReferenceMotion", "Result", "Sensitivity", "Sensor", "Specimen", "Tracking", "calibrate",
+    "el_centro", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
+    "simulate", "static_equilibrium", "sweep", "table_tracking",
 ]
 __version__ = "0.1.0"

@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .facility import Facility, FacilityError
-from .simulation import simulate
+from .records import reference_motion
 from .sensors import point_kinematics
+from .simulation import simulate
 
 __all__ = ["Payload", "Demand", "Plan", "facility_with_payload", "plan", "actuator_force_scale"]
 
@@ -95,8 +96,6 @@ def actuator_force_scale(facility: Facility, record, force) -> float:
     The force drive commands ``F = m_II a_ref`` and the reference (scaled, baseline-corrected
     record) is linear in the scale, so the scale is exact without a run.
     """
-    from .records import reference_motion
-
     if not (math.isfinite(force) and force > 0):
         raise ValueError(f"actuator_force_scale: force = {force!r} must be finite and > 0 [N]")
     unit_peak = facility.table_mass * np.abs(reference_motion(record, scale=1.0).acc).max()

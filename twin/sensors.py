@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = ["SensorHistory", "moment_about", "point_kinematics", "sensor_histories"]
+
 
 @dataclass(frozen=True)
 class SensorHistory:

@@ -28,6 +28,11 @@ import numpy as np
 from ..force_elements import ElementSet
 from ..simulation import simulate
 
+__all__ = [
+    "PARAMETER_RANGES", "RUN_PARAMETERS", "SOIL_PARAMETERS", "Calibration", "calibrate",
+    "run_with", "soil_variant", "target_values",
+]
+
 SOIL_PARAMETERS = {
     "horizontal_stiffness": "factor on every horizontal spring's stiffness [-]",
     "vertical_stiffness": "factor on every vertical spring's stiffness [-]",

@@ -20,6 +20,8 @@ import numpy as np
 
 from .linearize import LinearModel, linearize
 
+__all__ = ["FrequencyResponse", "Mode", "format_modes", "free_decay", "frequency_response", "modes"]
+
 MOTION_NAMES = ("sliding", "vertical", "rocking", "oil column")
 _UNITS = ("m", "m", "rad", "m")
 

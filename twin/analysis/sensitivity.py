@@ -17,6 +17,8 @@ import numpy as np
 
 from .calibration import PARAMETER_RANGES, run_with, soil_variant
 
+__all__ = ["DEFAULT_CHANNELS", "Sensitivity", "sensitivity"]
+
 DEFAULT_CHANNELS = ("A_acc_x", "A_acc_y", "B_acc_x", "B_acc_y", "B_vel_x", "B_vel_y", "Q3", "table_acc_x")
 
 

@@ -31,6 +31,8 @@ import numpy as np
 from .calibration import run_with, soil_variant
 from .sensitivity import DEFAULT_CHANNELS
 
+__all__ = ["format_table", "grid_points", "random_points", "sweep"]
+
 
 def grid_points(parameters: Mapping) -> list:
     """Every combination of ``parameters`` (name -> sequence of values), as dicts."""

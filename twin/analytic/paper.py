@@ -24,8 +24,14 @@ import functools
 
 import numpy as np
 
+from ..facility import state_vector
 from .rigid_body import (TwoBodyParameters, compile_model, forces_for, lagrange_residuals,
-                         solve_canonical, split_canonical, state_vector, symbols)
+                         solve_canonical, split_canonical, symbols)
+
+__all__ = [
+    "accelerations", "canonical", "eq35_generalized_force", "imposed_motion",
+    "inverse_dynamics", "residuals",
+]
 
 
 @functools.lru_cache(maxsize=None)

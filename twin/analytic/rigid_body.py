@@ -30,6 +30,12 @@ import numpy as np
 from ..facility import state_vector
 from ..force_elements import ElementSet
 
+__all__ = [
+    "Symbols", "TwoBodyParameters", "accelerations", "canonical", "canonical_form",
+    "compile_model", "forces_for", "inverse_dynamics", "lagrange_residuals", "residuals",
+    "solve_canonical", "split_canonical", "symbols",
+]
+
 # Exponents (p, q, r, s) of x^p y^q cos(alpha)^r sin(alpha)^s: every generalised force of a
 # linear element of Eq. (22) is quadratic in (x, y) and in (cos alpha, sin alpha).
 ELEMENT_MOMENTS = tuple((p, q, r, s) for p in range(3) for q in range(3 - p)

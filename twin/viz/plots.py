@@ -21,6 +21,13 @@ from .. import records
 from ..files import write_atomic
 from ..results import COORDINATES
 
+__all__ = [
+    "SPECTRUM_DAMPING", "SPECTRUM_PERIODS", "bode_figure", "comparison_figure",
+    "convergence_figure", "coordinates_figure", "design_model_figure", "histories_figure",
+    "impedance_figure", "imposed_computed_figure", "new_figure", "psa_figure", "save_figure",
+    "save_run_plots", "spectra_figure", "table_motion_figure", "tracking_figure",
+]
+
 SPECTRUM_DAMPING = 0.05
 """Damping ratio of the response spectra [-]."""
 SPECTRUM_PERIODS = np.geomspace(0.02, 5.0, 120)

@@ -35,6 +35,11 @@ from ..dynamics import pinocchio_configuration
 from ..force_elements import element_forces
 from ..sensors import point_kinematics
 
+__all__ = [
+    "EXAGGERATION", "MAX_FPS", "MAX_FRAMES", "Y_UP_TO_Z_UP", "Scene", "force_colours",
+    "frame_indices", "shown_coordinates",
+]
+
 EXAGGERATION = 1000.0
 """Default scale of the reaction mass's motion about its equilibrium [-]."""
 MAX_FPS = 25.0

@@ -22,6 +22,8 @@ import threading
 import time
 import weakref
 
+__all__ = ["MeshcatServer", "ServerError", "scene_commands", "shared_server"]
+
 HOST = "127.0.0.1"
 # run this file as __main__ without importing the twin package (pinocchio, scipy: seconds)
 _BOOT = "import runpy, sys; sys.argv[0] = sys.argv.pop(1); runpy.run_path(sys.argv[0], run_name='__main__')"

@@ -25,6 +25,8 @@ from ..files import write_atomic
 from .scene import EXAGGERATION, MAX_FPS, MAX_FRAMES, Scene
 from .server import MeshcatServer, scene_commands, shared_server
 
+__all__ = ["RecordingWindow", "export_html", "recording_visualizer", "run_viewer", "view"]
+
 
 class RecordingWindow:
     """A meshcat window without a server: keeps the scene tree for `static_html`."""
