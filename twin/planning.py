@@ -90,16 +90,17 @@ def facility_with_payload(facility: Facility, payload: Payload) -> Facility:
     return facility.modified(urdf=urdf, note=f"twin.planning: {payload}")
 
 
-def actuator_force_scale(facility: Facility, record, force) -> float:
+def actuator_force_scale(facility: Facility, record, force, *, baseline="polynomial") -> float:
     """Scale of `record` at which the force drive's command peaks at `force` [N] (> 0).
 
-    The force drive commands ``F = m_II a_ref`` and the reference (scaled, baseline-corrected
-    record) is linear in the scale, so the scale is exact without a run.
+    The force drive commands ``F = m_II a_ref`` and the reference (the scaled record after the
+    correction `baseline`, see `twin.records.reference_motion`) is linear in the scale, so the
+    scale is exact without a run.
     """
     if not (math.isfinite(force) and force > 0):
         raise ValueError(f"actuator_force_scale: force = {force!r} must be finite and > 0 [N]")
-    unit_peak = facility.table_mass * np.abs(reference_motion(record, scale=1.0).acc).max()
-    return float(force / unit_peak)
+    reference = reference_motion(record, scale=1.0, baseline=baseline)
+    return float(force / (facility.table_mass * np.abs(reference.acc).max()))
 
 
 @dataclass(frozen=True)
