@@ -10,10 +10,12 @@
 // facility's URDF text, and an adaptive Dormand-Prince 5(4) integrator with Hairer's error
 // norm and step-size control, as in scipy's dopri5, whose steps land on the record's samples.
 //
-// State (twin/kernels/state.py): z = [Q - Q_eq (nv) | Q' (nv) | internal (ni) | energy (4)],
+// State (twin/kernels/state.py): z = [Q - Q_eq (nv) | Q' (nv) | internal (ni)],
 // Q in the paper's coordinates: Q1, Q2, Q3 on the planar joint (world frame), then one
 // coordinate per further joint (Q4 the slide, then a specimen's). Pinocchio's planar joint holds
 // q = (x, y, cos th, sin th) and a body-frame velocity; Q1'', Q2'' = R (a_body + omega x v_body).
+// The energy audit's powers are integrated along the accepted steps with the fifth-order weights
+// (what an extra state would get, without steering the steps).
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -22,6 +24,7 @@
 
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/energy.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/parsers/urdf.hpp>
 
@@ -163,6 +166,7 @@ inline double bouc_wen_rate(const Hysteretic &h, double ud, double z) {
 }
 
 constexpr int N_ENERGY = 4;  // actuator work, soil dashpots, joint dashpots, hysteresis
+using Powers = std::array<double, N_ENERGY>;
 
 // The facility's model, built by Pinocchio's URDF parser from the very text the Python model
 // was built from; gravity (linear, angular) (6,) as the facility sets it.
@@ -214,7 +218,7 @@ class Kernel {
                              hysteretic(i, 2), hysteretic(i, 3), hysteretic(i, 4),
                              hysteretic(i, 5), hysteretic(i, 6)});
     ni_ = static_cast<int>(hysteretic_.size());
-    n_ = 2 * nv_ + ni_ + N_ENERGY;
+    n_ = 2 * nv_ + ni_;
     expect_size(q_eq, nv_, "q_eq");
     q_eq_.assign(q_eq.data(), q_eq.data() + nv_);
     if (!(dt > 0) || !std::isfinite(dt) || !std::isfinite(t0))
@@ -279,8 +283,9 @@ class Kernel {
     return dissipation;
   }
 
-  // z' = f(t, z), the state of twin/kernels/state.py (PythonKernel.rhs).
-  void rhs(double t, const State &z, State &dz) {
+  // z' = f(t, z), the state of twin/kernels/state.py, and the energy powers [W]
+  // (PythonKernel._rate).
+  void rhs(double t, const State &z, State &dz, Powers &power) {
     ++evaluations_;
     const double *Qd = z.data() + nv_;
     const double *internal = z.data() + 2 * nv_;
@@ -301,7 +306,6 @@ class Kernel {
     const double force = command_at(t);
     const double soil = accelerations(Q_.data(), Qd, force, dz.data() + nv_);
     for (int i = 0; i < nv_; ++i) dz[i] = Qd[i];
-    double *power = dz.data() + 2 * nv_ + ni_;
     power[0] = slide_force(force, Q_[3], Qd[3], k4_, d4_) * Qd[3];
     power[1] = soil;
     power[2] = joint_dissipation;
@@ -322,8 +326,9 @@ class Kernel {
   }
 
   // Dormand-Prince 5(4) from sample to sample of t_out (as scipy's ode('dopri5').integrate
-  // called at each sample): returns the states (n_times x size), Q'' (n_times x nv) and the
-  // kinetic and gravity's potential energy [J] (n_times x 2, Pinocchio's) at t_out.
+  // called at each sample): returns the states (n_times x size), Q'' (n_times x nv), the
+  // integrated powers [J] (n_times x 4) and the kinetic and gravity's potential energy [J]
+  // (n_times x 2, Pinocchio's) at t_out.
   nb::tuple run(Vec1 t_out, Vec1 y0, double rtol, Vec1 atol, std::int64_t max_steps) {
     const size_t n = t_out.shape(0);
     const size_t m = static_cast<size_t>(n_);
@@ -347,35 +352,42 @@ class Kernel {
     auto *states = new double[n * m];
     auto *qdd = new double[n * nv_];
     auto *mechanical = new double[n * 2];
+    auto *energy = new double[n * N_ENERGY];
     nb::capsule own_states(states, [](void *p) noexcept { delete[] static_cast<double *>(p); });
     nb::capsule own_qdd(qdd, [](void *p) noexcept { delete[] static_cast<double *>(p); });
     nb::capsule own_mech(mechanical, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_energy(energy, [](void *p) noexcept { delete[] static_cast<double *>(p); });
 
     State y(y0.data(), y0.data() + m);
     double x = t_out(0);
     std::copy(y.begin(), y.end(), states);
-    rhs(x, y, k1_);
+    rhs(x, y, k1_, p1_);
+    energy_.fill(0.0);
+    std::copy(energy_.begin(), energy_.end(), energy);
     {
       nb::gil_scoped_release release;
       for (size_t i = 1; i < n; ++i) {
         dopri5_to(x, y, t_out(i), rtol, tol, max_steps);
         std::copy(y.begin(), y.end(), states + m * i);
+        std::copy(energy_.begin(), energy_.end(), energy + N_ENERGY * i);
       }
       // the accelerations at the samples, evaluated afresh at (t_i, y_i) as the Python kernel
       // does; not counted as the integrator's evaluations
       const std::int64_t counted = evaluations_;
       for (size_t i = 0; i < n; ++i) {
         std::copy(states + m * i, states + m * (i + 1), y.begin());
-        rhs(t_out(i), y, f1_);
+        rhs(t_out(i), y, f1_, scratch_);
         std::copy(f1_.begin() + nv_, f1_.begin() + 2 * nv_, qdd + nv_ * i);
         for (int j = 0; j < nv_; ++j) Q_[j] = q_eq_[j] + y[j];
         set_configuration(Q_.data(), y.data() + nv_);
-        mechanical[2 * i] = pinocchio::computeKineticEnergy(model_, data_, q_, v_);
-        mechanical[2 * i + 1] = pinocchio::computePotentialEnergy(model_, data_, q_);
+        pinocchio::forwardKinematics(model_, data_, q_, v_);  // once, for both energies
+        mechanical[2 * i] = pinocchio::computeKineticEnergy(model_, data_);
+        mechanical[2 * i + 1] = pinocchio::computePotentialEnergy(model_, data_);
       }
       evaluations_ = counted;
     }
     return nb::make_tuple(Out2(states, {n, m}, own_states), Out2(qdd, {n, size_t(nv_)}, own_qdd),
+                          Out2(energy, {n, size_t(N_ENERGY)}, own_energy),
                           Out2(mechanical, {n, 2}, own_mech));
   }
 
@@ -383,15 +395,26 @@ class Kernel {
   std::int64_t steps() const { return steps_; }
   std::int64_t rejected() const { return rejected_; }
 
-  // One evaluation, for tests: z' at (t, z).
+  // One evaluation, for tests: z' at (t, z) (the evaluation is counted).
   Out1 rhs_py(double t, Vec1 z) {
     expect_size(z, n_, "z");
     State y(z.data(), z.data() + n_), dy(n_);
-    rhs(t, y, dy);
+    rhs(t, y, dy, scratch_);
     auto *out = new double[n_];
     std::copy(dy.begin(), dy.end(), out);
     nb::capsule own(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
     return Out1(out, {size_t(n_)}, own);
+  }
+
+  // The energy powers [W] at (t, z) (ENERGY_CHANNELS), for tests.
+  Out1 powers_py(double t, Vec1 z) {
+    expect_size(z, n_, "z");
+    State y(z.data(), z.data() + n_), dy(n_);
+    rhs(t, y, dy, scratch_);
+    auto *out = new double[N_ENERGY];
+    std::copy(scratch_.begin(), scratch_.end(), out);
+    nb::capsule own(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    return Out1(out, {size_t(N_ENERGY)}, own);
   }
 
  private:
@@ -427,7 +450,7 @@ class Kernel {
     double h = (dnf <= 1e-10 || dny <= 1e-10) ? 1e-6 : std::sqrt(dny / dnf) * 0.01;
     h = std::min(h, hmax);
     for (int i = 0; i < n_; ++i) y1_[i] = y[i] + h * f0[i];
-    rhs(x + h, y1_, f1_);
+    rhs(x + h, y1_, f1_, scratch_);
     double der2 = 0.0;
     for (int i = 0; i < n_; ++i) {
       const double sk = atol[i] + rtol * std::abs(y[i]);
@@ -480,21 +503,21 @@ class Kernel {
       }
       ++steps_;
       for (int i = 0; i < n_; ++i) y1[i] = y[i] + h * a21 * k1[i];
-      rhs(x + c2 * h, y1, k2);
+      rhs(x + c2 * h, y1, k2, p2_);
       for (int i = 0; i < n_; ++i) y1[i] = y[i] + h * (a31 * k1[i] + a32 * k2[i]);
-      rhs(x + c3 * h, y1, k3);
+      rhs(x + c3 * h, y1, k3, p3_);
       for (int i = 0; i < n_; ++i) y1[i] = y[i] + h * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]);
-      rhs(x + c4 * h, y1, k4);
+      rhs(x + c4 * h, y1, k4, p4_);
       for (int i = 0; i < n_; ++i)
         y1[i] = y[i] + h * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]);
-      rhs(x + c5 * h, y1, k5);
+      rhs(x + c5 * h, y1, k5, p5_);
       for (int i = 0; i < n_; ++i)
         ys[i] = y[i] + h * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i]);
       const double xph = x + h;
-      rhs(xph, ys, k6);
+      rhs(xph, ys, k6, p6_);
       for (int i = 0; i < n_; ++i)
         y1[i] = y[i] + h * (a71 * k1[i] + a73 * k3[i] + a74 * k4[i] + a75 * k5[i] + a76 * k6[i]);
-      rhs(xph, y1, k7);
+      rhs(xph, y1, k7, p7_);
       for (int i = 0; i < n_; ++i)
         err[i] = (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i]) * h;
       const double e = error_norm(err, y, y1, rtol, atol);
@@ -506,6 +529,12 @@ class Kernel {
       double hnew = h / fac;
       if (e <= 1.0) {
         facold = std::max(e, 1e-4);
+        // the powers along the accepted step, with the weights of the fifth-order solution; the
+        // step as the times' difference, as SciPy's step callback sees it
+        const double dx = xph - x;
+        for (int c = 0; c < N_ENERGY; ++c)
+          energy_[c] += dx * (a71 * p1_[c] + a73 * p3_[c] + a74 * p4_[c] + a75 * p5_[c] + a76 * p6_[c]);
+        p1_ = p7_;
         std::swap(k1, k7);
         std::swap(y, y1);
         x = xph;
@@ -534,6 +563,7 @@ class Kernel {
   std::vector<Hysteretic> hysteretic_;
   std::vector<double> q_eq_, Q_, command_, slope_;
   State k1_, k2_, k3_, k4s_, k5_, k6_, k7_, y1_, ys_, err_, f1_;
+  Powers p1_{}, p2_{}, p3_{}, p4_{}, p5_{}, p6_{}, p7_{}, scratch_{}, energy_{};
   Eigen::VectorXd q_, v_, tau_;
   std::vector<pinocchio::Force> fext_;
   std::int64_t evaluations_ = 0, steps_ = 0, rejected_ = 0;
@@ -557,6 +587,7 @@ NB_MODULE(twin_kernel, m) {
       .def("run", &Kernel::run, nb::arg("t_out"), nb::arg("y0"), nb::arg("rtol"), nb::arg("atol"),
            nb::arg("max_steps"))
       .def("rhs", &Kernel::rhs_py, nb::arg("t"), nb::arg("z"))
+      .def("powers", &Kernel::powers_py, nb::arg("t"), nb::arg("z"))
       .def("command_at", &Kernel::command_at, nb::arg("t"))
       .def_prop_ro("size", &Kernel::size)
       .def_prop_ro("nv", &Kernel::nv)

@@ -134,12 +134,14 @@ def test_single_evaluations_and_command_match_python(compiled):
                                rtol=1e-12, atol=1e-9 * np.abs(drive.command).max())
     for _ in range(20):
         t = rng.uniform(0, drive.t[-1])
-        z = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 0.1, 1), rng.normal(0, 1e-2, 4),
-                            rng.normal(0, 1e3, 4)])
+        z = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 0.1, 1), rng.normal(0, 1e-2, 4)])
         expected = reference.rhs(t, z)
         scale = np.abs(expected).max()
         # same terms in the same order: equal to a few ulps of the largest term
         np.testing.assert_allclose(closed_form.rhs(t, z), expected, rtol=0, atol=1e-13 * scale)
+        powers = reference.powers(t, z)
+        np.testing.assert_allclose(closed_form.powers(t, z), powers, rtol=0, atol=1e-13 * np.abs(powers).max())
+        np.testing.assert_allclose(per_element.powers(t, z), powers, rtol=0, atol=1e-9 * np.abs(powers).max())
         # the per-element sums add the same forces in another order: round-off of the sum of
         # |k u| over the elements, far below 1e-9 of the response
         np.testing.assert_allclose(per_element.rhs(t, z), expected, rtol=0, atol=1e-9 * scale)
@@ -152,10 +154,14 @@ def test_single_evaluations_with_joint_elements_match_python(compiled, eucentre)
     reference, compiled_kernel = (kind(facility, drive, q_eq) for kind in (kernels.PythonKernel, kernels.CompiledKernel))
     rng = np.random.default_rng(11)
     for _ in range(20):
-        z = np.concatenate([rng.normal(0, 1e-3, 7), rng.normal(0, 1e-2, 7), rng.normal(0, 3e-3, 1), np.zeros(4)])
-        expected = reference.rhs(rng.uniform(0, 10), z)
-        np.testing.assert_allclose(compiled_kernel.rhs(rng.uniform(0, 10) * 0 + 1.0, z) * 0 + compiled_kernel.rhs(1.0, z),
-                                   reference.rhs(1.0, z), rtol=0, atol=1e-13 * np.abs(expected).max())
+        z = np.concatenate([rng.normal(0, 1e-3, 7), rng.normal(0, 1e-2, 7), rng.normal(0, 3e-3, 1)])
+        t = rng.uniform(0, 10)
+        expected = reference.rhs(t, z)
+        # same terms in the same order, the joint elements' forces, rates and powers included
+        np.testing.assert_allclose(compiled_kernel.rhs(t, z), expected, rtol=0,
+                                   atol=1e-13 * np.abs(expected).max())
+        powers = reference.powers(t, z)
+        np.testing.assert_allclose(compiled_kernel.powers(t, z), powers, rtol=0, atol=1e-13 * np.abs(powers).max())
 
 
 def test_joint_accelerations_satisfy_the_mass_matrix_equations(eucentre):
@@ -174,13 +180,20 @@ def test_joint_accelerations_satisfy_the_mass_matrix_equations(eucentre):
         a = np.r_[c * qdd[0] + s * qdd[1] + qd[2] * v[1], -s * qdd[0] + c * qdd[1] - qd[2] * v[0], qdd[2:]]
         P = pinocchio_configuration(q)
         M = pin.crba(model, data, P)
-        M = np.triu(M) + np.triu(M, 1).T
-        h = pin.rnea(model, data, P, v, np.zeros(7))
-        tau = M @ a + h
-        # generalised forces: the body-frame planar force is R^T of the world-frame one
+        M = np.triu(M) + np.triu(M, 1).T  # Pinocchio fills the upper triangle
+        h = pin.rnea(model, data, P, v, np.zeros(7))  # Coriolis, centrifugal and gravity
+        # the generalised forces ABA was given: the soil and the external force on the planar
+        # joint in its body frame, the slide force, the joints' external forces
+        fx, fy, mz = twin.force_elements.soil_wrench(facility.spring_sums, facility.dashpot_sums,
+                                                     q[0], q[1], c, s, qd[0], qd[1], qd[2])
+        tau = np.r_[twin.dynamics.to_body(c, s, fx + external[0], fy + external[1]), mz + external[2],
+                    external[3:]]
+        tau[3] += twin.drive.slide_force(2e5, q[3], qd[3], facility.oil_column_stiffness,
+                                         facility.oil_column_damping)
+        np.testing.assert_allclose(M @ a + h, tau, rtol=0, atol=1e-9 * np.abs(tau).max())
+        # and Pinocchio's RNEA route of twin.dynamics.inverse_dynamics gives `external` back
         forces = twin.dynamics.inverse_dynamics(facility, q, qd, qdd, 2e5)
-        np.testing.assert_allclose(forces, external, rtol=0, atol=1e-7 * np.abs(external).max())
-        assert np.all(np.isfinite(tau))
+        np.testing.assert_allclose(forces, external, rtol=0, atol=1e-9 * np.abs(tau).max())
 
 
 def test_fallback_warns_and_runs_python(no_compiled_cache, monkeypatch):
@@ -211,14 +224,14 @@ def test_compiled_errors_name_the_argument(compiled):
     t = drive.t[:50]
     atol = 1e-6 * kernel.layout.default_atol_scale()
     n = kernel.layout.size
-    assert n == 12
+    assert n == 8
     with pytest.raises(ValueError, match=r"atol\[3\] = -1.*must be finite and > 0"):
         kernel.run(t, np.zeros(n), 1e-6, np.where(np.arange(n) == 3, -1.0, atol))
-    with pytest.raises(ValueError, match="atol: expected 12 values, got 3"):
+    with pytest.raises(ValueError, match="atol: expected 8 values, got 3"):
         kernel.run(t, np.zeros(n), 1e-6, atol[:3])
     with pytest.raises(ValueError, match=r"t_out\[2\].*times must increase"):
         kernel.run(np.array([0.0, 0.01, 0.01]), np.zeros(n), 1e-6, atol)
-    with pytest.raises(ValueError, match="y0: expected 12 values"):
+    with pytest.raises(ValueError, match="y0: expected 8 values"):
         kernel.run(t, np.zeros(4), 1e-6, atol)
     with pytest.raises(RuntimeError, match="integration failed at t = .*more than 1 steps"):
         kernel._kernel.run(t, np.zeros(n), 1e-10, atol * 1e-4, 1)

@@ -14,7 +14,9 @@ from .analysis.modes import FrequencyResponse, Mode, modes
 from .analysis.sensitivity import Sensitivity
 from .analysis.sweep import sweep
 from .drive import Drive, make_drive
+from .energy import EnergyAudit
 from .facility import Facility, FacilityError, Limits, Sensor, Specimen
+from .force_elements import BoucWen, JointSpringDashpot
 from .planning import Payload, Plan, plan
 from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
@@ -22,8 +24,8 @@ from .simulation import simulate
 from .tracking import Tracking, table_tracking
 
 __all__ = [
-    "Calibration", "Drive", "Facility", "FacilityError", "FrequencyResponse", "LimitCheck",
-    "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
+    "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "JointSpringDashpot",
+    "LimitCheck", "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
     "ReferenceMotion", "Result", "Sensitivity", "Sensor", "Specimen", "Tracking", "calibrate",
     "el_centro", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
     "simulate", "static_equilibrium", "sweep", "table_tracking",

@@ -63,7 +63,7 @@ class EnergyAudit:
     @property
     def closes(self) -> bool:
         """Whether the balance closes to the tolerance."""
-        return self.max_residual <= self.tolerance
+        return bool(self.max_residual <= self.tolerance)
 
     def summary(self) -> dict:
         """The final values [J], the largest residual, its share of the scale, and the verdict."""
@@ -72,7 +72,7 @@ class EnergyAudit:
         return {**{f"{name}_J": float(getattr(self, name)[-1]) for name in terms},
                 "max_residual_J": self.max_residual,
                 "relative_residual": self.max_residual / self.scale if self.scale > 0 else 0.0,
-                "tolerance_J": self.tolerance, "closes": self.closes}
+                "tolerance_J": float(self.tolerance), "closes": self.closes}
 
 
 def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:

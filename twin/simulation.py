@@ -28,7 +28,7 @@ __all__ = ["DEFAULT_ATOL_SCALE", "simulate"]
 
 # Default absolute tolerances per unit of rtol of a four-coordinate facility (dQ1..dQ4, Q1'..Q4'),
 # as `twin.kernels.StateLayout.default_atol_scale` gives them for any facility.
-DEFAULT_ATOL_SCALE = kernels.StateLayout(4, n_energy=0).default_atol_scale()
+DEFAULT_ATOL_SCALE = kernels.StateLayout(4).default_atol_scale()
 
 
 def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0, rtol: float = 1e-6,
@@ -50,7 +50,7 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     atol : float or (2 nv + n_internal,) array, optional
         Absolute tolerance on (dQ [m, rad], Q' [m/s, rad/s], internal states [m, rad]); default
         ``rtol`` x (1e-6, 1e-6, 1e-7, 1e-3, 1e-4 per further joint, then x 100 for the rates,
-        1e-4 per internal state). The energy audit's integrals are not steered by it.
+        1e-4 per internal state).
     t_end : float, optional
         End of the run [s], default the record's duration; past the record the drive holds
         (see `Drive`), so a longer run shows the free decay.
@@ -78,15 +78,16 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     the_drive = make_drive(facility, record, drive, scale=scale, baseline=baseline)
     nv = facility.model.nv
     layout = kernels.StateLayout.of(facility)
-    controlled = 2 * nv + layout.n_internal
-    scale_atol = layout.default_atol_scale()
     if atol is None:
-        atol = rtol * scale_atol
+        atol = rtol * layout.default_atol_scale()
     else:
-        atol = np.concatenate([np.broadcast_to(np.asarray(atol, dtype=float), (controlled,)),
-                               rtol * scale_atol[controlled:]])
+        try:
+            atol = np.broadcast_to(np.asarray(atol, dtype=float), (layout.size,)).copy()
+        except ValueError:
+            raise ValueError(f"atol: expected one value or {layout.size} (dQ, Q', internal states), "
+                             f"got shape {np.shape(atol)}") from None
     if not np.all(np.isfinite(atol) & (atol > 0)):
-        raise ValueError(f"atol = {atol[:controlled].tolist()}: must be finite and > 0")
+        raise ValueError(f"atol = {atol.tolist()}: must be finite and > 0")
     if kernel == "compiled" and kernels.load()[0] is None:
         warnings.warn(f"twin: {kernels.load()[1]}; running on the Python kernel (slower, same "
                       "results)", RuntimeWarning, stacklevel=2)
@@ -97,7 +98,7 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     started = time.perf_counter()
     q_eq = static_equilibrium(facility)
     the_kernel = kernels.make_kernel(kernel, facility, the_drive, q_eq)
-    states, qdd, mechanical = the_kernel.run(t_out, z0, rtol, atol, progress=progress)
+    states, qdd, energy, mechanical = the_kernel.run(t_out, z0, rtol, atol, progress=progress)
     wall_time = time.perf_counter() - started
 
     q = states[:, layout.position] + q_eq
@@ -107,9 +108,9 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
         facility, record, the_drive, scale=scale, t=t_out, q=q, qd=qd, qdd=qdd,
         actuator_force=slide_force(command, q[:, 3], qd[:, 3], facility.oil_column_stiffness,
                                    facility.oil_column_damping),
-        equilibrium=q_eq, internal=states[:, layout.internal], energy=states[:, layout.energy],
+        equilibrium=q_eq, internal=states[:, layout.internal], energy=energy,
         mechanical=mechanical,
-        stats=dict(the_kernel.stats, wall_time_s=wall_time, rtol=rtol, atol=atol[:controlled].tolist(),
+        stats=dict(the_kernel.stats, wall_time_s=wall_time, rtol=rtol, atol=atol.tolist(),
                    kernel=kernel, integrator=_INTEGRATORS[kernel]))
     if not result.energy.closes:
         audit = result.energy

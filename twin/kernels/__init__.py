@@ -1,6 +1,6 @@
 """Two kernels, one interface: `PythonKernel` (the readable reference) and `CompiledKernel`
 (src/twin_kernel.cpp), each built from ``(facility, drive, q_eq)`` with ``run(t_out, z0, rtol,
-atol) -> (states, qdd, mechanical)``, ``rhs(t, z)``, ``command_at(t)``, ``layout`` (`StateLayout`) and
+atol) -> (states, qdd, energy, mechanical)``, ``rhs(t, z)``, ``powers(t, z)``, ``command_at(t)``, ``layout`` (`StateLayout`) and
 ``stats``; `make_kernel` picks one by name.
 
 What the compiled kernel mirrors, with the Python definition it is cross-tested against
@@ -20,6 +20,7 @@ joint powers in ``rhs``                `twin.force_elements.JointElements.forces
 ``command_at``                         `twin.drive.Drive.command_at`
 ``accelerations`` (frames, ABA)        `twin.dynamics.Dynamics.accelerations`, `to_body`, `to_world`
 ``rhs`` (state, energy powers)         `PythonKernel._rate`, `twin.kernels.state`
+energy quadrature in ``dopri5_to``     `PythonKernel.run`'s step callback, `DOPRI5_WEIGHTS`
 ``dopri5_to`` (coefficients, control)  SciPy's ``ode('dopri5')`` via `integrate_on_grid`
 =====================================  ===================================================
 """

@@ -90,8 +90,8 @@ class CompiledKernel:
     def run(self, t_out, z0, rtol: float, atol, *, progress: bool = False):
         """Integrate from ``z0`` (size,) at ``t_out[0]`` through ``t_out`` (n_times,) [s].
 
-        Returns ``(states (n_times x size), qdd (n_times x nv), mechanical (n_times x 2))`` as
-        `PythonKernel.run`; ``progress`` is accepted for
+        Returns ``(states, qdd, energy, mechanical)`` as `PythonKernel.run`; ``progress`` is
+        accepted for
         `PythonKernel`'s interface (a compiled run is over in a fraction of a second).
         """
         return self._kernel.run(_c(t_out), _c(z0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE)
@@ -99,6 +99,10 @@ class CompiledKernel:
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""
         return self._kernel.rhs(float(t), _c(z))
+
+    def powers(self, t: float, z) -> np.ndarray:
+        """The energy powers [W] (`ENERGY_CHANNELS`) at (t [s], z (size,)), for checks."""
+        return self._kernel.powers(float(t), _c(z))
 
     def command_at(self, t: float) -> float:
         """F_cmd(t) [N], the C++ mirror of `Drive.command_at`."""

@@ -8,6 +8,7 @@ step-size control.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 import pinocchio as pin
@@ -16,7 +17,7 @@ from scipy.integrate import ode
 from ..drive import slide_force
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
 from ..force_elements import JointElements, soil_dissipation
-from .state import StateLayout
+from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, StateLayout
 
 __all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
 
@@ -51,13 +52,15 @@ class PythonKernel:
         self._has_elements = bool(self.elements)
         self.evaluations = 0
         self.stats = {}
+        self._powers = deque(maxlen=6)  # the powers of the last evaluations: one step's stages 2..7
 
     def command_at(self, t: float) -> float:
         """F_cmd(t) [N] (`Drive.command_at`)."""
         return self.drive.command_at(t)
 
     def _rate(self, t, z) -> list:
-        """z' at (t [s], z) on plain floats (the hot path)."""
+        """z' at (t [s], z) on plain floats (the hot path); the energy powers [W] of
+        `ENERGY_CHANNELS` are kept for the step callback."""
         self.evaluations += 1
         nv = self._nv
         q = [a + b for a, b in zip(self.q_eq, z)]  # q_eq has nv values
@@ -72,20 +75,29 @@ class PythonKernel:
         w = qd[2]
         soil = soil_dissipation(self._soil_dashpots, math.cos(q[2]), math.sin(q[2]), qd[0], qd[1], w)
         actuator = slide_force(force, q[SLIDE_INDEX], qd[SLIDE_INDEX], self._k4, self._d4) * qd[SLIDE_INDEX]
-        return qd + qdd + internal_rates + [actuator, soil, joint_power, hysteresis]
+        self._powers.append((actuator, soil, joint_power, hysteresis))
+        return qd + qdd + internal_rates
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""
         return np.array(self._rate(float(t), [float(v) for v in z]))
 
+    def powers(self, t: float, z) -> np.ndarray:
+        """The energy powers [W] (`ENERGY_CHANNELS`) at (t [s], z (size,)), for checks."""
+        self.rhs(t, z)
+        return np.array(self._powers[-1])
+
     def run(self, t_out, z0, rtol: float, atol, *, progress: bool = False):
         """Integrate from ``z0`` (size,) at ``t_out[0]`` through ``t_out`` (n_times,) [s]
         (``progress``: a progress bar).
 
-        Returns ``(states (n_times x size), qdd (n_times x nv), mechanical (n_times x 2))``, the
-        last the kinetic and gravity's potential energy [J] (Pinocchio's). SciPy's dopri5 takes one
+        Returns ``(states (n_times x size), qdd (n_times x nv), energy (n_times x 4),
+        mechanical (n_times x 2))``: the integrated powers [J] of `ENERGY_CHANNELS`, and the
+        kinetic and gravity's potential energy [J] (Pinocchio's). SciPy's dopri5 takes one
         scalar atol: the state is integrated divided component-wise by ``atol / min(atol)``,
-        which gives the same error test as a vector atol.
+        which gives the same error test as a vector atol. Its step callback adds each accepted
+        step's powers with the fifth-order weights: the last six evaluations before it are
+        that step's stages 2..7, stage 1 is the previous step's stage 7.
         """
         units = np.asarray(atol, dtype=float) / np.min(atol)
         unit_list = units.tolist()
@@ -94,10 +106,30 @@ class PythonKernel:
         def scaled(t, y):
             return [r / u for r, u in zip(rate(t, [v * u for v, u in zip(y.tolist(), unit_list)]), unit_list)]
 
+        b1, _, b3, b4, b5, b6 = DOPRI5_WEIGHTS
+        energy = [0.0] * len(ENERGY_CHANNELS)
+        step = {"t": float(t_out[0])}
         self.evaluations = 0
+        self._rate(float(t_out[0]), np.asarray(z0, dtype=float).tolist())
+        step["p1"] = self._powers[-1]
+
+        def accepted(t, y):
+            if t > step["t"]:
+                _, p3, p4, p5, p6, p7 = self._powers
+                h = t - step["t"]
+                for c, (e1, e3, e4, e5, e6) in enumerate(zip(step["p1"], p3, p4, p5, p6)):
+                    energy[c] += h * (b1 * e1 + b3 * e3 + b4 * e4 + b5 * e5 + b6 * e6)
+                step["t"], step["p1"] = t, p7
+
+        energies = np.zeros((t_out.size, len(ENERGY_CHANNELS)))
+
+        def sample(i):
+            energies[i] = energy
+
         states = integrate_on_grid(scaled, np.asarray(z0, dtype=float) / units, t_out, rtol=rtol,
-                                   atol=float(np.min(atol)), progress=progress) * units
-        counted = self.evaluations
+                                   atol=float(np.min(atol)), progress=progress, step_callback=accepted,
+                                   sample_callback=sample) * units
+        counted = self.evaluations - 1  # the start's evaluation is the integrator's first one again
         nv = self.layout.nv
         qdd = np.array([self._rate(t, z)[nv:2 * nv] for t, z in zip(t_out.tolist(), states.tolist())])
         self.evaluations = counted
@@ -108,14 +140,19 @@ class PythonKernel:
             q = pinocchio_configuration(self.q_eq + z[:nv])
             mechanical[i] = (pin.computeKineticEnergy(model, data, q, pinocchio_velocity(self.q_eq + z[:nv], z[nv:2 * nv])),
                              pin.computePotentialEnergy(model, data, q))
-        return states, qdd, mechanical
+        return states, qdd, energies, mechanical
 
 
-def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=False) -> np.ndarray:
+def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=False,
+                      step_callback=None, sample_callback=None) -> np.ndarray:
     """Integrate ``y' = rhs(t, y)`` with SciPy's ``ode(method)`` stepped from one grid time
     ``t_out`` [s] to the next (no step straddles a kink of an input piecewise linear on the
-    grid); the states (n_times x n_state). A failed step is a RuntimeError saying where."""
+    grid); the states (n_times x n_state). A failed step is a RuntimeError saying where.
+    ``step_callback(t, y)`` is called after each accepted step (and at each interval's start),
+    ``sample_callback(i)`` at each grid time ``t_out[i]`` once the state is there."""
     solver = ode(rhs).set_integrator(method, rtol=rtol, atol=atol, nsteps=MAX_STEPS_PER_SAMPLE)
+    if step_callback is not None:
+        solver.set_solout(step_callback)
     solver.set_initial_value(y0, t_out[0])
     states = np.empty((t_out.size, np.size(y0)))
     states[0] = y0
@@ -126,6 +163,8 @@ def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=F
         if not solver.successful():
             raise RuntimeError(f"integration failed at t = {solver.t:.6g} s ({method} status "
                                f"{solver.get_return_code()})")
+        if sample_callback is not None:
+            sample_callback(i)
         if bar is not None and i % chunk == 0:
             bar.update(chunk)
     if bar is not None:

@@ -1,14 +1,16 @@
 """The state both kernels integrate, laid out once.
 
-    z = [ Q - Q_eq (nv) | Q' (nv) | internal (n_internal) | energy (n_energy) ]
+    z = [ Q - Q_eq (nv) | Q' (nv) | internal (n_internal) ]
 
 ``Q`` in the paper's coordinates: Q1, Q2 [m] and Q3 [rad] of the reaction mass on the planar
 joint (world frame), Q4 [m] on the slide, then one coordinate per further joint of the URDF
 (a specimen's), in Pinocchio's joint order. The internal states are the joint elements'
-(one ``z`` per `twin.force_elements.BoucWen`, in the facility's element order). The energy
-block integrates the powers of `ENERGY_CHANNELS` [J]; it is carried with a vanishing weight in
-the error norm (``ENERGY_ATOL_SCALE``), so it follows the steps the motion needs without
-steering them.
+(one ``z`` per `twin.force_elements.BoucWen`, in the facility's element order).
+
+Beside the state, both kernels integrate the powers of `ENERGY_CHANNELS` [W] along each
+accepted step with the weights of Dormand-Prince's fifth-order solution (`DOPRI5_WEIGHTS`): the
+value an extra state would get, without entering the error test, so the steps stay those the
+motion needs.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ import numpy as np
 
 from ..dynamics import SLIDE_INDEX
 
-__all__ = ["ENERGY_CHANNELS", "StateLayout"]
+__all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "StateLayout"]
 
 # Integrated powers, in this order in both kernels: the actuator's work on the table (the
 # force along the slide, oil column included, times Q4'), and the energy dissipated by the
@@ -27,23 +29,24 @@ ENERGY_CHANNELS = ("actuator_work", "soil_dashpots", "joint_dashpots", "hysteres
 
 # Absolute tolerances per unit of rtol: a micrometre / microradian on the reaction mass, a
 # millimetre on the table, 0.1 mm (or mrad) on any further joint and Bouc-Wen variable; rates
-# x 100/s. The energy block's 1e150 J takes it out of the error test (its share of Hairer's
-# norm is below 1e-290) while its values stay far from underflow.
+# x 100/s.
 REACTION_MASS_ATOL = (1e-6, 1e-6, 1e-7)
 SLIDE_ATOL = 1e-3
 JOINT_ATOL = 1e-4
 RATE_FACTOR = 100.0
-ENERGY_ATOL_SCALE = 1e150
+
+# Dormand & Prince (1980): the fifth-order solution's weights of stages 1..6 (stage 7's is 0),
+# as SciPy's dopri5 and src/twin_kernel.cpp use them.
+DOPRI5_WEIGHTS = (35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0)
 
 
 @dataclass(frozen=True)
 class StateLayout:
     """Sizes and slices of the state of a facility: ``nv`` coordinates, ``n_internal`` internal
-    states, ``n_energy`` integrated powers."""
+    states."""
 
     nv: int
     n_internal: int = 0
-    n_energy: int = len(ENERGY_CHANNELS)
 
     @classmethod
     def of(cls, facility) -> "StateLayout":
@@ -54,7 +57,7 @@ class StateLayout:
 
     @property
     def size(self) -> int:
-        return 2 * self.nv + self.n_internal + self.n_energy
+        return 2 * self.nv + self.n_internal
 
     @property
     def position(self) -> slice:
@@ -68,21 +71,16 @@ class StateLayout:
     def internal(self) -> slice:
         return slice(2 * self.nv, 2 * self.nv + self.n_internal)
 
-    @property
-    def energy(self) -> slice:
-        return slice(2 * self.nv + self.n_internal, self.size)
-
     def default_atol_scale(self) -> np.ndarray:
         """Absolute tolerances per unit of rtol (size,), see the module's constants."""
         position = np.full(self.nv, JOINT_ATOL)
         position[:3] = REACTION_MASS_ATOL
         position[SLIDE_INDEX] = SLIDE_ATOL
-        return np.concatenate([position, RATE_FACTOR * position, np.full(self.n_internal, JOINT_ATOL),
-                               np.full(self.n_energy, ENERGY_ATOL_SCALE)])
+        return np.concatenate([position, RATE_FACTOR * position, np.full(self.n_internal, JOINT_ATOL)])
 
     def initial_state(self, dq=None, qd=None) -> np.ndarray:
         """The state at the start: offsets ``dq`` from the equilibrium and rates ``qd`` (nv,),
-        internal states and energies zero."""
+        internal states zero."""
         z = np.zeros(self.size)
         if dq is not None:
             z[self.position] = dq
