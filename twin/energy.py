@@ -26,8 +26,8 @@ from .kernels.state import ENERGY_CHANNELS
 __all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "energy_audit"]
 
 # Residual allowed, per unit of rtol, of the largest energy term: the global error of a run
-# grows over its ~10^4 steps to a few hundred local tolerances (measured on EUCENTRE, El Centro,
-# both drives, rtol 1e-4..1e-8: 1-3 x rtol); ten times that is the margin.
+# accumulates over its ~10^4 steps (measured on EUCENTRE, El Centro, rtol 1e-4..1e-8: 0.4-0.8 x
+# rtol with the stroke drive, 3.6-8.6 x rtol with the force drive); ten times the worst is the margin.
 ENERGY_TOLERANCE = 100.0
 # Round-off floor per unit of the largest absolute energy (gravity's potential of a table 3 m
 # up is ~1e6 J, so its differences carry ~1e-10 J of rounding): a hundred ulps.
