@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .records import Record, ReferenceMotion, reference_motion
+from .records import G, MAX_GROUND_ACCELERATION, Record, RecordError, ReferenceMotion, reference_motion
 
 __all__ = ["DRIVES", "Drive", "make_drive", "slide_force"]
 
@@ -90,6 +90,11 @@ def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float =
                          "column is what connects the piston to the table); use drive='force'")
     if not math.isfinite(scale):
         raise ValueError(f"scale = {scale!r}: must be finite")
+    peak = abs(scale) * float(np.abs(record.acc).max())
+    if peak > MAX_GROUND_ACCELERATION:
+        raise RecordError(f"scale = {scale!r}: {record.name or record.source or 'the record'} scaled reaches "
+                          f"{peak:.4g} m/s^2 ({peak / G:.3g} g), beyond any ground motion (at most "
+                          f"{MAX_GROUND_ACCELERATION / G:g} g)")
     ref = reference_motion(record, scale=scale, baseline=baseline)
     if kind == "force":
         command = facility.table_mass * ref.acc

@@ -49,8 +49,8 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
         Relative tolerance of the Dormand-Prince integrator [-].
     atol : float or (2 nv + n_internal,) array, optional
         Absolute tolerance on (dQ [m, rad], Q' [m/s, rad/s], internal states [m, rad]); default
-        ``rtol`` x (1e-6, 1e-6, 1e-7, 1e-3, 1e-4 per further joint, then x 100 for the rates,
-        1e-4 per internal state).
+        ``rtol`` x (1e-6, 1e-6, 1e-7, then 1e-4 for Q4 and each further joint; x 100 for the
+        rates; 1e-4 per internal state), `twin.kernels.state`.
     t_end : float, optional
         End of the run [s], default the record's duration; past the record the drive holds
         (see `Drive`), so a longer run shows the free decay.

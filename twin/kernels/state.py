@@ -18,8 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dynamics import SLIDE_INDEX
-
 __all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "StateLayout"]
 
 # Integrated powers, in this order in both kernels: the actuator's work on the table (the
@@ -27,11 +25,12 @@ __all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "StateLayout"]
 # soil's dashpots, by the joints' dashpots and absorbed by the Bouc-Wen springs' z-part.
 ENERGY_CHANNELS = ("actuator_work", "soil_dashpots", "joint_dashpots", "hysteresis")
 
-# Absolute tolerances per unit of rtol: a micrometre / microradian on the reaction mass, a
-# millimetre on the table, 0.1 mm (or mrad) on any further joint and Bouc-Wen variable; rates
-# x 100/s.
+# Absolute tolerances per unit of rtol: a micrometre (a tenth of a microradian) on the reaction
+# mass, a tenth of a millimetre (or milliradian) on the slide, any further joint and Bouc-Wen
+# variable; rates x 100/s. (The slide's was a millimetre, sized for the stroke drive's ~0.1 m
+# strokes; the force drive's ~1 mm ones then sat at atol, and its peak error was 1.0e-6 of the
+# peak response at rtol 1e-6 on El Centro, 0.86e-6 now, for 0.1 % more evaluations.)
 REACTION_MASS_ATOL = (1e-6, 1e-6, 1e-7)
-SLIDE_ATOL = 1e-3
 JOINT_ATOL = 1e-4
 RATE_FACTOR = 100.0
 
@@ -75,7 +74,6 @@ class StateLayout:
         """Absolute tolerances per unit of rtol (size,), see the module's constants."""
         position = np.full(self.nv, JOINT_ATOL)
         position[:3] = REACTION_MASS_ATOL
-        position[SLIDE_INDEX] = SLIDE_ATOL
         return np.concatenate([position, RATE_FACTOR * position, np.full(self.n_internal, JOINT_ATOL)])
 
     def initial_state(self, dq=None, qd=None) -> np.ndarray:
