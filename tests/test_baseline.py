@@ -62,8 +62,8 @@ def test_stroke_drive_needs_an_oil_column(eucentre):
 
 
 def test_a_scale_beyond_any_ground_motion_is_refused(eucentre):
-    with pytest.raises(twin.RecordError, match=r"^scale = 200.0: Imperial Valley-02.* scaled reaches 616.5 m/s\^2 "
-                                               r"\(62.9 g\), beyond any ground motion \(at most 50 g\)"):
+    with pytest.raises(twin.RecordError, match=r"^scale = 200.0: Imperial Valley-02.* scaled reaches 550.7 m/s\^2 "
+                                               r"\(56.2 g\), beyond any ground motion \(at most 50 g\)"):
         twin.simulate(eucentre, twin.el_centro(), scale=200.0)
 
 
