@@ -30,8 +30,9 @@ import numpy as np
 
 import twin
 from twin import kernels
+from twin.drive import slide_force
+from twin.dynamics import REACTION_MASS_JOINT, TABLE_JOINT
 from twin.force_elements import soil_wrench
-from twin.simulation import PythonKernel
 
 DRIVE = "stroke"
 
@@ -104,21 +105,20 @@ class Loads:
 
     def __init__(self, facility, record):
         self.q_eq = twin.static_equilibrium(facility)
-        drive = twin.make_drive(facility, record, DRIVE)
-        self.command_at = PythonKernel(facility, drive, self.q_eq, np.ones(8)).command_at
+        self.command_at = twin.make_drive(facility, record, DRIVE).command_at
         self.K, self.C = facility.spring_sums, facility.dashpot_sums
         self.k4, self.d4 = facility.oil_column_stiffness, facility.oil_column_damping
 
     def __call__(self, t, x, y, th, z, xd, yd, w, zd):
         fx, fy, mz = soil_wrench(self.K, self.C, x, y, np.cos(th), np.sin(th), xd, yd, w)
-        return fx, fy, mz, self.command_at(t) - self.k4 * z - self.d4 * zd
+        return fx, fy, mz, slide_force(self.command_at(t), z, zd, self.k4, self.d4)
 
 
 def bodies(facility):
     """(mass, centre of gravity in the joint frame, 3x3 inertia about it, joint placement) x 2."""
     m = facility.model
     return [(m.inertias[j].mass, m.inertias[j].lever.copy(), m.inertias[j].inertia.copy(),
-             m.jointPlacements[j].translation.copy()) for j in (1, 2)]
+             m.jointPlacements[j].translation.copy()) for j in (REACTION_MASS_JOINT, TABLE_JOINT)]
 
 
 # ------------------------------------------------------------------ MuJoCo
@@ -289,7 +289,7 @@ def springs(repeat):
             actuator_damping=eucentre.oil_column_damping, gravity=eucentre.gravity)
         drive = twin.make_drive(facility, record, DRIVE)
         q_eq = twin.static_equilibrium(facility)
-        atol = 1e-6 * twin.simulation.DEFAULT_ATOL_SCALE
+        atol = 1e-6 * kernels.StateLayout.of(facility).default_atol_scale()
         walls = []
         for per_element in (False, True):
             kernel = kernels.CompiledKernel(facility, drive, q_eq, per_element=per_element)

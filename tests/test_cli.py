@@ -57,6 +57,20 @@ def test_force_drive_and_record_file(tmp_path, capsys):
     assert summary["drive"] == "force" and summary["stats"]["kernel"] == "python"
 
 
+def test_baseline_none_drives_with_the_record_as_given(tmp_path, capsys):
+    record_file = tmp_path / "ramp.txt"
+    t = np.arange(201) * 0.01
+    np.savetxt(record_file, np.column_stack([t, np.full(t.size, 0.05)]))  # a mean stroke of 0.1 m at 2 s
+    code = main(["simulate", "--record", str(record_file), "--baseline", "none", "--out", str(tmp_path / "o"), "--quiet"])
+    assert code == 0
+    assert "energy balance: residual" in capsys.readouterr().out
+    header, *rows = (tmp_path / "o" / "response.csv").read_text().splitlines()
+    column = header.split(",").index("reference_stroke [m]")
+    assert float(rows[-1].split(",")[column]) == pytest.approx(0.5 * 0.05 * 2.0 ** 2, rel=1e-9)
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["energy"]["closes"] is True
+
+
 @pytest.mark.parametrize("args, message", [
     (["--record", "missing.AT2"], "missing.AT2"),
     (["--facility", "nowhere.toml"], "nowhere.toml"),

@@ -115,3 +115,12 @@ def test_bad_arguments_are_named(eucentre):
         linearize(eucentre, q=[0.0, 0.0])
     with pytest.raises(ValueError, match="output 'Z_acc_x'"):
         linearize(eucentre).output_index("Z_acc_x")
+
+
+def test_a_specimen_on_the_table_is_refused_clearly(eucentre):
+    from conftest import two_storey
+    from twin import FacilityError
+
+    frame = eucentre.modified(urdf=two_storey(), note="a frame")
+    with pytest.raises(FacilityError, match=r"linearize: .* has joints below the table \['drift_a', 'drift_b'\]"):
+        linearize(frame)

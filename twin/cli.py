@@ -13,7 +13,7 @@ from pathlib import Path
 
 from . import __version__
 from .analysis.modes import format_modes, modes
-from .facility import Facility, FacilityError
+from .facility import Facility, FacilityError, bundled_facilities
 from .planning import Payload, plan
 from .records import DEFAULT_RECORD_NOTE, RecordError, el_centro, read_record
 from .results import format_limit_table
@@ -48,7 +48,8 @@ def _simulate(args) -> int:
     if args.record is None:
         print(f"record: {DEFAULT_RECORD_NOTE}")
     result = simulate(facility, record, drive=args.drive, scale=args.scale, rtol=args.rtol,
-                      t_end=args.t_end, kernel=args.kernel, progress=not args.quiet)
+                      t_end=args.t_end, kernel=args.kernel, baseline=_BASELINES[args.baseline],
+                      progress=not args.quiet)
     out = Path(args.out)
     result.save(out)
     if args.plots:
@@ -64,6 +65,8 @@ def _simulate(args) -> int:
     print(format_peak_table(result))
     print()
     print(format_limit_table(result.limit_checks()))
+    print()
+    print(result.energy.format())
     print(f"\nwrote {out / 'response.csv'} and {out / 'summary.json'}")
     return 0 if all(c.passed for c in result.limit_checks()) else 1
 
@@ -144,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_and_record(run)
     run.add_argument("--t-end", type=float, default=None, help="end of the run [s] (default: the record's)")
     run.add_argument("--rtol", type=float, default=1e-6, help="integrator relative tolerance")
+    run.add_argument("--baseline", choices=tuple(_BASELINES), default="polynomial",
+                     help="'polynomial': baseline-correct the record so the table starts and ends at rest "
+                          "(default); 'none': drive with the record exactly as given")
     run.add_argument("--out", default="twin-results", help="output folder")
     run.add_argument("--kernel", choices=("compiled", "python"), default="compiled",
                      help="compiled C++ kernel (default) or the Python reference kernel")
@@ -168,7 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     modal = commands.add_parser("modes", parents=[after_command],
                                   help="natural frequencies, damping ratios and mode shapes")
-    modal.add_argument("--facility", default="eucentre", help="'eucentre' or a facility TOML file")
+    modal.add_argument("--facility", default="eucentre",
+                       help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
     modal.set_defaults(func=_modes)
 
     view = commands.add_parser("view", parents=[after_command],
@@ -184,8 +191,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_BASELINES = {"polynomial": "polynomial", "none": None}
+
+
 def _facility_and_record(command):
-    command.add_argument("--facility", default="eucentre", help="'eucentre' or a facility TOML file")
+    command.add_argument("--facility", default="eucentre",
+                         help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
     command.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
     command.add_argument("--drive", choices=("stroke", "force"), default="stroke")
     command.add_argument("--scale", type=float, default=1.0, help="factor on the record's acceleration")

@@ -74,6 +74,15 @@ class EnergyAudit:
                 "relative_residual": self.max_residual / self.scale if self.scale > 0 else 0.0,
                 "tolerance_J": float(self.tolerance), "closes": self.closes}
 
+    def format(self) -> str:
+        """The audit in two lines: where the work went [J], and whether the balance closes."""
+        relative = self.max_residual / self.scale if self.scale > 0 else 0.0
+        verdict = "closes" if self.closes else "DOES NOT CLOSE (tighten rtol)"
+        return (f"energy [J]: actuator {self.actuator_work[-1]:.5g}, gravity {self.gravity_work[-1]:.3g}, "
+                f"soil dashpots {self.soil_dashpots[-1]:.5g}, joint dashpots {self.joint_dashpots[-1]:.3g}, "
+                f"hysteresis {self.hysteresis[-1]:.3g}, kinetic {self.kinetic[-1]:.3g}, strain {self.strain[-1]:.3g}\n"
+                f"energy balance: residual {self.max_residual:.3g} J, {relative:.2g} of the largest flow: {verdict}")
+
 
 def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     """The audit of a run from its coordinates ``q`` (n_times x nv), the kernels' integrated

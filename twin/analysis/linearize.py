@@ -28,7 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..facility import state_vector
+from ..drive import slide_force
+from ..dynamics import SLIDE_INDEX, TABLE_JOINT, pinocchio_configuration, to_body
+from ..facility import FacilityError, state_vector
 from ..force_elements import soil_wrench_jacobian
 from .equilibrium import static_equilibrium
 
@@ -86,6 +88,10 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None,
     """
     if drive not in INPUT_NAMES:
         raise ValueError(f"drive = {drive!r}: expected one of {tuple(INPUT_NAMES)}")
+    if facility.model.nv != SLIDE_INDEX + 1 or facility.joint_elements:
+        extra = [facility.model.names[j] for j in range(TABLE_JOINT + 1, facility.model.njoints)]
+        raise FacilityError(f"linearize: {facility.name} has joints below the table {extra} or joint "
+                            "elements; the linear model covers Q1..Q4 of the facility without a specimen")
     q = static_equilibrium(facility) if q is None else state_vector(q, "q")
     qd = np.zeros(4) if qd is None else state_vector(qd, "qd")
     jac = acceleration_jacobian(facility, q, qd, actuator_force)
@@ -131,12 +137,12 @@ def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0) -> Accel
     model, data = facility.model, facility.model.createData()
     k4, d4 = facility.oil_column_stiffness, facility.oil_column_damping
 
-    q_pin = np.array([x, y, c, s, z])
-    v_lin = Rt @ (xd, yd)
+    q_pin = pinocchio_configuration((x, y, th, z))
+    v_lin = np.array(to_body(c, s, xd, yd))
     v = np.array([v_lin[0], v_lin[1], w, zd])
     wrench, d_wrench = soil_wrench_jacobian(facility.spring_sums, facility.dashpot_sums, x, y, th, xd, yd, w)
-    f_body = Rt @ wrench[:2]
-    tau = np.array([f_body[0], f_body[1], wrench[2], actuator_force - k4 * z - d4 * zd])
+    f_body = np.array(to_body(c, s, wrench[0], wrench[1]))
+    tau = np.array([f_body[0], f_body[1], wrench[2], slide_force(actuator_force, z, zd, k4, d4)])
 
     a = pin.aba(model, data, q_pin, v, tau).copy()
     ddq_dq, ddq_dv, minv = (np.array(m) for m in pin.computeABADerivatives(model, data, q_pin, v, tau))
