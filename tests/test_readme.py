@@ -142,9 +142,8 @@ def test_oil_column_figures(eucentre, record):
 
 
 def test_force_drive_holds_the_table_on_the_oil_column(force_run, stroke_run):
-    # The 87 mm is the stroke drive's peak stroke (the limit table's 0.086565 m); the reference
-    # stroke itself peaks at 86.3 mm (reported to the README's owner, not changed here).
-    held, stroke = quoted(r"Q4 ≈ F/k4 \(([\d.]+) mm on El Centro against an (\d+) mm reference stroke\)")
+    # The 87 mm is the stroke drive's peak stroke (the limit table's 0.086565 m)
+    held, stroke = quoted(r"Q4 ≈ F/k4 \(([\d.]+) mm on El Centro, where the stroke drive strokes (\d+) mm\)")
     assert_printed(1e3 * force_run.peaks()["Q4"].abs, held, "force drive's peak Q4 [mm]")
     assert_printed(1e3 * stroke_run.peaks()["Q4"].abs, stroke, "stroke drive's peak Q4 [mm]")
 
@@ -168,8 +167,6 @@ def test_table_tracking(stroke_run, force_run):
     assert_printed(twin.table_tracking(force_run).band_ratios[-1][2], force_long, "force drive's PSA ratio at 1-4 s")
 
 
-@pytest.mark.xfail(strict=True, reason="README.md says 0.97; the twin gives 0.9647, which prints as 0.96 "
-                                       "(Tracking.format prints 0.965): remove this mark when the README says 0.96")
 def test_table_tracking_long_periods(stroke_run):
     (long,) = quoted(r"\(0\.02–0\.1 s\) … ([\d.]+) \(1–4 s\)")
     assert_printed(twin.table_tracking(stroke_run).band_ratios[-1][2], long, "stroke drive's PSA ratio at 1-4 s")
