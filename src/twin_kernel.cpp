@@ -327,8 +327,8 @@ class Kernel {
 
   // Dormand-Prince 5(4) from sample to sample of t_out (as scipy's ode('dopri5').integrate
   // called at each sample): returns the states (n_times x size), Q'' (n_times x nv), the
-  // integrated powers [J] (n_times x 4) and the kinetic and gravity's potential energy [J]
-  // (n_times x 2, Pinocchio's) at t_out.
+  // command [N] (n_times,), the integrated powers [J] (n_times x 4) and the kinetic and gravity's
+  // potential energy [J] (n_times x 2, Pinocchio's) at t_out (twin.kernels.KernelRun).
   nb::tuple run(Vec1 t_out, Vec1 y0, double rtol, Vec1 atol, std::int64_t max_steps) {
     const size_t n = t_out.shape(0);
     const size_t m = static_cast<size_t>(n_);
@@ -352,10 +352,12 @@ class Kernel {
     auto *states = new double[n * m];
     auto *qdd = new double[n * nv_];
     auto *mechanical = new double[n * 2];
+    auto *command = new double[n];
     auto *energy = new double[n * N_ENERGY];
     nb::capsule own_states(states, [](void *p) noexcept { delete[] static_cast<double *>(p); });
     nb::capsule own_qdd(qdd, [](void *p) noexcept { delete[] static_cast<double *>(p); });
     nb::capsule own_mech(mechanical, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_cmd(command, [](void *p) noexcept { delete[] static_cast<double *>(p); });
     nb::capsule own_energy(energy, [](void *p) noexcept { delete[] static_cast<double *>(p); });
 
     State y(y0.data(), y0.data() + m);
@@ -378,6 +380,7 @@ class Kernel {
         std::copy(states + m * i, states + m * (i + 1), y.begin());
         rhs(t_out(i), y, f1_, scratch_);
         std::copy(f1_.begin() + nv_, f1_.begin() + 2 * nv_, qdd + nv_ * i);
+        command[i] = command_at(t_out(i));
         for (int j = 0; j < nv_; ++j) Q_[j] = q_eq_[j] + y[j];
         set_configuration(Q_.data(), y.data() + nv_);
         pinocchio::forwardKinematics(model_, data_, q_, v_);  // once, for both energies
@@ -387,7 +390,7 @@ class Kernel {
       evaluations_ = counted;
     }
     return nb::make_tuple(Out2(states, {n, m}, own_states), Out2(qdd, {n, size_t(nv_)}, own_qdd),
-                          Out2(energy, {n, size_t(N_ENERGY)}, own_energy),
+                          Out1(command, {n}, own_cmd), Out2(energy, {n, size_t(N_ENERGY)}, own_energy),
                           Out2(mechanical, {n, 2}, own_mech));
   }
 

@@ -130,7 +130,7 @@ def test_single_evaluations_and_command_match_python(compiled):
     finite = np.array(times[:-1])
     # and an independent interpolation (np.interp) says the same, to round-off
     inside = finite[(finite >= drive.t[0]) & (finite <= drive.t[-1])]
-    np.testing.assert_allclose(drive.commands(inside), np.interp(inside, drive.t, drive.command),
+    np.testing.assert_allclose([drive.command_at(t) for t in inside], np.interp(inside, drive.t, drive.command),
                                rtol=1e-12, atol=1e-9 * np.abs(drive.command).max())
     for _ in range(20):
         t = rng.uniform(0, drive.t[-1])

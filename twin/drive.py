@@ -16,8 +16,9 @@ servo-hydraulic drive will plug in.
 """
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,15 +52,14 @@ class Drive:
     command: np.ndarray
     after_end: float
     reference: ReferenceMotion
-    _table: tuple = field(init=False, repr=False)
 
-    def __post_init__(self):
+    @functools.cached_property
+    def _table(self) -> tuple:
         # plain floats: `command_at` is on the Python kernel's hot path
         dt = float(self.t[1] - self.t[0])
-        values = [float(v) for v in self.command]
+        values = self.command.tolist()
         slopes = [(b - a) / dt for a, b in zip(values[:-1], values[1:])]
-        object.__setattr__(self, "_table", (float(self.t[0]), dt, len(values) - 1, values, slopes,
-                                            float(self.after_end)))
+        return float(self.t[0]), dt, len(values) - 1, values, slopes, float(self.after_end)
 
     def command_at(self, t: float) -> float:
         """F_cmd(t) [N] at one time ``t`` [s]: linear between samples, the first value held
@@ -72,10 +72,6 @@ class Drive:
             return values[0]
         k = int(u)
         return values[k] + (t - t0 - k * dt) * slopes[k]
-
-    def commands(self, t) -> np.ndarray:
-        """`command_at` at each time of ``t`` (n_times,) [s] -> [N]."""
-        return np.array([self.command_at(float(v)) for v in np.ravel(t)])
 
 
 def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float = 1.0,

@@ -98,18 +98,17 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     started = time.perf_counter()
     q_eq = static_equilibrium(facility)
     the_kernel = kernels.make_kernel(kernel, facility, the_drive, q_eq)
-    states, qdd, energy, mechanical = the_kernel.run(t_out, z0, rtol, atol, progress=progress)
+    run = the_kernel.run(t_out, z0, rtol, atol, progress=progress)
     wall_time = time.perf_counter() - started
 
-    q = states[:, layout.position] + q_eq
-    qd = states[:, layout.velocity]
-    command = the_drive.commands(t_out)
+    q = run.states[:, layout.position] + q_eq
+    qd = run.states[:, layout.velocity]
     result = Result.of_run(
-        facility, record, the_drive, scale=scale, t=t_out, q=q, qd=qd, qdd=qdd,
-        actuator_force=slide_force(command, q[:, 3], qd[:, 3], facility.oil_column_stiffness,
+        facility, record, the_drive, scale=scale, t=t_out, q=q, qd=qd, qdd=run.qdd,
+        actuator_force=slide_force(run.command, q[:, 3], qd[:, 3], facility.oil_column_stiffness,
                                    facility.oil_column_damping),
-        equilibrium=q_eq, internal=states[:, layout.internal], energy=energy,
-        mechanical=mechanical,
+        equilibrium=q_eq, internal=run.states[:, layout.internal], energy=run.energy,
+        mechanical=run.mechanical,
         stats=dict(the_kernel.stats, wall_time_s=wall_time, rtol=rtol, atol=atol.tolist(),
                    kernel=kernel, integrator=_INTEGRATORS[kernel]))
     if not result.energy.closes:

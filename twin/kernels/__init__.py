@@ -1,6 +1,6 @@
 """Two kernels, one interface: `PythonKernel` (the readable reference) and `CompiledKernel`
 (src/twin_kernel.cpp), each built from ``(facility, drive, q_eq)`` with ``run(t_out, z0, rtol,
-atol) -> (states, qdd, energy, mechanical)``, ``rhs(t, z)``, ``powers(t, z)``, ``command_at(t)``, ``layout`` (`StateLayout`) and
+atol) -> KernelRun``, ``rhs(t, z)``, ``powers(t, z)``, ``command_at(t)``, ``layout`` (`StateLayout`) and
 ``stats``; `make_kernel` picks one by name.
 
 What the compiled kernel mirrors, with the Python definition it is cross-tested against
@@ -28,9 +28,9 @@ from __future__ import annotations
 
 from .compiled import CompiledKernel, load
 from .python import MAX_STEPS_PER_SAMPLE, PythonKernel, integrate_on_grid
-from .state import ENERGY_CHANNELS, StateLayout
+from .state import ENERGY_CHANNELS, KernelRun, StateLayout
 
-__all__ = ["CompiledKernel", "ENERGY_CHANNELS", "KERNELS", "MAX_STEPS_PER_SAMPLE", "PythonKernel",
+__all__ = ["CompiledKernel", "ENERGY_CHANNELS", "KERNELS", "KernelRun", "MAX_STEPS_PER_SAMPLE", "PythonKernel",
            "StateLayout", "integrate_on_grid", "load", "make_kernel"]
 
 KERNELS = {"compiled": CompiledKernel, "python": PythonKernel}

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..force_elements import JointElements
 from .python import MAX_STEPS_PER_SAMPLE
-from .state import StateLayout
+from .state import KernelRun, StateLayout
 
 __all__ = ["CompiledKernel", "load"]
 
@@ -90,11 +90,10 @@ class CompiledKernel:
     def run(self, t_out, z0, rtol: float, atol, *, progress: bool = False):
         """Integrate from ``z0`` (size,) at ``t_out[0]`` through ``t_out`` (n_times,) [s].
 
-        Returns ``(states, qdd, energy, mechanical)`` as `PythonKernel.run`; ``progress`` is
-        accepted for
+        Returns a `KernelRun`, as `PythonKernel.run`; ``progress`` is accepted for
         `PythonKernel`'s interface (a compiled run is over in a fraction of a second).
         """
-        return self._kernel.run(_c(t_out), _c(z0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE)
+        return KernelRun(*self._kernel.run(_c(t_out), _c(z0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""

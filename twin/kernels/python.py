@@ -17,7 +17,7 @@ from scipy.integrate import ode
 from ..drive import slide_force
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
 from ..force_elements import JointElements, soil_dissipation
-from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, StateLayout
+from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, KernelRun, StateLayout
 
 __all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
 
@@ -91,9 +91,7 @@ class PythonKernel:
         """Integrate from ``z0`` (size,) at ``t_out[0]`` through ``t_out`` (n_times,) [s]
         (``progress``: a progress bar).
 
-        Returns ``(states (n_times x size), qdd (n_times x nv), energy (n_times x 4),
-        mechanical (n_times x 2))``: the integrated powers [J] of `ENERGY_CHANNELS`, and the
-        kinetic and gravity's potential energy [J] (Pinocchio's). SciPy's dopri5 takes one
+        Returns a `KernelRun`. SciPy's dopri5 takes one
         scalar atol: the state is integrated divided component-wise by ``atol / min(atol)``,
         which gives the same error test as a vector atol. Its step callback adds each accepted
         step's powers with the fifth-order weights: the last six evaluations before it are
@@ -140,7 +138,8 @@ class PythonKernel:
             q = pinocchio_configuration(self.q_eq + z[:nv])
             mechanical[i] = (pin.computeKineticEnergy(model, data, q, pinocchio_velocity(self.q_eq + z[:nv], z[nv:2 * nv])),
                              pin.computePotentialEnergy(model, data, q))
-        return states, qdd, energies, mechanical
+        command = np.array([self.drive.command_at(t) for t in t_out.tolist()])
+        return KernelRun(states, qdd, command, energies, mechanical)
 
 
 def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=False,

@@ -15,10 +15,11 @@ motion needs.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "StateLayout"]
+__all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "KernelRun", "StateLayout"]
 
 # Integrated powers, in this order in both kernels: the actuator's work on the table (the
 # force along the slide, oil column included, times Q4'), and the energy dissipated by the
@@ -85,3 +86,18 @@ class StateLayout:
         if qd is not None:
             z[self.velocity] = qd
         return z
+
+
+class KernelRun(NamedTuple):
+    """What a kernel's ``run`` returns, at each output time (n_times on axis 0).
+
+    states (n_times x size): the state; qdd (n_times x nv): Q''; command (n_times,): F_cmd [N];
+    energy (n_times x 4): the integrated powers of `ENERGY_CHANNELS` [J]; mechanical
+    (n_times x 2): kinetic and gravity's potential energy [J] (Pinocchio's).
+    """
+
+    states: np.ndarray
+    qdd: np.ndarray
+    command: np.ndarray
+    energy: np.ndarray
+    mechanical: np.ndarray
