@@ -275,3 +275,15 @@ def test_point_kinematics_are_derivatives_of_the_position(moving):
     a_fd = five_point_second_derivative(position, h)
     np.testing.assert_allclose(velocity[2:-2], v_fd, rtol=0, atol=1e-8 * np.abs(velocity).max())
     np.testing.assert_allclose(acceleration[2:-2], a_fd, rtol=0, atol=1e-7 * np.abs(acceleration).max())
+
+
+def test_soil_potential_closed_form_matches_the_elements(rng):
+    """Eq. (21) over the ten sums against the sum over the elements of k u^2 / 2 (Eq. (22))."""
+    from conftest import random_two_body
+    from twin.force_elements import elongation, soil_potential
+
+    facility = random_two_body(rng, springs=7).facility()
+    q = np.column_stack([rng.normal(0, 1e-2, (50, 2)), rng.uniform(-1, 1, 50), rng.normal(0, 0.1, 50)])
+    per_element = 0.5 * (facility.springs.coefficient * elongation(facility.springs, q) ** 2).sum(axis=1)
+    np.testing.assert_allclose(soil_potential(facility.spring_sums, q), per_element, rtol=1e-10,
+                               atol=1e-12 * per_element.max())

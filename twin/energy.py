@@ -89,7 +89,7 @@ def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     powers ``energy`` (n_times x 4, `ENERGY_CHANNELS`), and ``mechanical`` (n_times x 2: kinetic
     and gravity's potential energy [J])."""
     work = dict(zip(ENERGY_CHANNELS, np.asarray(energy, dtype=float).T))
-    strain = soil_potential(facility.springs, q) + JointElements(facility.model, facility.joint_elements).potential(q)
+    strain = soil_potential(facility.spring_sums, q) + JointElements(facility.model, facility.joint_elements).potential(q)
     absolute = float(np.abs(mechanical).max() + np.abs(strain).max())
     kinetic = mechanical[:, 0] - mechanical[0, 0]
     strain = strain - strain[0]

@@ -166,10 +166,15 @@ def soil_dissipation(C: LinearSoil, c, s, xd, yd, w):
             + 2.0 * w * (lx * xd + ly * yd) + w * w * (c * c * C.ee - 2.0 * c * s * C.de + s * s * C.dd))
 
 
-def soil_potential(springs: ElementSet, q) -> np.ndarray:
-    """Strain energy of the springs, Eq. (21) ``sum k_i u_i^2 / 2`` [J], for states ``q``
-    (n_times x n_coordinates, Q1..Q3 used) -> (n_times,)."""
-    return 0.5 * (springs.coefficient * elongation(springs, q) ** 2).sum(axis=1)
+def soil_potential(K: LinearSoil, q) -> np.ndarray:
+    """Strain energy of the springs, Eq. (21) ``sum k_i u_i^2 / 2`` [J], in closed form over their
+    sums (``u_i`` of Eq. (22) squared and summed), for states ``q`` (n_times x n_coordinates,
+    Q1..Q3 used) -> (n_times,)."""
+    q = np.atleast_2d(q)
+    x, y, c1, s = q[:, 0], q[:, 1], np.cos(q[:, 2]) - 1.0, np.sin(q[:, 2])
+    return 0.5 * (K.nxx * x * x + 2 * K.nxy * x * y + K.nyy * y * y
+                  + 2 * c1 * (K.ndx * x + K.ndy * y) + 2 * s * (K.nex * x + K.ney * y)
+                  + c1 * c1 * K.dd + 2 * c1 * s * K.de + s * s * K.ee)
 
 
 def soil_wrench_jacobian(K: LinearSoil, C: LinearSoil, x, y, th, xd, yd, w):
