@@ -400,27 +400,31 @@ class Kernel {
 
   // One evaluation, for tests: z' at (t, z) (the evaluation is counted).
   Out1 rhs_py(double t, Vec1 z) {
-    expect_size(z, n_, "z");
-    State y(z.data(), z.data() + n_), dy(n_);
-    rhs(t, y, dy, scratch_);
-    auto *out = new double[n_];
-    std::copy(dy.begin(), dy.end(), out);
-    nb::capsule own(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    return Out1(out, {size_t(n_)}, own);
+    evaluate(t, z);
+    return numpy_copy(f1_.data(), n_);
   }
 
   // The energy powers [W] at (t, z) (ENERGY_CHANNELS), for tests.
   Out1 powers_py(double t, Vec1 z) {
-    expect_size(z, n_, "z");
-    State y(z.data(), z.data() + n_), dy(n_);
-    rhs(t, y, dy, scratch_);
-    auto *out = new double[N_ENERGY];
-    std::copy(scratch_.begin(), scratch_.end(), out);
-    nb::capsule own(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    return Out1(out, {size_t(N_ENERGY)}, own);
+    evaluate(t, z);
+    return numpy_copy(scratch_.data(), N_ENERGY);
   }
 
  private:
+  // rhs at (t, z) into f1_ and scratch_.
+  void evaluate(double t, Vec1 z) {
+    expect_size(z, n_, "z");
+    State y(z.data(), z.data() + n_);
+    rhs(t, y, f1_, scratch_);
+  }
+
+  static Out1 numpy_copy(const double *values, size_t n) {
+    auto *out = new double[n];
+    std::copy(values, values + n, out);
+    nb::capsule own(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    return Out1(out, {n}, own);
+  }
+
   std::int64_t joint_index(double value, const char *name) const {
     const auto index = static_cast<std::int64_t>(value);
     if (!(value == static_cast<double>(index)) || index < 3 || index >= nv_)

@@ -21,6 +21,7 @@ import numpy as np
 from . import kernels
 from .analysis.equilibrium import static_equilibrium
 from .drive import make_drive, slide_force
+from .dynamics import SLIDE_INDEX
 from .records import Record
 from .results import Result
 
@@ -105,7 +106,7 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     qd = run.states[:, layout.velocity]
     result = Result.of_run(
         facility, record, the_drive, scale=scale, t=t_out, q=q, qd=qd, qdd=run.qdd,
-        actuator_force=slide_force(run.command, q[:, 3], qd[:, 3], facility.oil_column_stiffness,
+        actuator_force=slide_force(run.command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], facility.oil_column_stiffness,
                                    facility.oil_column_damping),
         equilibrium=q_eq, internal=run.states[:, layout.internal], energy=run.energy,
         mechanical=run.mechanical,
