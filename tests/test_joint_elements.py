@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 import twin
 from conftest import joint, link, record_head, two_storey, with_extra
-from twin.force_elements import BoucWen, JointSpringDashpot, bouc_wen_rate
+from twin.force_elements import BoucWen, HystereticSpring, JointSpringDashpot, bouc_wen_rate
 
 
 def test_bouc_wen_variable_under_monotonic_loading_matches_its_closed_form():
@@ -32,7 +32,7 @@ def test_bouc_wen_without_hysteresis_is_the_linear_spring(eucentre):
     linear = eucentre.modified(urdf=urdf, note="linear storeys", joint_elements=[
         JointSpringDashpot("drift_a", k, 1e5), JointSpringDashpot("drift_b", k, 1e5)])
     bouc_wen = eucentre.modified(urdf=urdf, note="Bouc-Wen storey a", joint_elements=[
-        JointSpringDashpot("drift_a", 0.0, 1e5), BoucWen("drift_a", k, alpha=0.3, n=1.0, beta=0.0, gamma=0.0),
+        JointSpringDashpot("drift_a", 0.0, 1e5), HystereticSpring("drift_a", k, BoucWen(alpha=0.3, n=1.0, beta=0.0, gamma=0.0)),
         JointSpringDashpot("drift_b", k, 1e5)])
     record = record_head(5.0)
     a, b = (twin.simulate(f, record, drive="force", rtol=1e-9) for f in (linear, bouc_wen))
@@ -67,9 +67,11 @@ def test_spring_on_a_storey_gives_the_two_mass_frequency(eucentre):
     (lambda: JointSpringDashpot("drift_a", -1.0), r"JointSpringDashpot\('drift_a'\): stiffness = -1.0 must be in \[0.0, inf\]"),
     (lambda: JointSpringDashpot("drift_a", float("nan")), r"stiffness = nan must be a finite number"),
     (lambda: JointSpringDashpot(3, 1.0), r"JointSpringDashpot: joint = 3 must be a joint's name"),
-    (lambda: BoucWen("drift_a", 1e7, alpha=1.5, n=1, beta=1, gamma=1), r"alpha = 1.5 must be in \[0.0, 1.0\]"),
-    (lambda: BoucWen("drift_a", 1e7, alpha=0.1, n=0.5, beta=1, gamma=1), r"n = 0.5 must be in \[1.0, inf\]"),
-    (lambda: BoucWen("drift_a", 1e7, alpha=0.1, n=1, beta="x", gamma=1), r"beta = 'x' must be a finite number"),
+    (lambda: BoucWen(alpha=1.5, n=1, beta=1, gamma=1), r"^BoucWen: alpha = 1.5 must be in \[0.0, 1.0\]"),
+    (lambda: BoucWen(alpha=0.1, n=0.5, beta=1, gamma=1), r"n = 0.5 must be in \[1.0, inf\]"),
+    (lambda: BoucWen(alpha=0.1, n=1, beta="x", gamma=1), r"beta = 'x' must be a finite number"),
+    (lambda: HystereticSpring("drift_a", -2.0, BoucWen(0.1, 1, 1, 1)), r"HystereticSpring\('drift_a'\): stiffness = -2.0"),
+    (lambda: HystereticSpring("drift_a", 1e7, "BoucWen"), r"law = 'BoucWen' must be a BoucWen"),
 ])
 def test_bad_elements_are_refused(element, message):
     with pytest.raises(ValueError, match=message):
@@ -83,5 +85,5 @@ def test_elements_on_unknown_or_planar_joints_are_refused(eucentre):
     with pytest.raises(twin.FacilityError, match=r"joint 'soil' has 3 coordinates; a joint element needs a "
                                                  r"one-coordinate"):
         eucentre.modified(joint_elements=[JointSpringDashpot("soil", 1.0)], note="x")
-    with pytest.raises(twin.FacilityError, match=r"joint_elements\[0\] = 'spring': expected a JointSpringDashpot or a BoucWen"):
+    with pytest.raises(twin.FacilityError, match=r"joint_elements\[0\] = 'spring': expected a JointSpringDashpot or a HystereticSpring"):
         eucentre.modified(joint_elements=["spring"], note="x")

@@ -60,7 +60,7 @@ def storey_facility(eucentre, *, hysteretic=True):
     elements = [twin.JointSpringDashpot("drift_a", 4e7, 2e5), twin.JointSpringDashpot("drift_b", 2.5e7, 1e5),
                 twin.JointSpringDashpot("rocking", 3e7, 1e5, rest=0.0)]
     if hysteretic:
-        elements.append(twin.BoucWen("drift_a", 3e7, alpha=0.1, n=1.0, beta=300.0, gamma=200.0))
+        elements.append(twin.HystereticSpring("drift_a", 3e7, twin.BoucWen(alpha=0.1, n=1.0, beta=300.0, gamma=200.0)))
     return eucentre.modified(urdf=urdf, joint_elements=elements, note="a two-storey frame and a pier")
 
 

@@ -18,8 +18,9 @@ elements that will come.
 
 Joint elements act on one coordinate of a one-coordinate joint of the facility's URDF (the
 slide, or a specimen's prismatic or revolute joint), named by the joint's URDF name: a linear
-spring-dashpot (`JointSpringDashpot`), and a Bouc-Wen spring (`BoucWen`) whose variable ``z`` is
-an internal state of the kernels, the hook hysteretic storeys and servo-valves use. Each
+spring-dashpot (`JointSpringDashpot`), and a hysteretic spring (`HystereticSpring` with a
+`BoucWen` law) whose variable ``z`` is an internal state of the kernels, the hook hysteretic
+storeys and servo-valves use. Each
 formula here is mirrored by src/twin_kernel.cpp (list in `twin.kernels`).
 """
 from __future__ import annotations
@@ -29,7 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BoucWen", "ElementSet", "JointElements", "JointSpringDashpot", "LinearSoil", "bouc_wen_rate",
+__all__ = ["BoucWen", "ElementSet", "HystereticSpring", "JointElements", "JointSpringDashpot", "LinearSoil",
+           "bouc_wen_rate",
            "element_forces", "elongation", "elongation_rate", "soil_dissipation", "soil_potential",
            "soil_wrench", "soil_wrench_jacobian"]
 
@@ -261,20 +263,17 @@ class JointSpringDashpot:
 
 @dataclass(frozen=True)
 class BoucWen:
-    """A Bouc-Wen spring on one joint coordinate ``u`` (the form of OpenSees' uniaxialMaterial
-    BoucWen): force ``alpha k u + (1 - alpha) k z`` resisting ``u``, with the hysteretic variable
+    """The Bouc-Wen hysteresis law (the form of OpenSees' uniaxialMaterial BoucWen): a spring of
+    stiffness k resists ``u`` with ``alpha k u + (1 - alpha) k z``, the hysteretic variable
 
-        z' = u' [A - |z|^n (gamma + beta sign(u' z))],        z(0) = 0,
+        z' = u' [A - |z|^n (gamma + beta sign(u' z))],        z(0) = 0.
 
-    an internal state of the kernels. joint : URDF name of a one-coordinate joint; stiffness k
-    [N/m or N m/rad] > 0; alpha : post-yield stiffness ratio [-] in [0, 1]; n : exponent [-] >= 1
-    (smoothness of the transition); beta, gamma : shape [1/m^n or 1/rad^n]; A : amplitude [-].
-    With A = 1 the yield displacement is ``(beta + gamma)^(-1/n)``; beta = gamma = 0 makes z = u,
-    a linear spring.
+    alpha : post-yield stiffness ratio [-] in [0, 1]; n : exponent [-] >= 1 (smoothness of the
+    transition); beta, gamma : shape [1/m^n or 1/rad^n]; A : amplitude [-] >= 0. With A = 1 the
+    yield displacement is ``(beta + gamma)^(-1/n)``; beta = gamma = 0 makes z = u, a linear
+    spring. A joint uses it through `HystereticSpring`.
     """
 
-    joint: str
-    stiffness: float
     alpha: float
     n: float
     beta: float
@@ -282,29 +281,59 @@ class BoucWen:
     A: float = 1.0
 
     def __post_init__(self):
-        _check_numbers(self, stiffness=(0.0, math.inf), alpha=(0.0, 1.0), n=(1.0, math.inf),
-                       beta=(-math.inf, math.inf), gamma=(-math.inf, math.inf), A=(0.0, math.inf))
-
-    def force(self, u, z):
-        """Generalised force on the joint [N or N m] at coordinate ``u`` and variable ``z``."""
-        return -(self.alpha * self.stiffness * u + (1.0 - self.alpha) * self.stiffness * z)
+        _check_numbers(self, alpha=(0.0, 1.0), n=(1.0, math.inf), beta=(-math.inf, math.inf),
+                       gamma=(-math.inf, math.inf), A=(0.0, math.inf))
 
     def rate(self, ud, z):
         """z' [m/s or rad/s] at the rate ``ud`` and the variable ``z``."""
         return bouc_wen_rate(self.A, self.n, self.beta, self.gamma, ud, z)
 
 
+@dataclass(frozen=True)
+class HystereticSpring:
+    """A hysteretic spring on one joint coordinate ``u``: generalised force
+    ``-(alpha k u + (1 - alpha) k z)`` with ``z`` the `BoucWen` variable of ``law``, an internal
+    state of the kernels.
+
+    joint : URDF name of a one-coordinate joint; stiffness k [N/m or N m/rad] >= 0 (the initial
+    stiffness); law : `BoucWen`.
+    """
+
+    joint: str
+    stiffness: float
+    law: BoucWen
+
+    def __post_init__(self):
+        _check_numbers(self, stiffness=(0.0, math.inf))
+        if not isinstance(self.law, BoucWen):
+            raise ValueError(f"HystereticSpring({self.joint!r}): law = {self.law!r} must be a BoucWen")
+
+    @property
+    def alpha(self) -> float:
+        return self.law.alpha
+
+    def force(self, u, z):
+        """Generalised force on the joint [N or N m] at coordinate ``u`` and variable ``z``."""
+        return -(self.law.alpha * self.stiffness * u + (1.0 - self.law.alpha) * self.stiffness * z)
+
+    def rate(self, ud, z):
+        """z' at the rate ``ud`` and the variable ``z`` (`BoucWen.rate`)."""
+        return self.law.rate(ud, z)
+
+
 def _check_numbers(element, **ranges):
     """Each field a finite number in its closed range, or a ValueError naming element and field."""
     kind = type(element).__name__
-    if not isinstance(element.joint, str):
-        raise ValueError(f"{kind}: joint = {element.joint!r} must be a joint's name (str)")
+    joint = getattr(element, "joint", None)
+    if hasattr(element, "joint") and not isinstance(joint, str):
+        raise ValueError(f"{kind}: joint = {joint!r} must be a joint's name (str)")
+    label = f"{kind}({joint!r})" if joint is not None else kind
     for name, (low, high) in ranges.items():
         value = getattr(element, name)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ValueError(f"{kind}({element.joint!r}): {name} = {value!r} must be a finite number")
+            raise ValueError(f"{label}: {name} = {value!r} must be a finite number")
         if not low <= value <= high:
-            raise ValueError(f"{kind}({element.joint!r}): {name} = {value!r} must be in [{low}, {high}]")
+            raise ValueError(f"{label}: {name} = {value!r} must be in [{low}, {high}]")
 
 
 def bouc_wen_rate(A, n, beta, gamma, ud, z):
@@ -317,7 +346,7 @@ def bouc_wen_rate(A, n, beta, gamma, ud, z):
 class JointElements:
     """A facility's joint elements resolved against its model: each element's velocity index
     (the coordinate of its joint in Q), and the internal states they declare (one ``z`` per
-    `BoucWen`, in the facility's order). Plain lists: the Python kernel's hot path reads them."""
+    `HystereticSpring`, in the facility's order). Plain lists: the Python kernel's hot path reads them."""
 
     def __init__(self, model, elements=()):
         self.springs, self.hysteretic = [], []
@@ -347,7 +376,7 @@ class JointElements:
         for (index, e), z in zip(self.hysteretic, internal):
             forces[index] += e.force(q[index], z)
             rates.append(e.rate(qd[index], z))
-            hysteresis += (1.0 - e.alpha) * e.stiffness * z * qd[index]
+            hysteresis += (1.0 - e.law.alpha) * e.stiffness * z * qd[index]
         return forces, rates, dissipation, hysteresis
 
     def potential(self, q) -> np.ndarray:
@@ -358,14 +387,14 @@ class JointElements:
         for index, e in self.springs:
             energy += 0.5 * e.stiffness * (q[:, index] - e.rest) ** 2
         for index, e in self.hysteretic:
-            energy += 0.5 * e.alpha * e.stiffness * q[:, index] ** 2
+            energy += 0.5 * e.law.alpha * e.stiffness * q[:, index] ** 2
         return energy
 
     def arrays(self):
         """The kernels' rows: springs (n x 4: index, stiffness, damping, rest) and hysteretic
         (n x 7: index, stiffness, alpha, n, beta, gamma, A)."""
         springs = np.array([(i, e.stiffness, e.damping, e.rest) for i, e in self.springs], dtype=float)
-        hysteretic = np.array([(i, e.stiffness, e.alpha, e.n, e.beta, e.gamma, e.A)
+        hysteretic = np.array([(i, e.stiffness, e.law.alpha, e.law.n, e.law.beta, e.law.gamma, e.law.A)
                                for i, e in self.hysteretic], dtype=float)
         return springs.reshape(-1, 4), hysteretic.reshape(-1, 7)
 

@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import REACTION_MASS_JOINT, SLIDE_INDEX, TABLE_JOINT, Dynamics
-from ..force_elements import BoucWen, ElementSet, JointElements, JointSpringDashpot, LinearSoil
+from ..force_elements import ElementSet, HystereticSpring, JointElements, JointSpringDashpot, LinearSoil
 from .loader import read_config
 from .parameters import checked_parameters
 from .urdf import build_model, check_joint_limits, two_body_urdf
@@ -158,7 +158,7 @@ class Facility:
         ``changes``: any of name, urdf (the bodies are rebuilt from it), springs, dashpots
         (`ElementSet`), oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity
         [m/s^2], sensors, limits, joint_elements (a sequence of `twin.JointSpringDashpot` and
-        `twin.BoucWen` on the URDF's one-coordinate joints below the reaction mass). ``note``
+        `twin.HystereticSpring` on the URDF's one-coordinate joints below the reaction mass). ``note``
         [text] says what changed; it is kept in ``sources``.
         """
         allowed = set(_VALUE_FIELDS) | {"sensors"}
@@ -180,9 +180,9 @@ class Facility:
         kwargs["model"].gravity = pin.Motion(np.array([0.0, -kwargs["gravity"], 0, 0, 0, 0]))
         elements = tuple(kwargs.get("joint_elements", ()))
         for i, element in enumerate(elements):
-            if not isinstance(element, (JointSpringDashpot, BoucWen)):
+            if not isinstance(element, (JointSpringDashpot, HystereticSpring)):
                 raise FacilityError(f"{where}: joint_elements[{i}] = {element!r}: expected a "
-                                    "JointSpringDashpot or a BoucWen")
+                                    "JointSpringDashpot or a HystereticSpring")
         try:
             JointElements(kwargs["model"], elements)
         except ValueError as err:

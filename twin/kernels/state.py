@@ -5,7 +5,7 @@
 ``Q`` in the paper's coordinates: Q1, Q2 [m] and Q3 [rad] of the reaction mass on the planar
 joint (world frame), Q4 [m] on the slide, then one coordinate per further joint of the URDF
 (a specimen's), in Pinocchio's joint order. The internal states are the joint elements'
-(one ``z`` per `twin.force_elements.BoucWen`, in the facility's element order).
+(one ``z`` per `twin.force_elements.HystereticSpring`, in the facility's element order).
 
 Beside the state, both kernels integrate the powers of `ENERGY_CHANNELS` [W] along each
 accepted step with the weights of Dormand-Prince's fifth-order solution (`DOPRI5_WEIGHTS`): the
