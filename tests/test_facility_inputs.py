@@ -298,9 +298,11 @@ def test_eucentre_is_the_bundled_one():
     assert a.urdf == b.urdf and a.spring_sums == b.spring_sums and a.sources == b.sources
 
 
-def test_bundled_models_are_read_from_the_checkout():
-    # the tests run from a source checkout (twin.models exists only in an install)
-    assert BUNDLED_TOML == MODELS / "eucentre.toml" and BUNDLED_TOML.is_file()
+def test_bundled_models_are_the_checkouts_files():
+    # from an install (twin.models) or a source checkout (models/): the same files either way
+    assert BUNDLED_TOML.is_file() and BUNDLED_TOML.name == "eucentre.toml"
+    assert BUNDLED_TOML.read_bytes() == (MODELS / "eucentre.toml").read_bytes()
+    assert BUNDLED_URDF.read_bytes() == (MODELS / "urdf" / "eucentre.urdf").read_bytes()
 
 
 def test_unknown_bundled_name_lists_the_available_ones():

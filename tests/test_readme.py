@@ -347,13 +347,17 @@ def test_speed_table_is_one_measurement_in_bench_readme_format(monkeypatch):
 def test_bench_readme_reports_drift(monkeypatch):
     readme = speed_table_tool(monkeypatch)
     cells = readme.parse_table(README)
-    slower = [(*row[:3], "40×", *row[4:]) if row[:2] == ("force", "python") else row for row in cells]
-    recounted = [(*row[:4], "1", *row[5:]) if row[:2] == ("stroke", "compiled") else row for row in cells]
+    row = {tuple(r[:2]): r for r in cells}
+    factor = float(row["force", "python"][3].rstrip("×"))
+    evaluations = row["stroke", "compiled"][4]
+    slow = f"{factor / 2.05:.0f}×"  # just over 2x slower than the README says
+    slower = [(*r[:3], slow, *r[4:]) if r[:2] == ("force", "python") else r for r in cells]
+    recounted = [(*r[:4], "1", *r[5:]) if r[:2] == ("stroke", "compiled") else r for r in cells]
     assert readme.drift(cells, cells, 2.0) == []
     assert readme.drift(cells, slower, 2.0) == [
-        "force / python: real-time factor 82× in the README, measured 40× (more than 2x apart)"]
+        f"force / python: real-time factor {factor:.0f}× in the README, measured {slow} (more than 2x apart)"]
     assert readme.drift(cells, slower, 2.1) == []
     assert readme.drift(cells, recounted, 2.0) == [
-        "stroke / compiled: rhs evaluations 99 779 in the README, measured 1"]
+        f"stroke / compiled: rhs evaluations {evaluations} in the README, measured 1"]
     with pytest.raises(ValueError, match="no speed table between the markers"):
         readme.parse_table(README.replace(readme.END, ""))
