@@ -146,8 +146,15 @@ struct JointSpring {
   double stiffness, damping, rest;
 };
 
+// One coefficient of a damping matrix coupling joint coordinates: tau[a] -= c q'[b]
+// (twin.force_elements.JointDamping).
+struct DampingEntry {
+  std::int64_t a, b;
+  double coefficient;
+};
+
 // A Bouc-Wen spring on one joint coordinate, its variable z an internal state
-// (twin.force_elements.BoucWen).
+// (twin.force_elements.HystereticSpring, BoucWen).
 struct Hysteretic {
   std::int64_t index;
   double stiffness, alpha, exponent, beta, gamma, amplitude;
@@ -190,7 +197,7 @@ class Kernel {
          Mat2 spring_position, Vec1 spring_angle, Vec1 spring_coefficient,
          Mat2 dashpot_position, Vec1 dashpot_angle, Vec1 dashpot_coefficient,
          double oil_column_stiffness, double oil_column_damping, Mat2 joint_springs,
-         Mat2 hysteretic, Vec1 q_eq, double t0, double dt, Vec1 command, double after_end,
+         Mat2 joint_damping, Mat2 hysteretic, Vec1 q_eq, double t0, double dt, Vec1 command, double after_end,
          bool per_element)
       : model_(model_of(urdf, gravity)),
         data_(model_),
@@ -210,6 +217,11 @@ class Kernel {
     for (size_t i = 0; i < joint_springs.shape(0); ++i)
       joint_springs_.push_back({joint_index(joint_springs(i, 0), "joint_springs"),
                                 joint_springs(i, 1), joint_springs(i, 2), joint_springs(i, 3)});
+    if (joint_damping.shape(1) != 3)
+      throw std::invalid_argument("joint_damping: expected rows (index, index, coefficient)");
+    for (size_t i = 0; i < joint_damping.shape(0); ++i)
+      joint_damping_.push_back({joint_index(joint_damping(i, 0), "joint_damping"),
+                                joint_index(joint_damping(i, 1), "joint_damping"), joint_damping(i, 2)});
     if (hysteretic.shape(1) != 7)
       throw std::invalid_argument(
           "hysteretic: expected rows (index, stiffness, alpha, n, beta, gamma, A)");
@@ -295,6 +307,10 @@ class Kernel {
     for (const auto &e : joint_springs_) {
       tau_[e.index] -= e.stiffness * (Q_[e.index] - e.rest) + e.damping * Qd[e.index];
       joint_dissipation += e.damping * Qd[e.index] * Qd[e.index];
+    }
+    for (const auto &d : joint_damping_) {
+      tau_[d.a] -= d.coefficient * Qd[d.b];
+      joint_dissipation += Qd[d.a] * d.coefficient * Qd[d.b];
     }
     for (int j = 0; j < ni_; ++j) {
       const auto &h = hysteretic_[j];
@@ -567,6 +583,7 @@ class Kernel {
   double k4_, d4_, t0_, dt_, after_end_;
   bool per_element_;
   std::vector<JointSpring> joint_springs_;
+  std::vector<DampingEntry> joint_damping_;
   std::vector<Hysteretic> hysteretic_;
   std::vector<double> q_eq_, Q_, command_, slope_;
   State k1_, k2_, k3_, k4s_, k5_, k6_, k7_, y1_, ys_, err_, f1_;
@@ -584,12 +601,12 @@ NB_MODULE(twin_kernel, m) {
   m.attr("n_energy") = N_ENERGY;
   nb::class_<Kernel>(m, "Kernel")
       .def(nb::init<const std::string &, Vec1, Vec1, Vec1, Mat2, Vec1, Vec1, Mat2, Vec1, Vec1,
-                    double, double, Mat2, Mat2, Vec1, double, double, Vec1, double, bool>(),
+                    double, double, Mat2, Mat2, Mat2, Vec1, double, double, Vec1, double, bool>(),
            nb::arg("urdf"), nb::arg("gravity"), nb::arg("spring_sums"), nb::arg("dashpot_sums"),
            nb::arg("spring_position"), nb::arg("spring_angle"), nb::arg("spring_coefficient"),
            nb::arg("dashpot_position"), nb::arg("dashpot_angle"), nb::arg("dashpot_coefficient"),
            nb::arg("oil_column_stiffness"), nb::arg("oil_column_damping"),
-           nb::arg("joint_springs"), nb::arg("hysteretic"), nb::arg("q_eq"), nb::arg("t0"),
+           nb::arg("joint_springs"), nb::arg("joint_damping"), nb::arg("hysteretic"), nb::arg("q_eq"), nb::arg("t0"),
            nb::arg("dt"), nb::arg("command"), nb::arg("after_end"), nb::arg("per_element"))
       .def("run", &Kernel::run, nb::arg("t_out"), nb::arg("y0"), nb::arg("rtol"), nb::arg("atol"),
            nb::arg("max_steps"))

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 import twin
 from conftest import joint, link, record_head, two_storey, with_extra
-from twin.force_elements import BoucWen, HystereticSpring, JointSpringDashpot, bouc_wen_rate
+from twin.force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot, bouc_wen_rate
 
 
 def test_bouc_wen_variable_under_monotonic_loading_matches_its_closed_form():
@@ -72,6 +72,9 @@ def test_spring_on_a_storey_gives_the_two_mass_frequency(eucentre):
     (lambda: BoucWen(alpha=0.1, n=1, beta="x", gamma=1), r"beta = 'x' must be a finite number"),
     (lambda: HystereticSpring("drift_a", -2.0, BoucWen(0.1, 1, 1, 1)), r"HystereticSpring\('drift_a'\): stiffness = -2.0"),
     (lambda: HystereticSpring("drift_a", 1e7, "BoucWen"), r"law = 'BoucWen' must be a BoucWen"),
+    (lambda: JointDamping(("a", "b"), [[1.0, 2.0], [0.0, 1.0]]), r"JointDamping\('a', 'b'\): matrix must be symmetric"),
+    (lambda: JointDamping(("a", "b"), [[1.0, 2.0], [2.0, 1.0]]), r"symmetric and positive semi-definite"),
+    (lambda: JointDamping(("a",), [[1.0, 2.0]]), r"matrix must be 1 x 1 finite numbers, got shape \(1, 2\)"),
 ])
 def test_bad_elements_are_refused(element, message):
     with pytest.raises(ValueError, match=message):
@@ -85,5 +88,5 @@ def test_elements_on_unknown_or_planar_joints_are_refused(eucentre):
     with pytest.raises(twin.FacilityError, match=r"joint 'soil' has 3 coordinates; a joint element needs a "
                                                  r"one-coordinate"):
         eucentre.modified(joint_elements=[JointSpringDashpot("soil", 1.0)], note="x")
-    with pytest.raises(twin.FacilityError, match=r"joint_elements\[0\] = 'spring': expected a JointSpringDashpot or a HystereticSpring"):
+    with pytest.raises(twin.FacilityError, match=r"joint_elements\[0\] = 'spring': expected a JointSpringDashpot, a JointDamping or a HystereticSpring"):
         eucentre.modified(joint_elements=["spring"], note="x")

@@ -53,7 +53,8 @@ def random_facility(rng):
 def storey_facility(eucentre, *, hysteretic=True):
     """EUCENTRE with a two-storey frame on the table (8 t and 5 t, drifts along x) and a pier
     rocking on storey b (revolute about z): linear spring-dashpots on the drifts and the pier,
-    and, with ``hysteretic``, a Bouc-Wen spring on the first storey."""
+    and, with ``hysteretic``, a Bouc-Wen spring on the first storey and a damping matrix coupling
+    the three."""
     urdf = two_storey().replace("</robot>", link("pier", 2000.0, com="0 1.5 0", inertia=(500.0, 500.0, 500.0))
                                 + joint("rocking", "revolute", "storey_b", "pier", xyz="1 0.5 0", axis="0 0 1")
                                 + "</robot>")
@@ -61,6 +62,9 @@ def storey_facility(eucentre, *, hysteretic=True):
                 twin.JointSpringDashpot("rocking", 3e7, 1e5, rest=0.0)]
     if hysteretic:
         elements.append(twin.HystereticSpring("drift_a", 3e7, twin.BoucWen(alpha=0.1, n=1.0, beta=300.0, gamma=200.0)))
+        # a damping matrix coupling the two drifts and the pier
+        elements.append(twin.JointDamping(("drift_a", "drift_b", "rocking"),
+                                          [[3e5, -1e5, 0.0], [-1e5, 2e5, 2e4], [0.0, 2e4, 5e4]]))
     return eucentre.modified(urdf=urdf, joint_elements=elements, note="a two-storey frame and a pier")
 
 

@@ -16,7 +16,7 @@ from .analysis.sweep import sweep
 from .drive import Drive, make_drive
 from .energy import EnergyAudit
 from .facility import Facility, FacilityError, Limits, Sensor, Specimen
-from .force_elements import BoucWen, HystereticSpring, JointSpringDashpot
+from .force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot
 from .planning import Payload, Plan, plan
 from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
@@ -24,7 +24,7 @@ from .simulation import simulate
 from .tracking import Tracking, table_tracking
 
 __all__ = [
-    "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointSpringDashpot",
+    "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
     "ReferenceMotion", "Result", "Sensitivity", "Sensor", "Specimen", "Tracking", "calibrate",
     "el_centro", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",

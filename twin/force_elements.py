@@ -18,7 +18,8 @@ elements that will come.
 
 Joint elements act on one coordinate of a one-coordinate joint of the facility's URDF (the
 slide, or a specimen's prismatic or revolute joint), named by the joint's URDF name: a linear
-spring-dashpot (`JointSpringDashpot`), and a hysteretic spring (`HystereticSpring` with a
+spring-dashpot (`JointSpringDashpot`), viscous damping coupling several coordinates
+(`JointDamping`), and a hysteretic spring (`HystereticSpring` with a
 `BoucWen` law) whose variable ``z`` is an internal state of the kernels, the hook hysteretic
 storeys and servo-valves use. Each
 formula here is mirrored by src/twin_kernel.cpp (list in `twin.kernels`).
@@ -30,7 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BoucWen", "ElementSet", "HystereticSpring", "JointElements", "JointSpringDashpot", "LinearSoil",
+__all__ = ["BoucWen", "ElementSet", "HystereticSpring", "JointDamping", "JointElements", "JointSpringDashpot",
+           "LinearSoil",
            "bouc_wen_rate",
            "element_forces", "elongation", "elongation_rate", "soil_dissipation", "soil_potential",
            "soil_wrench", "soil_wrench_jacobian"]
@@ -262,6 +264,34 @@ class JointSpringDashpot:
 
 
 @dataclass(frozen=True)
+class JointDamping:
+    """Viscous damping coupling several joint coordinates: generalised forces ``-C q'`` on
+    ``joints`` (e.g. a shear frame's modal damping, `twin.ShearFrame`).
+
+    joints : URDF names of one-coordinate joints (n,); matrix : C (n x n) [N s/m, N m s/rad],
+    symmetric and positive semi-definite (it only dissipates).
+    """
+
+    joints: tuple
+    matrix: np.ndarray
+
+    def __post_init__(self):
+        joints = tuple(self.joints)
+        if not joints or not all(isinstance(j, str) for j in joints):
+            raise ValueError(f"JointDamping: joints = {self.joints!r} must be joint names (str)")
+        matrix = np.array(self.matrix, dtype=float)
+        if matrix.shape != (len(joints), len(joints)) or not np.all(np.isfinite(matrix)):
+            raise ValueError(f"JointDamping{joints}: matrix must be {len(joints)} x {len(joints)} finite "
+                             f"numbers, got shape {matrix.shape}")
+        scale = max(np.abs(matrix).max(), 1e-300)
+        if np.abs(matrix - matrix.T).max() > 1e-12 * scale or np.linalg.eigvalsh(matrix).min() < -1e-12 * scale:
+            raise ValueError(f"JointDamping{joints}: matrix must be symmetric and positive semi-definite")
+        matrix.flags.writeable = False
+        object.__setattr__(self, "joints", joints)
+        object.__setattr__(self, "matrix", matrix)
+
+
+@dataclass(frozen=True)
 class BoucWen:
     """The Bouc-Wen hysteresis law (the form of OpenSees' uniaxialMaterial BoucWen): a spring of
     stiffness k resists ``u`` with ``alpha k u + (1 - alpha) k z``, the hysteretic variable
@@ -349,8 +379,13 @@ class JointElements:
     `HystereticSpring`, in the facility's order). Plain lists: the Python kernel's hot path reads them."""
 
     def __init__(self, model, elements=()):
-        self.springs, self.hysteretic = [], []
+        self.springs, self.damping, self.hysteretic = [], [], []
         for i, element in enumerate(elements):
+            if isinstance(element, JointDamping):
+                indices = [joint_coordinate(model, joint, f"joint_elements[{i}]") for joint in element.joints]
+                self.damping += [(a, b, float(element.matrix[r, c])) for r, a in enumerate(indices)
+                                 for c, b in enumerate(indices) if element.matrix[r, c] != 0.0]
+                continue
             index = joint_coordinate(model, element.joint, f"joint_elements[{i}]")
             if isinstance(element, JointSpringDashpot):
                 self.springs.append((index, element))
@@ -360,7 +395,7 @@ class JointElements:
         self.nv = model.nv
 
     def __bool__(self) -> bool:
-        return bool(self.springs or self.hysteretic)
+        return bool(self.springs or self.damping or self.hysteretic)
 
     def forces(self, q, qd, internal):
         """``(generalised forces (nv,), internal rates (n_internal,), dashpot power [W],
@@ -371,6 +406,9 @@ class JointElements:
         for index, e in self.springs:
             forces[index] += e.force(q[index], qd[index])
             dissipation += e.damping * qd[index] * qd[index]
+        for a, b, c in self.damping:  # -C q' over the coupled coordinates
+            forces[a] -= c * qd[b]
+            dissipation += qd[a] * c * qd[b]
         rates = []
         hysteresis = 0.0
         for (index, e), z in zip(self.hysteretic, internal):
@@ -391,12 +429,14 @@ class JointElements:
         return energy
 
     def arrays(self):
-        """The kernels' rows: springs (n x 4: index, stiffness, damping, rest) and hysteretic
-        (n x 7: index, stiffness, alpha, n, beta, gamma, A)."""
+        """The kernels' rows: springs (n x 4: index, stiffness, damping, rest), damping (n x 3:
+        index, index, coefficient) and hysteretic (n x 7: index, stiffness, alpha, n, beta,
+        gamma, A)."""
         springs = np.array([(i, e.stiffness, e.damping, e.rest) for i, e in self.springs], dtype=float)
+        damping = np.array(self.damping, dtype=float)
         hysteretic = np.array([(i, e.stiffness, e.law.alpha, e.law.n, e.law.beta, e.law.gamma, e.law.A)
                                for i, e in self.hysteretic], dtype=float)
-        return springs.reshape(-1, 4), hysteretic.reshape(-1, 7)
+        return springs.reshape(-1, 4), damping.reshape(-1, 3), hysteretic.reshape(-1, 7)
 
 
 def joint_coordinate(model, joint: str, where: str) -> int:

@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import REACTION_MASS_JOINT, SLIDE_INDEX, TABLE_JOINT, Dynamics
-from ..force_elements import ElementSet, HystereticSpring, JointElements, JointSpringDashpot, LinearSoil
+from ..force_elements import ElementSet, HystereticSpring, JointDamping, JointElements, JointSpringDashpot, LinearSoil
 from .loader import read_config
 from .parameters import checked_parameters
 from .urdf import build_model, check_joint_limits, two_body_urdf
@@ -180,9 +180,9 @@ class Facility:
         kwargs["model"].gravity = pin.Motion(np.array([0.0, -kwargs["gravity"], 0, 0, 0, 0]))
         elements = tuple(kwargs.get("joint_elements", ()))
         for i, element in enumerate(elements):
-            if not isinstance(element, (JointSpringDashpot, HystereticSpring)):
+            if not isinstance(element, (JointSpringDashpot, JointDamping, HystereticSpring)):
                 raise FacilityError(f"{where}: joint_elements[{i}] = {element!r}: expected a "
-                                    "JointSpringDashpot or a HystereticSpring")
+                                    "JointSpringDashpot, a JointDamping or a HystereticSpring")
         try:
             JointElements(kwargs["model"], elements)
         except ValueError as err:

@@ -15,6 +15,7 @@ C++ (src/twin_kernel.cpp)              Python
 ``soil_dissipation``                   `twin.force_elements.soil_dissipation`
 ``slide_force``                        `twin.drive.slide_force`
 ``JointSpring`` in ``rhs``             `twin.force_elements.JointSpringDashpot.force`
+``DampingEntry`` in ``rhs``            `twin.force_elements.JointDamping` (`JointElements.forces`)
 ``Hysteretic``, ``bouc_wen_rate``      `twin.force_elements.HystereticSpring`, `BoucWen`
 joint powers in ``rhs``                `twin.force_elements.JointElements.forces`
 ``command_at``                         `twin.drive.Drive.command_at`

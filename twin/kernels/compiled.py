@@ -69,7 +69,7 @@ class CompiledKernel:
             raise RuntimeError(f"compiled kernel unavailable: {reason}")
         springs, dashpots = facility.springs, facility.dashpots
         elements = JointElements(facility.model, facility.joint_elements)
-        joint_springs, hysteretic = elements.arrays()
+        joint_springs, joint_damping, hysteretic = elements.arrays()
         self.layout = StateLayout.of(facility)
         self._kernel = module.Kernel(
             urdf=facility.urdf, gravity=_c(facility.model.gravity.vector),
@@ -80,7 +80,7 @@ class CompiledKernel:
             dashpot_coefficient=_c(dashpots.coefficient),
             oil_column_stiffness=facility.oil_column_stiffness,
             oil_column_damping=facility.oil_column_damping,
-            joint_springs=_c(joint_springs), hysteretic=_c(hysteretic),
+            joint_springs=_c(joint_springs), joint_damping=_c(joint_damping), hysteretic=_c(hysteretic),
             q_eq=_c(q_eq), t0=float(drive.t[0]), dt=float(drive.t[1] - drive.t[0]),
             command=_c(drive.command), after_end=float(drive.after_end), per_element=per_element)
         if self._kernel.size != self.layout.size:
