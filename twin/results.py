@@ -21,6 +21,7 @@ from .facility import Facility
 from .files import write_atomic, write_together
 from .force_elements import JointElements
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
+from .specimens import SpecimenResponse, specimen_response
 
 __all__ = ["COORDINATES", "LimitCheck", "Peak", "Result", "coordinates", "format_limit_table"]
 
@@ -88,6 +89,8 @@ class Result:
         without a specimen link)
     sensors : name -> SensorHistory, world-frame velocity [m/s] and acceleration [m/s^2]
     energy : EnergyAudit, the run's energy balance (`twin.energy`)
+    specimen : SpecimenResponse of the facility's flexible specimen (`twin.specimens`), None
+        with a rigid payload
     stats : integrator figures (rhs evaluations, wall time [s], tolerances)
     """
 
@@ -108,6 +111,7 @@ class Result:
     sensors: Mapping[str, SensorHistory] = field(repr=False)
     internal: np.ndarray = field(repr=False)
     energy: EnergyAudit = field(repr=False)
+    specimen: SpecimenResponse | None = field(default=None, repr=False)
     stats: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
@@ -142,6 +146,7 @@ class Result:
             sensors=MappingProxyType(sensor_histories(facility, q, qd, qdd)),
             internal=np.array(internal, dtype=float),
             energy=energy_audit(facility, arrays[1], energy, np.asarray(mechanical), stats["rtol"]),
+            specimen=None if facility.structure is None else specimen_response(facility, q, qd, qdd, internal),
             stats=MappingProxyType(dict(stats)),
         )
 

@@ -55,6 +55,7 @@ class Facility:
     limits: Limits = field(default_factory=Limits)
     specimen: Specimen | None = field(default=None, repr=False)
     joint_elements: tuple = field(default=(), repr=False)
+    structure: object = field(default=None, repr=False)
     sources: Mapping[str, str] = field(default_factory=dict, repr=False)
     spring_sums: LinearSoil = field(init=False, repr=False)
     dashpot_sums: LinearSoil = field(init=False, repr=False)
@@ -158,7 +159,9 @@ class Facility:
         ``changes``: any of name, urdf (the bodies are rebuilt from it), springs, dashpots
         (`ElementSet`), oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity
         [m/s^2], sensors, limits, joint_elements (a sequence of `twin.JointSpringDashpot` and
-        `twin.HystereticSpring` on the URDF's one-coordinate joints below the reaction mass). ``note``
+        `twin.HystereticSpring` on the URDF's one-coordinate joints below the reaction mass),
+        structure (the flexible specimen those joints are, `twin.ShearFrame`; see
+        `with_specimen`). ``note``
         [text] says what changed; it is kept in ``sources``.
         """
         allowed = set(_VALUE_FIELDS) | {"sensors"}
@@ -222,6 +225,14 @@ class Facility:
         """Mass of every body [kg]: m_I + m_II, plus the links of any joints below the table."""
         return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
 
+    def with_specimen(self, specimen) -> "Facility":
+        """This facility with ``specimen`` (`twin.ShearFrame`) on its top plate in place of the
+        rigid payload: its storeys become joints of the URDF, its springs and damping joint
+        elements, and runs report its response (`Result.specimen`)."""
+        from ..specimens import with_specimen
+
+        return with_specimen(self, specimen)
+
     def accelerations(self, q, qd, actuator_force: float = 0.0, *, external=None) -> np.ndarray:
         """Q'' from Pinocchio's ABA with the soil and the actuator (joint elements excluded:
         they need the internal states; `twin.kernels` adds them).
@@ -253,7 +264,7 @@ class Facility:
 
 
 _VALUE_FIELDS = ("name", "urdf", "springs", "dashpots", "oil_column_stiffness", "oil_column_damping",
-                 "gravity", "limits", "joint_elements")
+                 "gravity", "limits", "joint_elements", "structure")
 
 
 def _unpickle_facility(values):

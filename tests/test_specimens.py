@@ -1,0 +1,177 @@
+"""Shear frames on the table: fixed-base modes against their closed form, the floors' motion
+against an independent modal (and Bouc-Wen) solution driven by the twin's own base motion, both
+kernels to round-off, and the frame's inputs checked.
+
+The independent route: in drift coordinates u (floor displacements x = L u relative to the top
+plate, along the stroke axis), Newton along the axis for each floor gives
+
+    M u'' + C u' + K u = -L^T diag(m) (a_b 1 - Q3'' h + g sin(Q3) 1)
+
+with a_b the top plate's absolute acceleration along the axis (`SpecimenResponse.base_acceleration`),
+Q3'' the reaction mass's rocking (a floor at height h above the plate feels -Q3'' h) and the
+axis tilted by Q3 under gravity; the axis's centripetal term Q3'^2 x is below 1e-9 of it here.
+The twin's own accelerations satisfy it to 4e-10 of the storey forces (the centripetal term
+left out), and to round-off with it. Integrated exactly with the load linear between the
+twin's samples (a first-order hold: SciPy's lsim), the replay's floors differ from the
+twin's by the interpolation's O(dt^2) error, of the base motion's 11 Hz oil-column content
+through the frame's 10 Hz third mode: 2.6e-3 of the peak at 2 ms samples, 6.4e-4 at 1 ms,
+1.6e-4 at 0.5 ms (measured); the comparison runs at 1 ms against 1e-3.
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import StateSpace, lsim
+
+import twin
+from conftest import record_head
+from twin.records import resample
+from twin.analytic import rk4
+from twin.force_elements import bouc_wen_rate
+
+FRAME = twin.ShearFrame(masses=[20e3, 20e3, 15e3], stiffnesses=[3e7, 2.5e7, 2e7], damping_ratio=0.02)
+
+
+@pytest.fixture(scope="module")
+def record():
+    return resample(record_head(4.0), 0.001)
+
+
+def test_uniform_frame_has_the_closed_form_frequencies():
+    # N equal storeys (m, k): omega_j = 2 sqrt(k/m) sin((2j - 1) pi / (2 (2N + 1)))
+    m, k, n = 1e4, 2e7, 5
+    frame = twin.ShearFrame(masses=[m] * n, stiffnesses=[k] * n, damping_ratio=0.05)
+    omega, phi = frame.fixed_base_modes()
+    expected = 2 * math.sqrt(k / m) * np.sin((2 * np.arange(1, n + 1) - 1) * math.pi / (2 * (2 * n + 1)))
+    np.testing.assert_allclose(omega, expected, rtol=1e-12)
+    M, C = frame.mass_matrix(), frame.damping_matrix()
+    np.testing.assert_allclose(phi.T @ M @ phi, np.eye(n), atol=1e-12)
+    np.testing.assert_allclose(phi.T @ C @ phi, np.diag(2 * 0.05 * expected), atol=1e-9 * expected.max())
+
+
+def base_load(frame, result, rocking=True):
+    """``L^T diag(m) (a_b 1 - Q3'' h + g sin(Q3) 1)`` at the samples (n_times x n_storeys) [N]."""
+    s, n = result.specimen, frame.n_storeys
+    along = (s.base_acceleration[:, None] - rocking * result.qdd[:, 2:3] * np.asarray(frame.heights)
+             + result.facility.gravity * np.sin(result.q[:, 2:3]))
+    return along @ (np.tril(np.ones((n, n))).T @ np.diag(frame.masses)).T
+
+
+def independent_drifts(frame, result, rocking=True):
+    """The linear frame's drifts by the module docstring's route: the load linear between the
+    samples, integrated exactly (SciPy's lsim: the matrix exponential with a first-order hold)."""
+    n = frame.n_storeys
+    M_inv = np.linalg.inv(frame.mass_matrix())
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-M_inv @ frame.stiffness_matrix(), -M_inv @ frame.damping_matrix()]])
+    B = np.vstack([np.zeros((n, n)), -M_inv])
+    system = StateSpace(A, B, np.hstack([np.eye(n), np.zeros((n, n))]), np.zeros((n, n)))
+    x0 = np.concatenate([result.specimen.drift[0], np.zeros(n)])
+    return lsim(system, base_load(frame, result, rocking), result.t, X0=x0)[1]
+
+
+def bouc_wen_drift(frame, result, law, substeps=4):
+    """A one-storey Bouc-Wen frame's drift: m u'' + c u' + alpha k u + (1 - alpha) k z = -load,
+    z' of `bouc_wen_rate`, by classical RK4 (`twin.analytic.rk4`) at a quarter of the sample
+    interval, the load linear between samples."""
+    (m,), (k,) = frame.masses, frame.stiffnesses
+    c = frame.damping_matrix()[0, 0]
+    load = base_load(frame, result)[:, 0]
+    t = result.t
+    fine = np.linspace(t[0], t[-1], substeps * (t.size - 1) + 1)
+
+    def rhs(time, y):
+        u, ud, z = y
+        force = np.interp(time, t, load)
+        return np.array([ud, (-force - c * ud - law.alpha * k * u - (1 - law.alpha) * k * z) / m,
+                         bouc_wen_rate(law.A, law.n, law.beta, law.gamma, ud, z)])
+
+    y = rk4(rhs, fine, np.array([result.specimen.drift[0, 0], 0.0, result.internal[0, 0]]))
+    return y[::substeps, 0]
+
+
+def test_floors_satisfy_the_equations_of_the_frame_on_its_base(eucentre):
+    result = twin.simulate(eucentre.with_specimen(FRAME), resample(record_head(4.0), 0.002))
+    s, n = result.specimen, FRAME.n_storeys
+    u, ud, udd = (h[:, 4:4 + n] for h in (result.q, result.qd, result.qdd))
+    L = np.tril(np.ones((n, n)))
+    x = u @ L.T
+    along = (s.base_acceleration[:, None] - result.qdd[:, 2:3] * np.asarray(FRAME.heights)
+             + eucentre.gravity * np.sin(result.q[:, 2:3]) - result.qd[:, 2:3] ** 2 * x)
+    residual = udd @ FRAME.mass_matrix().T + ud @ FRAME.damping_matrix().T + u @ FRAME.stiffness_matrix().T \
+        + along @ (L.T @ np.diag(FRAME.masses)).T
+    np.testing.assert_array_less(np.abs(residual).max(axis=0), 1e-12 * np.abs(u @ FRAME.stiffness_matrix()).max(axis=0))
+
+
+def test_floors_follow_the_modal_solution_driven_by_the_base(eucentre, record):
+    result = twin.simulate(eucentre.with_specimen(FRAME), record)
+    s = result.specimen
+    displacement = np.cumsum(independent_drifts(FRAME, result), axis=1)
+    peak = np.abs(displacement).max(axis=0)
+    np.testing.assert_array_less(np.abs(s.displacement - displacement).max(axis=0), 1e-3 * peak)
+    # the rocking term matters: the replay without -Q3'' h misses the bar
+    without = np.cumsum(independent_drifts(FRAME, result, rocking=False), axis=1)
+    assert (np.abs(s.displacement - without).max(axis=0) > 2e-3 * peak).all()
+
+
+def test_bouc_wen_storey_follows_its_ode(eucentre, record):
+    law = twin.BoucWen(alpha=0.05, n=1.0, beta=80.0, gamma=20.0)  # yields at 1 cm
+    frame = twin.ShearFrame(masses=[40e3], stiffnesses=[2e7], damping_ratio=0.02, heights=[3.0], hysteresis=law)
+    result = twin.simulate(eucentre.with_specimen(frame), record, scale=2.0)
+    drift = bouc_wen_drift(frame, result, law)
+    peak = np.abs(drift).max()
+    assert peak > 0.01  # it yields
+    assert np.abs(result.specimen.drift[:, 0] - drift).max() < 2e-3 * peak
+    assert result.energy.hysteresis[-1] > 0 and result.energy.closes
+
+
+def test_specimen_response_is_consistent(eucentre, record):
+    result = twin.simulate(eucentre.with_specimen(FRAME), record)
+    s = result.specimen
+    np.testing.assert_allclose(s.displacement, np.cumsum(s.drift, axis=1), rtol=0, atol=1e-15)
+    # the top floor's balance: m_N a_N = storey force N (to round-off of the gravity and rocking terms)
+    m_top = FRAME.masses[-1]
+    inertia = m_top * s.floor_acceleration[:, -1]
+    tilt = m_top * eucentre.gravity * np.sin(result.q[:, 2])
+    np.testing.assert_allclose(-s.storey_force[:, -1], inertia + tilt, rtol=0, atol=1e-6 * np.abs(inertia).max())
+    np.testing.assert_array_equal(s.base_shear, s.storey_force[:, 0])
+    # the payload's place: the rigid block is gone, the frame's 55 t are on the table
+    assert result.facility.specimen is None and result.facility.total_mass == pytest.approx(2178e3 + 65e3 + 55e3)
+
+
+def test_both_kernels_agree_with_a_hysteretic_frame(eucentre, record):
+    frame = twin.ShearFrame(masses=[20e3, 15e3], stiffnesses=[3e7, 2e7], damping_ratio=0.03,
+                            hysteresis=twin.BoucWen(alpha=0.1, n=2.0, beta=5e3, gamma=5e3))
+    facility = eucentre.with_specimen(frame)
+    a, b = (twin.simulate(facility, record_head(2.0), kernel=k) for k in ("compiled", "python"))
+    peak = np.abs(b.q - b.equilibrium).max(axis=0)
+    np.testing.assert_array_less(np.abs(a.q - b.q).max(axis=0), 1e-9 * peak)
+    np.testing.assert_allclose(a.specimen.storey_force, b.specimen.storey_force, rtol=0,
+                               atol=1e-9 * np.abs(b.specimen.storey_force).max())
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(masses=[1e3, 1e3], stiffnesses=[1e6], damping_ratio=0.02), r"2 masses and 1 stiffnesses"),
+    (dict(masses=[1e3, -1.0], stiffnesses=[1e6, 1e6], damping_ratio=0.02), r"masses = \[1000.0, -1.0\] must be finite numbers > 0"),
+    (dict(masses=[1e3], stiffnesses=[1e6], damping_ratio=1.5), r"damping_ratio = 1.5 must be a number in \[0, 1\)"),
+    (dict(masses=[1e3, 1e3], stiffnesses=[1e6, 1e6], damping_ratio=0.0, heights=[3.0, 2.0]), r"must be 2 increasing heights"),
+    (dict(masses=[1e3], stiffnesses=[1e6], damping_ratio=0.0, hysteresis="steel"), r"hysteresis = 'steel' must be a BoucWen"),
+    (dict(masses="heavy", stiffnesses=[1e6], damping_ratio=0.0), r"masses = 'heavy' must be a sequence of numbers"),
+])
+def test_bad_frames_are_refused(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        twin.ShearFrame(**kwargs)
+
+
+def test_with_specimen_needs_a_top_plate(eucentre):
+    bare = twin.Facility.from_parameters(2e6, 1e8, 1e5, 3e5, springs=[(0, -1, 0.0, 1e9), (0, -1, 1.5708, 1e9),
+                                                                    (5, -1, 1.5708, 1e9)],
+                                         actuator_stiffness=5e8)
+    with pytest.raises(twin.FacilityError, match=r"with_specimen needs the URDF's 'specimen' link fixed to 'table'"):
+        bare.with_specimen(FRAME)
+    clashing = eucentre.modified(urdf=eucentre.urdf.replace("</robot>", '<link name="floor_1"><inertial><mass value="1"/>'
+                                 '<inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+                                 '<joint name="extra" type="fixed"><parent link="table"/><child link="floor_1"/></joint>'
+                                 '</robot>'), note="a link named floor_1")
+    with pytest.raises(twin.FacilityError, match=r"with_specimen: the URDF already has \['floor_1'\]"):
+        clashing.with_specimen(FRAME)
