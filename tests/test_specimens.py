@@ -175,3 +175,31 @@ def test_with_specimen_needs_a_top_plate(eucentre):
                                  '</robot>'), note="a link named floor_1")
     with pytest.raises(twin.FacilityError, match=r"with_specimen: the URDF already has \['floor_1'\]"):
         clashing.with_specimen(FRAME)
+
+
+def test_a_heavy_specimen_notches_the_tables_frequency_response(eucentre):
+    """A 100 t, 4 Hz, 1 %-damped storey (the control-structure interaction of issue 12): the
+    table's FRF from white noise (stroke drive, the noise as given) has its notch within 5 % of
+    4 Hz, at least twice deeper than with the rigid payload (measured 8.6x at 4.03 Hz)."""
+    from scipy import signal
+
+    rng = np.random.default_rng(1)
+    dt = 0.002
+    noise = signal.sosfiltfilt(signal.butter(4, [0.5, 25], btype="band", fs=1 / dt, output="sos"),
+                               rng.normal(0, 1, int(40 / dt)))
+    record = twin.Record(dt=dt, acc=0.5 * noise / noise.std(), name="white noise")
+    mass = 100e3
+    frame = twin.ShearFrame(masses=[mass], stiffnesses=[mass * (2 * math.pi * 4.0) ** 2], damping_ratio=0.01,
+                            heights=[2.0])
+
+    def frf(facility):
+        result = twin.simulate(facility, record, baseline=None)
+        f, cross = signal.csd(result.reference_acceleration, result.table_acceleration[:, 0], fs=1 / dt, nperseg=4096)
+        return f, np.abs(cross / signal.welch(result.reference_acceleration, fs=1 / dt, nperseg=4096)[1])
+
+    f, flexible = frf(eucentre.with_specimen(frame))
+    _, rigid = frf(eucentre)
+    band = (f > 2) & (f < 6)
+    notch = np.argmin(flexible[band])
+    assert f[band][notch] == pytest.approx(4.0, rel=0.05)
+    assert rigid[band][notch] > 2 * flexible[band][notch]
