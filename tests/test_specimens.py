@@ -18,6 +18,7 @@ through the frame's 10 Hz third mode: 2.6e-3 of the peak at 2 ms samples, 6.4e-4
 1.6e-4 at 0.5 ms (measured); the comparison runs at 1 ms against 1e-3.
 """
 import math
+import re
 
 import numpy as np
 import pytest
@@ -203,3 +204,48 @@ def test_a_heavy_specimen_notches_the_tables_frequency_response(eucentre):
     notch = np.argmin(flexible[band])
     assert f[band][notch] == pytest.approx(4.0, rel=0.05)
     assert rigid[band][notch] > 2 * flexible[band][notch]
+
+
+def test_a_specimen_file_on_the_command_line(tmp_path, capsys):
+    from twin.cli import main
+    from twin.facility import bundled_model
+
+    path = str(bundled_model("specimens/three_storey_frame.toml"))
+    frame = twin.specimens.read_specimen(path)
+    assert frame.n_storeys == 3 and frame.hysteresis[0].beta == 25.0
+    code = main(["simulate", "--specimen", path, "--t-end", "4", "--quiet", "--out", str(tmp_path / "o")])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "floor     displacement [m]" in out and "base shear" in out
+    header = (tmp_path / "o" / "response.csv").read_text().splitlines()[0]
+    assert "floor_3_disp [m]" in header and "base_shear [N]" in header and "storey_1_z [m]" in header
+
+
+def test_the_flexible_specimen_loads_the_overturning_limit(eucentre, record):
+    result = twin.simulate(eucentre.with_specimen(FRAME), record)
+    check = next(c for c in result.limit_checks() if c.name == "overturning_moment")
+    assert check.demand == pytest.approx(np.abs(result.specimen.overturning_moment).max()) and check.demand > 0
+    # about the plate, in the table's frame: each floor's inertia force along the axis times its
+    # height, its weight times its sway (P-Delta), its rotational inertia; to the small-tilt terms
+    s = result.specimen
+    c, sn = np.cos(result.q[:, 2:3]), np.sin(result.q[:, 2:3])
+    g, h, m = eucentre.gravity, np.asarray(FRAME.heights), np.asarray(FRAME.masses)
+    along = s.floor_acceleration + g * sn
+    expected = (m * (g * c * s.displacement - h * along)).sum(axis=1) + m.sum() * 1.0 * result.qdd[:, 2]
+    np.testing.assert_allclose(s.overturning_moment, expected, rtol=0, atol=1e-3 * check.demand)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[specimen]\nkind = "tower"\n', r"field 'specimen.kind' = 'tower': expected 'shear_frame'"),
+    ('[specimen]\nkind = "shear_frame"\nmasses = { value = [1e3], unit = "t" }\n', r"field 'specimen.masses.unit' = 't': expected 'kg'"),
+    ('[specimen]\nkind = "shear_frame"\nmasses = { value = [1e3], unit = "kg" }\n', r"missing field 'specimen.stiffnesses'"),
+    ('[specimen]\nkind = "shear_frame"\nmass = 1\n', r"unknown field\(s\) specimen.mass"),
+    ('[specimen]\nkind = "shear_frame"\nmasses = { value = [1e3], unit = "kg" }\nstiffnesses = { value = [-1.0], unit = "N/m" }\n'
+     'damping_ratio = { value = 0.02, unit = "-" }\n', r"stiffnesses = \[-1.0\] must be finite numbers > 0"),
+    ('[frame]\n', r"no \[specimen\] table"),
+])
+def test_bad_specimen_files_are_refused(tmp_path, text, message):
+    path = tmp_path / "specimen.toml"
+    path.write_text(text)
+    with pytest.raises(twin.FacilityError, match=rf"^{re.escape(str(path))}: .*{message}"):
+        twin.specimens.read_specimen(path)

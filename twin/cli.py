@@ -18,6 +18,7 @@ from .planning import Payload, plan
 from .records import DEFAULT_RECORD_NOTE, RecordError, el_centro, read_record
 from .results import format_limit_table
 from .simulation import simulate
+from .specimens import read_specimen
 
 __all__ = ["build_parser", "format_peak_table", "load_facility", "load_record", "main"]
 
@@ -43,7 +44,7 @@ def load_record(path):
 
 
 def _simulate(args) -> int:
-    facility = load_facility(args.facility)
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
     record = load_record(args.record)
     if args.record is None:
         print(f"record: {DEFAULT_RECORD_NOTE}")
@@ -63,6 +64,9 @@ def _simulate(args) -> int:
     print(f"{facility.name} | {record.name} x{args.scale:g} | drive {args.drive} | "
           f"{result.t[-1]:.2f} s simulated in {stats['wall_time_s']:.2f} s")
     print(format_peak_table(result))
+    if result.specimen is not None:
+        print()
+        print(format_specimen_table(result))
     print()
     print(format_limit_table(result.limit_checks()))
     print()
@@ -147,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_and_record(run)
     run.add_argument("--t-end", type=float, default=None, help="end of the run [s] (default: the record's)")
     run.add_argument("--rtol", type=float, default=1e-6, help="integrator relative tolerance")
+    run.add_argument("--specimen", default=None, metavar="FILE.toml",
+                     help="a specimen file ([specimen], a shear frame) on the top plate in place of the payload")
     run.add_argument("--baseline", choices=tuple(_BASELINES), default="polynomial",
                      help="'polynomial': baseline-correct the record so the table starts and ends at rest "
                           "(default); 'none': drive with the record exactly as given")
@@ -192,6 +198,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _BASELINES = {"polynomial": "polynomial", "none": None}
+
+
+def _with_specimen(facility, path):
+    """``facility`` with the specimen of the file at ``path`` (None: as it is)."""
+    return facility if path is None else facility.with_specimen(read_specimen(path))
+
+
+def format_specimen_table(result) -> str:
+    """The specimen's peaks per floor: displacement relative to the table, drift, absolute
+    acceleration, storey force."""
+    s = result.specimen
+    lines = [f"{'floor':<8}{'displacement [m]':>18}{'drift [m]':>12}{'acceleration [m/s^2]':>22}{'storey force [N]':>18}"]
+    for i in range(s.displacement.shape[1]):
+        lines.append(f"{i + 1:<8}{abs(s.displacement[:, i]).max():>18.4g}{abs(s.drift[:, i]).max():>12.4g}"
+                     f"{abs(s.floor_acceleration[:, i]).max():>22.4g}{abs(s.storey_force[:, i]).max():>18.4g}")
+    lines.append(f"base acceleration {abs(s.base_acceleration).max():.4g} m/s^2, base shear "
+                 f"{abs(s.base_shear).max():.4g} N, overturning moment {abs(s.overturning_moment).max():.4g} N m")
+    return "\n".join(lines)
 
 
 def _facility_and_record(command):

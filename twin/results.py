@@ -85,8 +85,8 @@ class Result:
         reproduce (scaled, baseline-corrected record) [m/s^2], [m]
     table_acceleration : (n_times x 2) world-frame absolute acceleration of the table + specimen
         centre of gravity [m/s^2]
-    overturning_moment : (n_times,) moment of the specimen on the top plate [N m] (zero
-        without a specimen link)
+    overturning_moment : (n_times,) moment of the specimen on the top plate [N m]: the rigid
+        payload's, or the flexible specimen's (`SpecimenResponse`); zero without either
     sensors : name -> SensorHistory, world-frame velocity [m/s] and acceleration [m/s^2]
     energy : EnergyAudit, the run's energy balance (`twin.energy`)
     specimen : SpecimenResponse of the facility's flexible specimen (`twin.specimens`), None
@@ -135,6 +135,9 @@ class Result:
             plate = point_kinematics(q, qd, qdd, slide + joint + specimen.plate_point)[0]
             moment = moment_about(com - plate, specimen.mass, specimen.inertia, com_acc, qdd[:, 2],
                                   facility.gravity)
+        response = None if facility.structure is None else specimen_response(facility, q, qd, qdd, internal)
+        if response is not None:
+            moment = response.overturning_moment
         arrays = [np.array(v, dtype=float) for v in (t, q, qd, qdd, equilibrium, actuator_force)]
         return cls(
             facility=facility, record_name=record.name, drive=drive.kind, scale=float(scale),
@@ -146,7 +149,7 @@ class Result:
             sensors=MappingProxyType(sensor_histories(facility, q, qd, qdd)),
             internal=np.array(internal, dtype=float),
             energy=energy_audit(facility, arrays[1], energy, np.asarray(mechanical), stats["rtol"]),
-            specimen=None if facility.structure is None else specimen_response(facility, q, qd, qdd, internal),
+            specimen=response,
             stats=MappingProxyType(dict(stats)),
         )
 
@@ -163,6 +166,15 @@ class Result:
         hysteretic = JointElements(self.facility.model, self.facility.joint_elements).hysteretic
         for j, (index, element) in enumerate(hysteretic):
             out[f"{element.joint}_z"] = (self.internal[:, j], units[index])
+        if self.specimen is not None:
+            s = self.specimen
+            for i in range(s.displacement.shape[1]):
+                out[f"floor_{i + 1}_disp"] = (s.displacement[:, i], "m")
+                out[f"floor_{i + 1}_acc"] = (s.floor_acceleration[:, i], "m/s^2")
+                out[f"storey_{i + 1}_force"] = (s.storey_force[:, i], "N")
+            out["base_acc"] = (s.base_acceleration, "m/s^2")
+            out["base_shear"] = (s.base_shear, "N")
+            out["specimen_moment"] = (s.overturning_moment, "N m")
         out["actuator_force"] = (self.actuator_force, "N")
         out["overturning_moment"] = (self.overturning_moment, "N m")
         out["table_acc_x"] = (self.table_acceleration[:, 0], "m/s^2")

@@ -19,17 +19,25 @@ kinematics of `twin.sensors`.
 from __future__ import annotations
 
 import math
+import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .dynamics import SLIDE_INDEX
-from .facility import FacilityError
+from .facility.values import FacilityError
 from .force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot, joint_coordinate
 from .sensors import moment_about, point_kinematics
 
-__all__ = ["ShearFrame", "SpecimenResponse", "specimen_response", "with_specimen"]
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["ShearFrame", "SpecimenResponse", "read_specimen", "specimen_from_table", "specimen_response",
+           "with_specimen"]
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
 # floors only translate along the stroke relative to each other, so it enters only through the
@@ -254,6 +262,67 @@ def _storey_forces(frame, drift, drift_d, internal, facility):
         elastic = alpha * k * drift + (1 - alpha) * k * z
     damping = drift_d @ frame.damping_matrix().T if frame.damping_ratio > 0 else 0.0
     return elastic + damping
+
+
+# The specimen file's quantities ({value, unit, source} tables, SI) and their units.
+_FRAME_UNITS = {"masses": "kg", "stiffnesses": "N/m", "damping_ratio": "-", "heights": "m"}
+_LAW_UNITS = {"alpha": "-", "n": "-", "beta": "1/m^n", "gamma": "1/m^n", "A": "-"}
+
+
+def read_specimen(path) -> ShearFrame:
+    """The specimen of a TOML file's ``[specimen]`` table (`specimen_from_table`); errors name
+    the file and the field."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            config = tomllib.load(f)
+    except OSError as err:
+        raise FacilityError(f"{path}: cannot read the specimen file ({err.strerror})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise FacilityError(f"{path}: malformed TOML ({err})") from None
+    if not isinstance(config.get("specimen"), dict):
+        raise FacilityError(f"{path}: no [specimen] table")
+    return specimen_from_table(config["specimen"], str(path))
+
+
+def specimen_from_table(table: dict, where: str) -> ShearFrame:
+    """A `ShearFrame` from a ``[specimen]`` table: ``kind = "shear_frame"``, ``source``, and
+    ``{value, unit}`` tables masses [kg], stiffnesses [N/m], damping_ratio [-], optional heights
+    [m], optional ``[specimen.hysteresis]`` (alpha, n [-], beta, gamma [1/m^n], A [-]) for every
+    storey."""
+    allowed = {"kind", "source", "hysteresis", *_FRAME_UNITS}
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise FacilityError(f"{where}: unknown field(s) {', '.join(f'specimen.{k}' for k in unknown)} "
+                            f"(expected some of {sorted(allowed)})")
+    if table.get("kind") != "shear_frame":
+        raise FacilityError(f"{where}: field 'specimen.kind' = {table.get('kind')!r}: expected 'shear_frame'")
+    values = {name: _specimen_quantity(table, name, unit, where, required=name != "heights")
+              for name, unit in _FRAME_UNITS.items()}
+    law = table.get("hysteresis")
+    if law is not None:
+        if not isinstance(law, dict) or sorted(set(law) - set(_LAW_UNITS) - {"source"}):
+            raise FacilityError(f"{where}: field 'specimen.hysteresis' must be a table of {sorted(_LAW_UNITS)}")
+        values["hysteresis"] = BoucWen(**{name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis",
+                                                                   required=name != "A")
+                                          for name, unit in _LAW_UNITS.items() if name in law or name != "A"})
+    try:
+        return ShearFrame(**values)
+    except ValueError as err:
+        raise FacilityError(f"{where}: {err}") from None
+
+
+def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=True):
+    node = table.get(name)
+    if node is None:
+        if required:
+            raise FacilityError(f"{where}: missing field '{prefix}.{name}'")
+        return None
+    if not isinstance(node, dict) or "value" not in node:
+        raise FacilityError(f"{where}: field '{prefix}.{name}' must be a table with 'value' and 'unit'")
+    if node.get("unit") != unit:
+        raise FacilityError(f"{where}: field '{prefix}.{name}.unit' = {node.get('unit')!r}: expected {unit!r}")
+    return node["value"]
 
 
 def _positive(values, name) -> tuple:

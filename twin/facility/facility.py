@@ -100,9 +100,11 @@ class Facility:
             raise FacilityError(f"{urdf_path}: not a UTF-8 text file (byte {err.start}), so not a URDF") from None
         model, specimen = build_model(urdf, str(urdf_path))
         check_joint_limits(model, config["limits"], urdf_path, config_path)
-        return cls._checked(urdf=urdf, model=model, specimen=specimen,
-                            sources={"urdf": str(urdf_path), "config": str(config_path)},
-                            where=str(config_path), **config)
+        structure = config.pop("structure")
+        facility = cls._checked(urdf=urdf, model=model, specimen=specimen,
+                                sources={"urdf": str(urdf_path), "config": str(config_path)},
+                                where=str(config_path), **config)
+        return facility if structure is None else facility.with_specimen(structure)
 
     @classmethod
     def from_parameters(cls, m1, I1, m2, I2, table_offset=(0.0, 0.0), springs=(), dampers=(),

@@ -25,7 +25,7 @@ def read_config(path: Path, *, urdf_required: bool) -> dict:
     """The facility file's values, checked: name, urdf (the path it names, relative to the file;
     None when absent and not ``urdf_required``), springs, dashpots (`ElementSet`),
     oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity [m/s^2], sensors (name ->
-    `Sensor`), limits (`Limits`)."""
+    `Sensor`), limits (`Limits`), structure (the ``[specimen]``, a `twin.ShearFrame`, or None)."""
     config = _read_toml(path)
     _check_schema(config, path)
     return dict(
@@ -39,7 +39,19 @@ def read_config(path: Path, *, urdf_required: bool) -> dict:
         sensors=_sensors(config, path),
         limits=Limits(**{name: _quantity(config, f"limits.{name}", path, required=False)
                          for name in Limits.__dataclass_fields__}),
+        structure=_specimen(config, path),
     )
+
+
+def _specimen(config, path):
+    """The ``[specimen]`` table as a `twin.ShearFrame` (None without one)."""
+    if "specimen" not in config:
+        return None
+    from ..specimens import specimen_from_table  # the specimens module needs the facility's values
+
+    if not isinstance(config["specimen"], dict):
+        raise FacilityError(f"{path}: field 'specimen' must be a table ([specimen])")
+    return specimen_from_table(config["specimen"], str(path))
 
 
 def _read_toml(path: Path) -> dict:
@@ -77,7 +89,7 @@ def _field(config, dotted, path, kind):
 _UNITS = {"gravity": "m/s^2", "actuator.oil_column_stiffness": "N/m",
           "actuator.oil_column_damping": "N s/m",
           **{f"limits.{name}": unit for name, unit in LIMIT_UNITS.items()}}
-_KEYS = {"": {"name", "urdf", "gravity", "actuator", "soil", "sensors", "limits"},
+_KEYS = {"": {"name", "urdf", "gravity", "actuator", "soil", "sensors", "limits", "specimen"},
          "actuator": {"oil_column_stiffness", "oil_column_damping"}, "soil": {"springs", "dashpots"},
          "limits": set(Limits.__dataclass_fields__)}
 
