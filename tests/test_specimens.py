@@ -249,3 +249,57 @@ def test_bad_specimen_files_are_refused(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(twin.FacilityError, match=rf"^{re.escape(str(path))}: .*{message}"):
         twin.specimens.read_specimen(path)
+
+
+PIER = twin.Cantilever(mass=30e3, height=6.0, stiffness=2.5e8, damping_ratio=0.03)
+
+
+def test_pier_satisfies_its_moment_balance_and_p_delta(eucentre):
+    facility = eucentre.with_specimen(PIER)
+    result = twin.simulate(facility, resample(record_head(4.0), 0.002))
+    s, m, h, g = result.specimen, PIER.mass, PIER.height, eucentre.gravity
+    th, thd, thdd = result.q[:, 4], result.qd[:, 4], result.qdd[:, 4]
+    c3, s3 = np.cos(result.q[:, 2]), np.sin(result.q[:, 2])
+    r = h * np.column_stack([np.sin(th), np.cos(th)])
+    Rr = np.column_stack([c3 * r[:, 0] - s3 * r[:, 1], s3 * r[:, 0] + c3 * r[:, 1]])
+    # the plate's world acceleration: the top's minus its motion about the plate
+    alpha = result.qdd[:, 2] - thdd
+    omega = result.qd[:, 2] - thd
+    a_top_along = s.floor_acceleration[:, 0]
+    a_plate_along = s.base_acceleration
+    # along the axis: a_top = a_plate + (alpha x Rr - omega^2 Rr) . e_along
+    e = np.column_stack([c3, s3])
+    rel = np.column_stack([-alpha * Rr[:, 1], alpha * Rr[:, 0]]) - (omega ** 2)[:, None] * Rr
+    np.testing.assert_allclose(a_top_along, a_plate_along + (rel * e).sum(axis=1), rtol=0,
+                               atol=1e-9 * np.abs(a_top_along).max())
+    # the spring's moment: stiffness, damping and the P-Delta, from the storey force (moment / h)
+    damping = PIER.base_damping(g)
+    np.testing.assert_allclose(s.storey_force[:, 0] * h, PIER.stiffness * th + damping * thd, rtol=0,
+                               atol=1e-9 * PIER.stiffness * np.abs(th).max())
+    assert np.abs(th).max() > 1e-4  # it does rock
+    assert result.energy.closes
+
+
+def test_pier_frequency_is_its_p_delta_softened_closed_form(eucentre):
+    """Free rocking of a light pier (2 t on the 125 t table): omega^2 = (k - m g h) / (I + m h^2)
+    to the table's and reaction mass's participation (< 0.5 %)."""
+    pier = twin.Cantilever(mass=2e3, height=5.0, stiffness=3e6, damping_ratio=0.0)
+    facility = eucentre.with_specimen(pier)
+    record = twin.Record(dt=0.001, acc=np.zeros(3001), name="rest")
+    result = twin.simulate(facility, record, drive="force", initial={"q": [0, 0, 0, 0, 0.01]}, rtol=1e-9)
+    th = result.q[:, 4] - result.equilibrium[4]
+    down = np.flatnonzero((th[:-1] > 0) & (th[1:] <= 0))
+    crossings = result.t[down] + 0.001 * th[down] / (th[down] - th[down + 1])
+    frequency = 1 / np.diff(crossings).mean()
+    J = pier.top_inertia + pier.mass * pier.height ** 2
+    expected = math.sqrt((pier.stiffness - pier.mass * eucentre.gravity * pier.height) / J) / (2 * math.pi)
+    assert frequency == pytest.approx(expected, rel=5e-3)
+    # and without the P-Delta it would be measurably stiffer
+    assert math.sqrt(pier.stiffness / J) / (2 * math.pi) > 1.01 * frequency  # m g h / k = 3.3 %: 1.7 % in f
+
+
+def test_a_pier_that_cannot_stand_is_refused(eucentre):
+    with pytest.raises(twin.FacilityError, match=r"Cantilever: stiffness = 1000.0 N m/rad does not hold the pier up"):
+        eucentre.with_specimen(twin.Cantilever(mass=30e3, height=6.0, stiffness=1e3, damping_ratio=0.02))
+    with pytest.raises(ValueError, match=r"Cantilever: height = -1.0 must be finite numbers > 0"):
+        twin.Cantilever(mass=30e3, height=-1.0, stiffness=1e8, damping_ratio=0.02)

@@ -1,7 +1,10 @@
-"""Flexible specimens on the table: a shear frame whose storeys are Pinocchio joints.
+"""Flexible specimens on the table: a shear frame whose storeys, or a pier whose base rotation,
+are Pinocchio joints.
 
-`ShearFrame` describes N storeys; `with_specimen` puts it on a facility's top plate in place of
-the rigid payload: the URDF gains one prismatic joint per storey along the table's stroke axis,
+`ShearFrame` describes N storeys, `Cantilever` a pier (a mass on a rigid column, a rotational
+spring at its base, gravity's P-Delta from the dynamics themselves: the RC bridge pier of the
+paper's Section 3.3); `with_specimen` puts one on a facility's top plate in place of the rigid
+payload. For the frame: the URDF gains one prismatic joint per storey along the table's stroke axis,
 each relative to the floor below (its coordinate is the storey drift u_i [m]), with the floor's
 mass at its height above the plate, and the facility gains the storeys' joint elements:
 
@@ -28,7 +31,8 @@ import numpy as np
 
 from .dynamics import SLIDE_INDEX
 from .facility.values import FacilityError
-from .force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot, joint_coordinate
+from .force_elements import (BoucWen, HystereticSpring, JointDamping, JointElements, JointSpringDashpot,
+                             joint_coordinate)
 from .sensors import moment_about, point_kinematics
 
 if sys.version_info >= (3, 11):
@@ -36,7 +40,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ShearFrame", "SpecimenResponse", "read_specimen", "specimen_from_table", "specimen_response",
+__all__ = ["Cantilever", "ShearFrame", "SpecimenResponse", "read_specimen", "specimen_from_table", "specimen_response",
            "with_specimen"]
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
@@ -123,8 +127,9 @@ class ShearFrame:
         M = self.mass_matrix()
         return M @ phi @ np.diag(2.0 * self.damping_ratio * omega) @ phi.T @ M
 
-    def joint_elements(self) -> list:
-        """The storeys' springs (linear or hysteretic) and the modal damping."""
+    def joint_elements(self, gravity: float = 0.0) -> list:
+        """The storeys' springs (linear or hysteretic) and the modal damping (``gravity`` [m/s^2]
+        does not enter a frame's)."""
         if self.hysteresis is None:
             elements = [JointSpringDashpot(j, k) for j, k in zip(self.joints, self.stiffnesses)]
         else:
@@ -139,33 +144,122 @@ class ShearFrame:
         elements, below, level = [], parent, 0.0
         for i, (joint, mass, height) in enumerate(zip(self.joints, self.masses, self.heights)):
             floor = f"floor_{i + 1}"
-            link = ET.Element("link", name=floor)
-            inertial = ET.SubElement(link, "inertial")
-            ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
-            ET.SubElement(inertial, "mass", value=repr(mass))
-            inertia = repr(mass * _FLOOR_GYRATION ** 2)
-            ET.SubElement(inertial, "inertia", ixx=inertia, iyy=inertia, izz=inertia, ixy="0", ixz="0", iyz="0")
-            visual = ET.SubElement(link, "visual")
-            ET.SubElement(ET.SubElement(visual, "geometry"), "box", size="2.0 0.3 2.0")
-            ET.SubElement(ET.SubElement(visual, "material", name=floor), "color", rgba="0.85 0.55 0.25 1")
             origin = (plate_point[0], plate_point[1] + height) if i == 0 else (0.0, height - level)
-            storey = ET.Element("joint", name=joint, type="prismatic")
-            ET.SubElement(storey, "parent", link=below)
-            ET.SubElement(storey, "child", link=floor)
-            ET.SubElement(storey, "origin", xyz=f"{origin[0]!r} {origin[1]!r} 0", rpy="0 0 0")
-            ET.SubElement(storey, "axis", xyz="1 0 0")
-            ET.SubElement(storey, "limit", lower="-1000", upper="1000", velocity="1000", effort="1e12")
-            elements += [link, storey]
+            elements += [_link(floor, mass, mass * _FLOOR_GYRATION ** 2, (0.0, 0.0), "2.0 0.3 2.0", (0.0, 0.0)),
+                         _joint(joint, "prismatic", below, floor, origin, axis="1 0 0",
+                                limit=dict(lower="-1000", upper="1000", velocity="1000", effort="1e12"))]
             below, level = floor, height
         return elements
 
 
-def with_specimen(facility, specimen: ShearFrame):
+@dataclass(frozen=True)
+class Cantilever:
+    """A pier on the table: its mass at the top of a rigid column of ``height``, on a revolute
+    joint ``rocking`` at the top plate with a rotational spring; the rotation theta [rad] is
+    positive leaning towards +x (the stroke's direction), and gravity's P-Delta moment
+    ``m g h sin(theta)`` comes from the dynamics.
+
+    Parameters
+    ----------
+    mass : float
+        Mass at the top [kg] > 0.
+    height : float
+        Of the mass above the plate [m] > 0.
+    stiffness : float
+        Rotational stiffness of the base [N m/rad]; above the P-Delta's ``m g h``, so that the
+        pier stands.
+    damping_ratio : float
+        zeta of its fixed-base mode [-] in [0, 1): a dashpot ``2 zeta sqrt((k - m g h) J)`` with
+        ``J = m h^2 + inertia``.
+    inertia : float
+        Of the top mass about its centre [kg m^2] > 0 (default: a 1 m radius of gyration).
+    hysteresis : BoucWen, optional
+        The base's law on theta (beta, gamma [1/rad^n]); None for a linear base.
+    """
+
+    mass: float
+    height: float
+    stiffness: float
+    damping_ratio: float
+    inertia: float | None = None
+    hysteresis: BoucWen | None = None
+
+    def __post_init__(self):
+        for name in ("mass", "height", "stiffness"):
+            _positive([getattr(self, name)], name, kind="Cantilever")
+        if self.inertia is not None:
+            _positive([self.inertia], "inertia", kind="Cantilever")
+        zeta = self.damping_ratio
+        if isinstance(zeta, bool) or not isinstance(zeta, (int, float)) or not 0.0 <= zeta < 1.0:
+            raise ValueError(f"Cantilever: damping_ratio = {zeta!r} must be a number in [0, 1)")
+        if self.hysteresis is not None and not isinstance(self.hysteresis, BoucWen):
+            raise ValueError(f"Cantilever: hysteresis = {self.hysteresis!r} must be a BoucWen")
+
+    joints = ("rocking",)
+    n_storeys = 1
+
+    @property
+    def top_inertia(self) -> float:
+        """Of the top mass about its centre [kg m^2]."""
+        return self.mass * _FLOOR_GYRATION ** 2 if self.inertia is None else float(self.inertia)
+
+    def base_damping(self, gravity: float) -> float:
+        """The base dashpot [N m s/rad] for ``damping_ratio`` under ``gravity`` [m/s^2]."""
+        inertia = self.mass * self.height ** 2 + self.top_inertia
+        standing = self.stiffness - self.mass * gravity * self.height
+        if not standing > 0:
+            raise FacilityError(f"Cantilever: stiffness = {self.stiffness!r} N m/rad does not hold the pier up "
+                                f"against gravity's P-Delta m g h = {self.mass * gravity * self.height:.4g} N m/rad")
+        return 2.0 * self.damping_ratio * math.sqrt(standing * inertia)
+
+    def joint_elements(self, gravity: float) -> list:
+        """The base's spring (linear or hysteretic) with its dashpot."""
+        damping = self.base_damping(gravity)
+        if self.hysteresis is None:
+            return [JointSpringDashpot("rocking", self.stiffness, damping)]
+        return [HystereticSpring("rocking", self.stiffness, self.hysteresis), JointSpringDashpot("rocking", 0.0, damping)]
+
+    def urdf_elements(self, parent: str, plate_point) -> list:
+        """The pier's link and its revolute joint on ``parent`` at ``plate_point`` (x, y) [m]."""
+        link = _link("pier", self.mass, self.top_inertia, (0.0, self.height), "0.3 %r 0.3" % self.height,
+                     (0.0, self.height / 2))
+        joint = _joint("rocking", "revolute", parent, "pier", plate_point, axis="0 0 -1",
+                       limit=dict(lower="-1.5", upper="1.5", velocity="100", effort="1e12"))
+        return [link, joint]
+
+
+def _link(name, mass, inertia, com, box, box_centre):
+    """A URDF link: ``mass`` [kg] at ``com`` (x, y) [m] with ``inertia`` [kg m^2], a box visual."""
+    link = ET.Element("link", name=name)
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "origin", xyz=f"{com[0]!r} {com[1]!r} 0", rpy="0 0 0")
+    ET.SubElement(inertial, "mass", value=repr(float(mass)))
+    value = repr(float(inertia))
+    ET.SubElement(inertial, "inertia", ixx=value, iyy=value, izz=value, ixy="0", ixz="0", iyz="0")
+    visual = ET.SubElement(link, "visual")
+    ET.SubElement(visual, "origin", xyz=f"{box_centre[0]!r} {box_centre[1]!r} 0", rpy="0 0 0")
+    ET.SubElement(ET.SubElement(visual, "geometry"), "box", size=box)
+    ET.SubElement(ET.SubElement(visual, "material", name=name), "color", rgba="0.85 0.55 0.25 1")
+    return link
+
+
+def _joint(name, kind, parent, child, origin, *, axis, limit):
+    """A URDF joint from ``parent`` to ``child`` at ``origin`` (x, y) [m]."""
+    joint = ET.Element("joint", name=name, type=kind)
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=child)
+    ET.SubElement(joint, "origin", xyz=f"{origin[0]!r} {origin[1]!r} 0", rpy="0 0 0")
+    ET.SubElement(joint, "axis", xyz=axis)
+    ET.SubElement(joint, "limit", **limit)
+    return joint
+
+
+def with_specimen(facility, specimen):
     """``facility`` with ``specimen`` on its top plate in place of the rigid payload (the URDF's
     ``specimen`` link fixed to the table, whose frame is the top plate's point); soil, actuator,
     sensors and limits unchanged. `twin.Facility.with_specimen` calls it."""
-    if not isinstance(specimen, ShearFrame):
-        raise FacilityError(f"with_specimen: specimen = {specimen!r} must be a twin.ShearFrame")
+    if not isinstance(specimen, (ShearFrame, Cantilever)):
+        raise FacilityError(f"with_specimen: specimen = {specimen!r} must be a twin.ShearFrame or a twin.Cantilever")
     root = ET.fromstring(facility.urdf)
     payload = next((j for j in root.findall("joint") if j.find("child") is not None
                     and j.find("child").get("link") == "specimen" and j.get("type") == "fixed"), None)
@@ -183,7 +277,8 @@ def with_specimen(facility, specimen: ShearFrame):
     for element in specimen.urdf_elements("table", xyz[:2]):
         root.append(element)
     urdf = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
-    return facility.modified(urdf=urdf, joint_elements=(*facility.joint_elements, *specimen.joint_elements()),
+    elements = specimen.joint_elements(facility.gravity)
+    return facility.modified(urdf=urdf, joint_elements=(*facility.joint_elements, *elements),
                              structure=specimen, note=f"twin.with_specimen: {specimen}")
 
 
@@ -212,56 +307,70 @@ class SpecimenResponse:
 
 def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
     """The `SpecimenResponse` of ``facility.structure`` for the histories ``q, qd, qdd``
-    (n_times x nv) and the internal states (n_times x n_internal)."""
-    frame = facility.structure
+    (n_times x nv) and the internal states (n_times x n_internal). For a `Cantilever` the one
+    "floor" is the top mass: displacement and drift are its sway ``h sin(theta)`` [m], the
+    storey force the base's moment over ``h`` [N]."""
+    specimen = facility.structure
     model = facility.model
-    index = [joint_coordinate(model, joint, "specimen") for joint in frame.joints]
-    drift, drift_d, drift_dd = (np.asarray(h)[:, index] for h in (q, qd, qdd))
-    displacement = np.cumsum(drift, axis=1)
+    index = [joint_coordinate(model, joint, "specimen") for joint in specimen.joints]
+    u, ud, udd = (np.asarray(h)[:, index] for h in (q, qd, qdd))
     along = np.column_stack([np.cos(q[:, 2]), np.sin(q[:, 2])])  # the stroke axis in the world
-    storey_joint = model.getJointId(frame.joints[0])
-    plate = model.jointPlacements[model.parents[storey_joint]].translation[:2] \
-        + model.jointPlacements[storey_joint].translation[:2] - (0.0, frame.heights[0])
+    base = model.getJointId(specimen.joints[0])
+    plate = model.jointPlacements[model.parents[base]].translation[:2] + model.jointPlacements[base].translation[:2]
+    if isinstance(specimen, ShearFrame):
+        plate = plate - (0.0, specimen.heights[0])
+        sway, sway_d, sway_dd = (np.cumsum(h, axis=1) for h in (u, ud, udd))
+        rise = np.broadcast_to(np.asarray(specimen.heights), u.shape)
+        rise_d = rise_dd = np.zeros_like(u)
+        masses, inertias, turn = specimen.masses, [m * _FLOOR_GYRATION ** 2 for m in specimen.masses], 0.0
+    else:
+        h, th, w, wd = specimen.height, u, ud, udd
+        sway, rise = h * np.sin(th), h * np.cos(th)
+        sway_d, rise_d = h * np.cos(th) * w, -h * np.sin(th) * w
+        sway_dd, rise_dd = h * (np.cos(th) * wd - np.sin(th) * w * w), -h * (np.sin(th) * wd + np.cos(th) * w * w)
+        masses, inertias, turn = (specimen.mass,), (specimen.top_inertia,), -udd[:, 0]  # axis 0 0 -1
     zeros = np.zeros(len(q))
 
-    def on_table(offset, rate, acceleration, height):
-        """World position and acceleration of a point ``offset`` along the stroke from the plate."""
-        p = np.column_stack([q[:, SLIDE_INDEX] + offset, zeros + height]) + plate
-        pd = np.column_stack([qd[:, SLIDE_INDEX] + rate, zeros])
-        pdd = np.column_stack([qdd[:, SLIDE_INDEX] + acceleration, zeros])
+    def on_table(x, xd, xdd, y, yd, ydd):
+        """World position and acceleration of the point (x, y) from the plate in the table's frame."""
+        p = np.column_stack([q[:, SLIDE_INDEX] + x, y]) + plate
+        pd = np.column_stack([qd[:, SLIDE_INDEX] + xd, yd])
+        pdd = np.column_stack([qdd[:, SLIDE_INDEX] + xdd, ydd])
         position, _, world_acceleration = point_kinematics(q, qd, qdd, p, pd, pdd)
         return position, world_acceleration
 
-    plate_position, plate_acceleration = on_table(0.0, 0.0, 0.0, 0.0)
-    base_acceleration = (plate_acceleration * along).sum(axis=1)
-    floor_acceleration = np.empty_like(displacement)
+    plate_position, plate_acceleration = on_table(zeros, zeros, zeros, zeros, zeros, zeros)
+    floor_acceleration = np.empty_like(sway)
     moment = np.zeros(len(q))
-    for i, (mass, height) in enumerate(zip(frame.masses, frame.heights)):
-        position, acceleration = on_table(displacement[:, i], np.cumsum(drift_d, axis=1)[:, i],
-                                          np.cumsum(drift_dd, axis=1)[:, i], height)
+    for i, (mass, inertia) in enumerate(zip(masses, inertias)):
+        position, acceleration = on_table(sway[:, i], sway_d[:, i], sway_dd[:, i], rise[:, i], rise_d[:, i],
+                                          rise_dd[:, i])
         floor_acceleration[:, i] = (acceleration * along).sum(axis=1)
-        moment += moment_about(position - plate_position, mass, mass * _FLOOR_GYRATION ** 2, acceleration,
-                               qdd[:, 2], facility.gravity)
-    storey_force = _storey_forces(frame, drift, drift_d, internal, facility)
-    return SpecimenResponse(displacement=displacement, drift=drift, base_acceleration=base_acceleration,
+        moment += moment_about(position - plate_position, mass, inertia, acceleration, qdd[:, 2] + turn,
+                               facility.gravity)
+    storey_force = _storey_forces(specimen, u, ud, internal, facility)
+    return SpecimenResponse(displacement=sway, drift=sway if isinstance(specimen, Cantilever) else u,
+                            base_acceleration=(plate_acceleration * along).sum(axis=1),
                             floor_acceleration=floor_acceleration, storey_force=storey_force,
                             base_shear=storey_force[:, 0].copy(), overturning_moment=moment)
 
 
-def _storey_forces(frame, drift, drift_d, internal, facility):
-    """Spring (linear or hysteretic) plus damping force of each storey [N] (n_times x n_storeys)."""
-    if frame.hysteresis is None:
-        elastic = drift * np.asarray(frame.stiffnesses)
+def _storey_forces(specimen, u, ud, internal, facility):
+    """Spring (linear or hysteretic) plus damping force of each storey [N] (n_times x n_storeys);
+    a pier's base moment over its height."""
+    elements = JointElements(facility.model, facility.joint_elements)
+    z_of = {e.joint: internal[:, j] for j, (_, e) in enumerate(elements.hysteretic)}
+    k = np.asarray(specimen.stiffnesses if isinstance(specimen, ShearFrame) else (specimen.stiffness,))
+    laws = specimen.hysteresis
+    laws = (laws,) if isinstance(laws, BoucWen) else laws
+    if laws is None:
+        elastic = k * u
     else:
-        from .force_elements import JointElements
-
-        elements = JointElements(facility.model, facility.joint_elements)
-        z_of = {e.joint: internal[:, j] for j, (_, e) in enumerate(elements.hysteretic)}
-        k, alpha = np.asarray(frame.stiffnesses), np.array([law.alpha for law in frame.hysteresis])
-        z = np.column_stack([z_of[joint] for joint in frame.joints])
-        elastic = alpha * k * drift + (1 - alpha) * k * z
-    damping = drift_d @ frame.damping_matrix().T if frame.damping_ratio > 0 else 0.0
-    return elastic + damping
+        alpha = np.array([law.alpha for law in laws])
+        elastic = alpha * k * u + (1 - alpha) * k * np.column_stack([z_of[joint] for joint in specimen.joints])
+    if isinstance(specimen, ShearFrame):
+        return elastic + (ud @ specimen.damping_matrix().T if specimen.damping_ratio > 0 else 0.0)
+    return (elastic + specimen.base_damping(facility.gravity) * ud) / specimen.height
 
 
 # The specimen file's quantities ({value, unit, source} tables, SI) and their units.
@@ -325,11 +434,12 @@ def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=
     return node["value"]
 
 
-def _positive(values, name) -> tuple:
+def _positive(values, name, kind="ShearFrame") -> tuple:
     try:
         out = tuple(float(v) for v in values)
     except (TypeError, ValueError):
-        raise ValueError(f"ShearFrame: {name} = {values!r} must be a sequence of numbers") from None
+        raise ValueError(f"{kind}: {name} = {values!r} must be a sequence of numbers") from None
     if not out or not all(math.isfinite(v) and v > 0 for v in out):
-        raise ValueError(f"ShearFrame: {name} = {values!r} must be finite numbers > 0")
+        shown = values[0] if kind != "ShearFrame" and len(values) == 1 else values
+        raise ValueError(f"{kind}: {name} = {shown!r} must be finite numbers > 0")
     return out
