@@ -303,3 +303,22 @@ def test_a_pier_that_cannot_stand_is_refused(eucentre):
         eucentre.with_specimen(twin.Cantilever(mass=30e3, height=6.0, stiffness=1e3, damping_ratio=0.02))
     with pytest.raises(ValueError, match=r"Cantilever: height = -1.0 must be finite numbers > 0"):
         twin.Cantilever(mass=30e3, height=-1.0, stiffness=1e8, damping_ratio=0.02)
+
+
+def test_plan_checks_the_specimens_drifts_and_floor_accelerations(eucentre):
+    record = record_head(6.0)
+    planned = twin.plan(eucentre, record, specimen=FRAME, specimen_limits={"drift": 0.004},
+                        find_max_scale=True)
+    drifts = [d for d in planned.demands if d.name.endswith("drift")]
+    floors = [d for d in planned.demands if d.name.endswith("acceleration") and d.name.startswith("floor")]
+    assert len(drifts) == len(floors) == 3 and all(d.capacity == 0.004 for d in drifts)
+    assert all(d.capacity is None for d in floors)
+    # a linear frame: the largest scale puts the governing drift on its limit
+    worst = max(drifts, key=lambda d: d.demand)
+    assert planned.governing == worst.name
+    at_limit = twin.simulate(eucentre.with_specimen(FRAME), record, scale=planned.max_scale)
+    assert np.abs(at_limit.specimen.drift).max() == pytest.approx(0.004, rel=2e-3)
+    with pytest.raises(ValueError, match=r"specimen_limits\['drift'\] = -1 must be finite and > 0 \[m\]"):
+        twin.plan(eucentre, record, specimen=FRAME, specimen_limits={"drift": -1})
+    with pytest.raises(ValueError, match=r"specimen_limits \['sway'\]: expected some of"):
+        twin.plan(eucentre, record, specimen=FRAME, specimen_limits={"sway": 1.0})

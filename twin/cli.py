@@ -81,8 +81,13 @@ def _check(args) -> int:
     record = load_record(args.record)
     if args.record is None:
         print(f"record: {DEFAULT_RECORD_NOTE}")
+    limits = {name: value for name, value in (("drift", args.drift_limit),
+                                              ("floor_acceleration", args.floor_acceleration_limit)) if value is not None}
+    if limits and args.specimen is None:
+        raise ValueError("--drift-limit and --floor-acceleration-limit need --specimen")
     planned = plan(facility, record, payload=payload, scale=args.scale, drive=args.drive,
-                   find_max_scale=not args.no_search)
+                   specimen=None if args.specimen is None else read_specimen(args.specimen),
+                   specimen_limits=limits, find_max_scale=not args.no_search)
     print(planned.format())
     return 0 if planned.passed else 1
 
@@ -176,6 +181,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="with --mass: specimen footprint along and across the stroke [m] "
                             "(default {:g} {:g})".format(*DEFAULT_PAYLOAD_FOOTPRINT))
     check.add_argument("--no-search", action="store_true", help="skip the search for the largest admissible scale")
+    check.add_argument("--specimen", default=None, metavar="FILE.toml",
+                       help="a specimen file ([specimen]) on the top plate in place of the payload")
+    check.add_argument("--drift-limit", type=float, default=None, metavar="M",
+                       help="the specimen's admissible storey drift [m]")
+    check.add_argument("--floor-acceleration-limit", type=float, default=None, metavar="A",
+                       help="the specimen's admissible floor acceleration [m/s^2]")
     check.set_defaults(func=_check)
 
     modal = commands.add_parser("modes", parents=[after_command],

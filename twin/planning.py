@@ -22,7 +22,7 @@ from .records import reference_motion
 from .sensors import point_kinematics
 from .simulation import simulate
 
-__all__ = ["Payload", "Demand", "Plan", "facility_with_payload", "plan", "actuator_force_scale"]
+__all__ = ["Payload", "Demand", "Plan", "SPECIMEN_LIMITS", "facility_with_payload", "plan", "actuator_force_scale"]
 
 
 @dataclass(frozen=True)
@@ -128,7 +128,7 @@ class Demand:
 class Plan:
     """What `plan` found. demands: tuple of `Demand` at the requested `scale`; max_scale: the
     largest admissible scale [-] (None when not searched or no limit applies), governed by
-    `governing`; runs: number of twin runs made."""
+    `governing`; runs: number of twin runs made; specimen: the flexible specimen planned, if any."""
 
     facility_name: str
     record_name: str
@@ -139,6 +139,7 @@ class Plan:
     max_scale: float | None
     governing: str | None
     runs: int
+    specimen: object = None
 
     @property
     def passed(self) -> bool:
@@ -150,6 +151,8 @@ class Plan:
         load = ("payload: the facility's own" if self.payload is None else
                 f"payload {self.payload.mass:g} kg, centre of mass {self.payload.height:g} m above the "
                 f"plate, footprint {self.payload.footprint[0]:g} x {self.payload.footprint[1]:g} m")
+        if self.specimen is not None:
+            load = f"specimen: {type(self.specimen).__name__} of {self.specimen.n_storeys} storey(s)"
         lines = [f"{self.facility_name} | {self.record_name} x{self.scale:g} | drive {self.drive} | {load}",
                  f"{'demand':<28}{'predicted':>12}{'capacity':>12}  {'unit':<6}{'margin':>8}  result"]
         for d in self.demands:
@@ -165,8 +168,19 @@ class Plan:
         return "\n".join(lines)
 
 
-def _demands(result) -> list:
+# The specimen's demands and their units, checked against `plan`'s ``specimen_limits``.
+SPECIMEN_LIMITS = {"drift": "m", "floor_acceleration": "m/s^2"}
+
+
+def _demands(result, specimen_limits=None) -> list:
     demands = [Demand(c.name, c.demand, c.capacity, c.unit) for c in result.limit_checks()]
+    if result.specimen is not None:
+        limits = specimen_limits or {}
+        s = result.specimen
+        for i in range(s.drift.shape[1]):
+            demands.append(Demand(f"storey {i + 1} drift", float(np.abs(s.drift[:, i]).max()), limits.get("drift"), "m"))
+            demands.append(Demand(f"floor {i + 1} acceleration", float(np.abs(s.floor_acceleration[:, i]).max()),
+                                  limits.get("floor_acceleration"), "m/s^2"))
     points = [(0.0, 0.0)] + [s.position for s in result.facility.sensors.values()]
     _, vel, acc = zip(*(point_kinematics(result.q, result.qd, result.qdd, p) for p in points))
     for kind, histories, unit in (("acceleration", acc, "m/s^2"), ("velocity", vel, "m/s")):
@@ -182,9 +196,9 @@ def _worst(demands):
     return max(limited) if limited else (None, None)
 
 
-def plan(facility: Facility, record, *, payload: Payload | None = None, scale: float = 1.0,
-         drive: str = "stroke", find_max_scale: bool = True, tolerance: float = 1e-3,
-         rtol: float = 1e-6, max_runs: int = 8) -> Plan:
+def plan(facility: Facility, record, *, payload: Payload | None = None, specimen=None,
+         specimen_limits=None, scale: float = 1.0, drive: str = "stroke", find_max_scale: bool = True,
+         tolerance: float = 1e-3, rtol: float = 1e-6, max_runs: int = 8) -> Plan:
     """Predicted demands of `record` x `scale` on `facility` (with `payload`) and the largest
     admissible scale.
 
@@ -201,6 +215,11 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, scale: f
     record : Record
     payload : Payload, optional
         Replaces the facility's specimen; None keeps the facility's own.
+    specimen : ShearFrame or Cantilever, optional
+        A flexible specimen in place of the payload (`twin.Facility.with_specimen`); its peak
+        drifts and floor accelerations are demands too.
+    specimen_limits : mapping, optional
+        Their capacities: "drift" [m] (a pier's: the top's sway), "floor_acceleration" [m/s^2].
     scale : float
         Factor on the record's acceleration for the reported demands [-], > 0.
     drive : "stroke" or "force"
@@ -217,10 +236,20 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, scale: f
         raise ValueError(f"plan: scale = {scale!r} must be finite and > 0")
     if not (0 < tolerance < 0.5):
         raise ValueError(f"plan: tolerance = {tolerance!r} must be in (0, 0.5)")
+    if payload is not None and specimen is not None:
+        raise ValueError("plan: give a payload or a specimen, not both")
+    unknown = sorted(set(specimen_limits or {}) - set(SPECIMEN_LIMITS))
+    if unknown:
+        raise ValueError(f"plan: specimen_limits {unknown}: expected some of {sorted(SPECIMEN_LIMITS)}")
+    for name, value in (specimen_limits or {}).items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise ValueError(f"plan: specimen_limits[{name!r}] = {value!r} must be finite and > 0 "
+                             f"[{SPECIMEN_LIMITS[name]}]")
     variant = facility if payload is None else facility_with_payload(facility, payload)
+    variant = variant if specimen is None else variant.with_specimen(specimen)
 
     def run(s):
-        return _demands(simulate(variant, record, drive=drive, scale=s, rtol=rtol))
+        return _demands(simulate(variant, record, drive=drive, scale=s, rtol=rtol), specimen_limits)
 
     demands = run(scale)
     runs = 1
@@ -245,4 +274,4 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, scale: f
             max_scale, governing = best
     return Plan(variant.name, record.name, drive, float(scale), payload, tuple(demands),
                 None if max_scale is None else float(max_scale),
-                governing if max_scale is not None else None, runs)
+                governing if max_scale is not None else None, runs, specimen)
