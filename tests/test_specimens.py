@@ -235,8 +235,23 @@ def test_the_flexible_specimen_loads_the_overturning_limit(eucentre, record):
     np.testing.assert_allclose(s.overturning_moment, expected, rtol=0, atol=1e-3 * check.demand)
 
 
+def test_a_pier_file(tmp_path):
+    path = tmp_path / "pier.toml"
+    path.write_text('[specimen]\nkind = "cantilever"\nmass = { value = 3e4, unit = "kg" }\n'
+                    'height = { value = 6.0, unit = "m" }\nstiffness = { value = 2.5e8, unit = "N m/rad" }\n'
+                    'damping_ratio = { value = 0.03, unit = "-" }\n[specimen.hysteresis]\n'
+                    'alpha = { value = 0.1, unit = "-" }\nn = { value = 1.0, unit = "-" }\n'
+                    'beta = { value = 200.0, unit = "1/rad^n" }\ngamma = { value = 200.0, unit = "1/rad^n" }\n')
+    pier = twin.specimens.read_specimen(path)
+    assert pier == twin.Cantilever(mass=3e4, height=6.0, stiffness=2.5e8, damping_ratio=0.03,
+                                   hysteresis=twin.BoucWen(alpha=0.1, n=1.0, beta=200.0, gamma=200.0))
+    path.write_text(path.read_text().replace('"1/rad^n"', '"1/m^n"', 1))
+    with pytest.raises(twin.FacilityError, match=r"field 'specimen.hysteresis.beta.unit' = '1/m\^n': expected '1/rad\^n'"):
+        twin.specimens.read_specimen(path)
+
+
 @pytest.mark.parametrize("text, message", [
-    ('[specimen]\nkind = "tower"\n', r"field 'specimen.kind' = 'tower': expected 'shear_frame'"),
+    ('[specimen]\nkind = "tower"\n', r"field 'specimen.kind' = 'tower': expected one of \['cantilever', 'shear_frame'\]"),
     ('[specimen]\nkind = "shear_frame"\nmasses = { value = [1e3], unit = "t" }\n', r"field 'specimen.masses.unit' = 't': expected 'kg'"),
     ('[specimen]\nkind = "shear_frame"\nmasses = { value = [1e3], unit = "kg" }\n', r"missing field 'specimen.stiffnesses'"),
     ('[specimen]\nkind = "shear_frame"\nmass = 1\n', r"unknown field\(s\) specimen.mass"),

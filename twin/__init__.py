@@ -21,13 +21,13 @@ from .planning import Payload, Plan, plan
 from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
 from .simulation import simulate
-from .specimens import Cantilever, ShearFrame, SpecimenResponse
+from .specimens import Cantilever, RigidBlock, ShearFrame, SpecimenResponse
 from .tracking import Tracking, table_tracking
 
 __all__ = [
     "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
-    "ReferenceMotion", "Result", "Sensitivity", "Sensor", "ShearFrame", "Cantilever", "Specimen", "SpecimenResponse", "Tracking", "calibrate",
+    "ReferenceMotion", "Result", "Sensitivity", "Sensor", "ShearFrame", "Cantilever", "RigidBlock", "Specimen", "SpecimenResponse", "Tracking", "calibrate",
     "el_centro", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
     "simulate", "static_equilibrium", "sweep", "table_tracking",
 ]

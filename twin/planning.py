@@ -12,7 +12,6 @@ URDF; the rest of the facility (soil, actuator, sensors, limits) is kept.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,73 +20,12 @@ from .facility import Facility, FacilityError
 from .records import reference_motion
 from .sensors import point_kinematics
 from .simulation import simulate
+from .specimens import RigidBlock, facility_with_payload
 
 __all__ = ["Payload", "Demand", "Plan", "SPECIMEN_LIMITS", "facility_with_payload", "plan", "actuator_force_scale"]
 
-
-@dataclass(frozen=True)
-class Payload:
-    """A rigid specimen block fixed on the top plate.
-
-    mass [kg] > 0; height: its centre of mass above the plate [m] > 0 (the block is 2 x height
-    tall); footprint: (x along the stroke, z across) [m], each > 0. Inertia of a uniform block.
-    """
-
-    mass: float
-    height: float
-    footprint: tuple = (2.4, 2.4)
-
-    def __post_init__(self):
-        values = {"mass": self.mass, "height": self.height,
-                  "footprint[0]": self.footprint[0], "footprint[1]": self.footprint[1]}
-        for label, value in values.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value <= 0:
-                raise FacilityError(f"Payload {label} = {value!r} must be a finite number > 0 "
-                                    "[kg for mass, m otherwise]")
-
-    def inertia(self) -> tuple:
-        """(ixx, iyy, izz) about its centre of mass [kg m^2]: box x, 2 height, z."""
-        x, y, z = self.footprint[0], 2.0 * self.height, self.footprint[1]
-        m = self.mass / 12.0
-        return m * (y * y + z * z), m * (x * x + z * z), m * (x * x + y * y)
-
-
-def _specimen_urdf(urdf: str, payload: Payload, where: str) -> str:
-    """The URDF text with the ``specimen`` link's inertial and visual set to `payload`."""
-    root = ET.fromstring(urdf)
-    link = next((ln for ln in root.findall("link") if ln.get("name") == "specimen"), None)
-    if link is None or link.find("inertial") is None:
-        raise FacilityError(f"{where}: the URDF has no 'specimen' link with an <inertial> to "
-                            "replace (add one, fixed to the table, to plan with a payload)")
-    centre = f"0 {payload.height!r} 0"
-    inertial = link.find("inertial")
-    for tag in ("origin", "mass", "inertia"):
-        if inertial.find(tag) is None:
-            ET.SubElement(inertial, tag)
-    inertial.find("origin").attrib = {"xyz": centre, "rpy": "0 0 0"}
-    inertial.find("mass").attrib = {"value": repr(float(payload.mass))}
-    ixx, iyy, izz = payload.inertia()
-    inertial.find("inertia").attrib = {"ixx": repr(ixx), "iyy": repr(iyy), "izz": repr(izz),
-                                       "ixy": "0", "ixz": "0", "iyz": "0"}
-    size = f"{payload.footprint[0]!r} {2.0 * payload.height!r} {payload.footprint[1]!r}"
-    for visual in link.findall("visual"):
-        if visual.find("origin") is not None:
-            visual.find("origin").attrib = {"xyz": centre, "rpy": "0 0 0"}
-        box = visual.find("geometry/box")
-        if box is not None:
-            box.set("size", size)
-    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
-
-
-def facility_with_payload(facility: Facility, payload: Payload) -> Facility:
-    """`facility` with its ``specimen`` link replaced by `payload` (URDF edited, rebuilt).
-
-    The soil, oil column, sensors and limits are those of `facility`.
-    """
-    where = f"{facility.name} with payload {payload.mass:g} kg"
-    urdf = _specimen_urdf(facility.urdf, payload, where)
-    return facility.modified(urdf=urdf, note=f"twin.planning: {payload}")
+# Payload is twin.RigidBlock's earlier name (twin.specimens); facility_with_payload its with_specimen.
+Payload = RigidBlock
 
 
 def actuator_force_scale(facility: Facility, record, force, *, baseline="polynomial") -> float:

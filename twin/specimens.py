@@ -40,7 +40,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Cantilever", "ShearFrame", "SpecimenResponse", "read_specimen", "specimen_from_table", "specimen_response",
+__all__ = ["Cantilever", "RigidBlock", "ShearFrame", "facility_with_payload", "SpecimenResponse", "read_specimen", "specimen_from_table", "specimen_response",
            "with_specimen"]
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
@@ -254,12 +254,81 @@ def _joint(name, kind, parent, child, origin, *, axis, limit):
     return joint
 
 
+@dataclass(frozen=True)
+class RigidBlock:
+    """A rigid specimen block fixed on the top plate (the default payload; `twin.Payload` is
+    its earlier name).
+
+    mass [kg] > 0; height: its centre of mass above the plate [m] > 0 (the block is 2 x height
+    tall); footprint: (x along the stroke, z across) [m], each > 0. Inertia of a uniform block.
+    """
+
+    mass: float
+    height: float
+    footprint: tuple = (2.4, 2.4)
+
+    def __post_init__(self):
+        values = {"mass": self.mass, "height": self.height,
+                  "footprint[0]": self.footprint[0], "footprint[1]": self.footprint[1]}
+        for label, value in values.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value <= 0:
+                raise FacilityError(f"RigidBlock {label} = {value!r} must be a finite number > 0 "
+                                    "[kg for mass, m otherwise]")
+
+    def inertia(self) -> tuple:
+        """(ixx, iyy, izz) about its centre of mass [kg m^2]: box x, 2 height, z."""
+        x, y, z = self.footprint[0], 2.0 * self.height, self.footprint[1]
+        m = self.mass / 12.0
+        return m * (y * y + z * z), m * (x * x + z * z), m * (x * x + y * y)
+
+
+def _specimen_urdf(urdf: str, payload: RigidBlock, where: str) -> str:
+    """The URDF text with the ``specimen`` link's inertial and visual set to `payload`."""
+    root = ET.fromstring(urdf)
+    link = next((ln for ln in root.findall("link") if ln.get("name") == "specimen"), None)
+    if link is None or link.find("inertial") is None:
+        raise FacilityError(f"{where}: the URDF has no 'specimen' link with an <inertial> to "
+                            "replace (add one, fixed to the table, to plan with a payload)")
+    centre = f"0 {payload.height!r} 0"
+    inertial = link.find("inertial")
+    for tag in ("origin", "mass", "inertia"):
+        if inertial.find(tag) is None:
+            ET.SubElement(inertial, tag)
+    inertial.find("origin").attrib = {"xyz": centre, "rpy": "0 0 0"}
+    inertial.find("mass").attrib = {"value": repr(float(payload.mass))}
+    ixx, iyy, izz = payload.inertia()
+    inertial.find("inertia").attrib = {"ixx": repr(ixx), "iyy": repr(iyy), "izz": repr(izz),
+                                       "ixy": "0", "ixz": "0", "iyz": "0"}
+    size = f"{payload.footprint[0]!r} {2.0 * payload.height!r} {payload.footprint[1]!r}"
+    for visual in link.findall("visual"):
+        if visual.find("origin") is not None:
+            visual.find("origin").attrib = {"xyz": centre, "rpy": "0 0 0"}
+        box = visual.find("geometry/box")
+        if box is not None:
+            box.set("size", size)
+    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
+
+
+def facility_with_payload(facility, payload: RigidBlock):
+    """`facility` with its ``specimen`` link replaced by `payload` (URDF edited, rebuilt).
+
+    The soil, oil column, sensors and limits are those of `facility`.
+    """
+    where = f"{facility.name} with payload {payload.mass:g} kg"
+    urdf = _specimen_urdf(facility.urdf, payload, where)
+    return facility.modified(urdf=urdf, note=f"twin.with_specimen: {payload}")
+
+
 def with_specimen(facility, specimen):
     """``facility`` with ``specimen`` on its top plate in place of the rigid payload (the URDF's
     ``specimen`` link fixed to the table, whose frame is the top plate's point); soil, actuator,
     sensors and limits unchanged. `twin.Facility.with_specimen` calls it."""
+    if isinstance(specimen, RigidBlock):
+        return facility_with_payload(facility, specimen)
     if not isinstance(specimen, (ShearFrame, Cantilever)):
-        raise FacilityError(f"with_specimen: specimen = {specimen!r} must be a twin.ShearFrame or a twin.Cantilever")
+        raise FacilityError(f"with_specimen: specimen = {specimen!r} must be a twin.ShearFrame, a "
+                            "twin.Cantilever or a twin.RigidBlock")
     root = ET.fromstring(facility.urdf)
     payload = next((j for j in root.findall("joint") if j.find("child") is not None
                     and j.find("child").get("link") == "specimen" and j.get("type") == "fixed"), None)
@@ -373,12 +442,15 @@ def _storey_forces(specimen, u, ud, internal, facility):
     return (elastic + specimen.base_damping(facility.gravity) * ud) / specimen.height
 
 
-# The specimen file's quantities ({value, unit, source} tables, SI) and their units.
-_FRAME_UNITS = {"masses": "kg", "stiffnesses": "N/m", "damping_ratio": "-", "heights": "m"}
-_LAW_UNITS = {"alpha": "-", "n": "-", "beta": "1/m^n", "gamma": "1/m^n", "A": "-"}
+# The specimen file's quantities ({value, unit, source} tables, SI) and their units, per kind;
+# the optional ones (None: absent is the default).
+_KINDS = {"shear_frame": (ShearFrame, {"masses": "kg", "stiffnesses": "N/m", "damping_ratio": "-", "heights": "m"},
+                          "m", {"heights"}),
+          "cantilever": (Cantilever, {"mass": "kg", "height": "m", "stiffness": "N m/rad", "damping_ratio": "-",
+                                      "inertia": "kg m^2"}, "rad", {"inertia"})}
 
 
-def read_specimen(path) -> ShearFrame:
+def read_specimen(path):
     """The specimen of a TOML file's ``[specimen]`` table (`specimen_from_table`); errors name
     the file and the field."""
     path = Path(path)
@@ -394,29 +466,32 @@ def read_specimen(path) -> ShearFrame:
     return specimen_from_table(config["specimen"], str(path))
 
 
-def specimen_from_table(table: dict, where: str) -> ShearFrame:
-    """A `ShearFrame` from a ``[specimen]`` table: ``kind = "shear_frame"``, ``source``, and
-    ``{value, unit}`` tables masses [kg], stiffnesses [N/m], damping_ratio [-], optional heights
-    [m], optional ``[specimen.hysteresis]`` (alpha, n [-], beta, gamma [1/m^n], A [-]) for every
-    storey."""
-    allowed = {"kind", "source", "hysteresis", *_FRAME_UNITS}
+def specimen_from_table(table: dict, where: str):
+    """A `ShearFrame` or `Cantilever` from a ``[specimen]`` table: ``kind`` ("shear_frame" or
+    "cantilever"), ``source``, and ``{value, unit}`` tables in SI: for a frame masses [kg],
+    stiffnesses [N/m], damping_ratio [-], optional heights [m]; for a pier mass [kg], height
+    [m], stiffness [N m/rad], damping_ratio [-], optional inertia [kg m^2]; and an optional
+    ``[specimen.hysteresis]`` (alpha, n [-], beta, gamma [1/m^n or 1/rad^n], optional A [-])."""
+    kind = table.get("kind")
+    if kind not in _KINDS:
+        raise FacilityError(f"{where}: field 'specimen.kind' = {kind!r}: expected one of {sorted(_KINDS)}")
+    cls, units, length, optional = _KINDS[kind]
+    allowed = {"kind", "source", "hysteresis", *units}
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise FacilityError(f"{where}: unknown field(s) {', '.join(f'specimen.{k}' for k in unknown)} "
                             f"(expected some of {sorted(allowed)})")
-    if table.get("kind") != "shear_frame":
-        raise FacilityError(f"{where}: field 'specimen.kind' = {table.get('kind')!r}: expected 'shear_frame'")
-    values = {name: _specimen_quantity(table, name, unit, where, required=name != "heights")
-              for name, unit in _FRAME_UNITS.items()}
+    values = {name: _specimen_quantity(table, name, unit, where, required=name not in optional)
+              for name, unit in units.items()}
     law = table.get("hysteresis")
     if law is not None:
-        if not isinstance(law, dict) or sorted(set(law) - set(_LAW_UNITS) - {"source"}):
-            raise FacilityError(f"{where}: field 'specimen.hysteresis' must be a table of {sorted(_LAW_UNITS)}")
-        values["hysteresis"] = BoucWen(**{name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis",
-                                                                   required=name != "A")
-                                          for name, unit in _LAW_UNITS.items() if name in law or name != "A"})
+        law_units = {"alpha": "-", "n": "-", "beta": f"1/{length}^n", "gamma": f"1/{length}^n", "A": "-"}
+        if not isinstance(law, dict) or sorted(set(law) - set(law_units) - {"source"}):
+            raise FacilityError(f"{where}: field 'specimen.hysteresis' must be a table of {sorted(law_units)}")
+        values["hysteresis"] = BoucWen(**{name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis")
+                                          for name, unit in law_units.items() if name in law or name != "A"})
     try:
-        return ShearFrame(**values)
+        return cls(**values)
     except ValueError as err:
         raise FacilityError(f"{where}: {err}") from None
 
