@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .facility import Facility, FacilityError
+from .facility import Facility
 from .records import reference_motion
 from .sensors import point_kinematics
 from .simulation import simulate

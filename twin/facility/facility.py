@@ -24,7 +24,7 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import REACTION_MASS_JOINT, SLIDE_INDEX, TABLE_JOINT, Dynamics
+from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT, Dynamics
 from ..force_elements import ElementSet, HystereticSpring, JointDamping, JointElements, JointSpringDashpot, LinearSoil
 from .loader import read_config
 from .parameters import checked_parameters
