@@ -337,3 +337,20 @@ def test_plan_checks_the_specimens_drifts_and_floor_accelerations(eucentre):
         twin.plan(eucentre, record, specimen=FRAME, specimen_limits={"drift": -1})
     with pytest.raises(ValueError, match=r"specimen_limits \['sway'\]: expected some of"):
         twin.plan(eucentre, record, specimen=FRAME, specimen_limits={"sway": 1.0})
+
+
+def test_sweeps_and_calibration_vary_the_specimen(eucentre):
+    from twin.analysis.calibration import run_with, specimen_variant
+
+    facility = eucentre.with_specimen(FRAME)
+    stiffer = specimen_variant(facility, {"specimen_stiffness": 4.0, "specimen_damping_ratio": 0.05})
+    omega = stiffer.structure.fixed_base_modes()[0]
+    np.testing.assert_allclose(omega, 2.0 * FRAME.fixed_base_modes()[0], rtol=1e-12)  # sqrt(4)
+    assert len(stiffer.joint_elements) == len(facility.joint_elements)  # replaced, not added
+    assert stiffer.structure.damping_ratio == 0.05 and stiffer.urdf == facility.urdf
+    record = record_head(3.0)
+    softer, harder = (run_with(facility, record, {"specimen_stiffness": f, "initial_Q1": 0.0}, variant=specimen_variant)
+                      for f in (0.5, 2.0))
+    assert np.abs(softer.specimen.drift).max() > np.abs(harder.specimen.drift).max()
+    with pytest.raises(ValueError, match=r"specimen_variant: \['specimen_stiffness'\] given, but .* has no flexible specimen"):
+        specimen_variant(eucentre, {"specimen_stiffness": 2.0})

@@ -19,6 +19,7 @@ history's RMS, i.e. relative misfits).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Callable, Mapping
@@ -29,8 +30,8 @@ from ..force_elements import ElementSet
 from ..simulation import simulate
 
 __all__ = [
-    "PARAMETER_RANGES", "RUN_PARAMETERS", "SOIL_PARAMETERS", "Calibration", "calibrate",
-    "run_with", "soil_variant", "target_values",
+    "PARAMETER_RANGES", "RUN_PARAMETERS", "SOIL_PARAMETERS", "SPECIMEN_PARAMETERS", "Calibration", "calibrate",
+    "run_with", "soil_variant", "specimen_variant", "target_values",
 ]
 
 SOIL_PARAMETERS = {
@@ -44,6 +45,10 @@ SOIL_PARAMETERS = {
     "oil_column_stiffness": "factor on the oil column's stiffness k4 [-]",
     "oil_column_damping": "factor on the oil column's damping d4 [-]",
 }
+SPECIMEN_PARAMETERS = {
+    "specimen_stiffness": "factor on the specimen's stiffnesses (every storey's, or the pier's) [-]",
+    "specimen_damping_ratio": "the specimen's damping ratio [-], in [0, 1)",
+}
 _COORDINATES = ("Q1", "Q2", "Q3", "Q4")
 RUN_PARAMETERS = ("scale",) + tuple(f"initial_{c}" for c in _COORDINATES) \
     + tuple(f"initial_{c}_dot" for c in _COORDINATES)
@@ -51,7 +56,8 @@ RUN_PARAMETERS = ("scale",) + tuple(f"initial_{c}" for c in _COORDINATES) \
 # (lower, upper, typical magnitude) of the known parameters; typical sets the finite-difference
 # step and the scaling of the problem where the starting value is 0
 PARAMETER_RANGES = {name: (0.0, math.inf, 1.0) for name in SOIL_PARAMETERS}
-PARAMETER_RANGES.update(stiffness_tilt=(-1.0, 1.0, 1.0), damping_tilt=(-1.0, 1.0, 1.0), scale=(0.0, math.inf, 1.0))
+PARAMETER_RANGES.update(stiffness_tilt=(-1.0, 1.0, 1.0), damping_tilt=(-1.0, 1.0, 1.0), scale=(0.0, math.inf, 1.0),
+                        specimen_stiffness=(0.0, math.inf, 1.0), specimen_damping_ratio=(0.0, 1.0, 0.02))
 PARAMETER_RANGES.update({f"initial_{c}": (-math.inf, math.inf, 1e-4 if c == "Q3" else 1e-3) for c in _COORDINATES})
 PARAMETER_RANGES.update({f"initial_{c}_dot": (-math.inf, math.inf, 1e-3 if c == "Q3" else 1e-2) for c in _COORDINATES})
 
@@ -85,6 +91,34 @@ def soil_variant(facility, values: Mapping[str, float]):
         note=f"twin.analysis.calibration.soil_variant: {dict(values)}")
 
 
+def specimen_variant(facility, values: Mapping[str, float]):
+    """``facility`` (with a flexible specimen, `twin.Facility.with_specimen`) with its
+    specimen's stiffness scaled and its damping ratio set by ``values`` (`SPECIMEN_PARAMETERS`);
+    any soil parameters go to `soil_variant`. The specimen's joints, masses and heights stay:
+    only its joint elements change."""
+    specimen = facility.structure
+    own = {k: v for k, v in values.items() if k in SPECIMEN_PARAMETERS}
+    rest = {k: v for k, v in values.items() if k not in SPECIMEN_PARAMETERS}
+    if own and specimen is None:
+        raise ValueError(f"specimen_variant: {sorted(own)} given, but {facility.name} has no flexible specimen")
+    built = soil_variant(facility, rest) if rest else facility
+    if not own:
+        return built
+    factor = own.get("specimen_stiffness", 1.0)
+    if not (math.isfinite(factor) and factor > 0):
+        raise ValueError(f"specimen_variant: specimen_stiffness = {factor!r} must be finite and > 0")
+    changes = {"damping_ratio": own.get("specimen_damping_ratio", specimen.damping_ratio)}
+    if hasattr(specimen, "stiffnesses"):
+        changes["stiffnesses"] = tuple(factor * k for k in specimen.stiffnesses)
+    else:
+        changes["stiffness"] = factor * specimen.stiffness
+    new = dataclasses.replace(specimen, **changes)
+    joints = set(specimen.joints)
+    kept = [e for e in built.joint_elements if not set(getattr(e, "joints", (getattr(e, "joint", None),))) & joints]
+    return built.modified(joint_elements=(*kept, *new.joint_elements(built.gravity)), structure=new,
+                          note=f"twin.analysis.calibration.specimen_variant: {own}")
+
+
 def _scaled(elements: ElementSet, horizontal: float, vertical: float, tilt: float) -> ElementSet:
     is_vertical = np.abs(np.sin(elements.angle)) > np.abs(np.cos(elements.angle))
     weight = np.where(is_vertical, vertical, horizontal).astype(float)
@@ -104,9 +138,10 @@ def run_with(facility, record, values: Mapping[str, float], *, variant: Callable
     set the record's scale (multiplying ``scale``) and the initial offsets. Returns the Result."""
     run = {k: float(v) for k, v in values.items() if k in RUN_PARAMETERS}
     rest = {k: float(v) for k, v in values.items() if k not in RUN_PARAMETERS}
-    initial = {"q": [run.get(f"initial_{c}", 0.0) for c in _COORDINATES],
-               "qd": [run.get(f"initial_{c}_dot", 0.0) for c in _COORDINATES]}
     built = variant(facility, rest) if rest else facility
+    extra = [0.0] * (built.model.nv - len(_COORDINATES))  # a specimen's coordinates start at rest
+    initial = {"q": [run.get(f"initial_{c}", 0.0) for c in _COORDINATES] + extra,
+               "qd": [run.get(f"initial_{c}_dot", 0.0) for c in _COORDINATES] + extra}
     return simulate(built, record, drive=drive, scale=scale * run.get("scale", 1.0), rtol=rtol,
                     t_end=t_end, initial=initial)
 
