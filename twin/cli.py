@@ -66,7 +66,7 @@ def _simulate(args) -> int:
     print(format_peak_table(result))
     if result.specimen is not None:
         print()
-        print(format_specimen_table(result))
+        print(result.specimen.format())
     print()
     print(format_limit_table(result.limit_checks()))
     print()
@@ -214,19 +214,6 @@ _BASELINES = {"polynomial": "polynomial", "none": None}
 def _with_specimen(facility, path):
     """``facility`` with the specimen of the file at ``path`` (None: as it is)."""
     return facility if path is None else facility.with_specimen(read_specimen(path))
-
-
-def format_specimen_table(result) -> str:
-    """The specimen's peaks per floor: displacement relative to the table, drift, absolute
-    acceleration, storey force."""
-    s = result.specimen
-    lines = [f"{'floor':<8}{'displacement [m]':>18}{'drift [m]':>12}{'acceleration [m/s^2]':>22}{'storey force [N]':>18}"]
-    for i in range(s.displacement.shape[1]):
-        lines.append(f"{i + 1:<8}{abs(s.displacement[:, i]).max():>18.4g}{abs(s.drift[:, i]).max():>12.4g}"
-                     f"{abs(s.floor_acceleration[:, i]).max():>22.4g}{abs(s.storey_force[:, i]).max():>18.4g}")
-    lines.append(f"base acceleration {abs(s.base_acceleration).max():.4g} m/s^2, base shear "
-                 f"{abs(s.base_shear).max():.4g} N, overturning moment {abs(s.overturning_moment).max():.4g} N m")
-    return "\n".join(lines)
 
 
 def _facility_and_record(command):

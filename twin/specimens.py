@@ -373,6 +373,18 @@ class SpecimenResponse:
     base_shear: np.ndarray
     overturning_moment: np.ndarray
 
+    def format(self) -> str:
+        """The peaks per floor as aligned text: displacement relative to the table, drift,
+        absolute acceleration, storey force; then the base's."""
+        lines = [f"{'floor':<8}{'displacement [m]':>18}{'drift [m]':>12}{'acceleration [m/s^2]':>22}"
+                 f"{'storey force [N]':>18}"]
+        for i in range(self.displacement.shape[1]):
+            lines.append(f"{i + 1:<8}{abs(self.displacement[:, i]).max():>18.4g}{abs(self.drift[:, i]).max():>12.4g}"
+                         f"{abs(self.floor_acceleration[:, i]).max():>22.4g}{abs(self.storey_force[:, i]).max():>18.4g}")
+        lines.append(f"base acceleration {abs(self.base_acceleration).max():.4g} m/s^2, base shear "
+                     f"{abs(self.base_shear).max():.4g} N, overturning moment {abs(self.overturning_moment).max():.4g} N m")
+        return "\n".join(lines)
+
 
 def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
     """The `SpecimenResponse` of ``facility.structure`` for the histories ``q, qd, qdd``
