@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from .drive import slide_force
-from .force_elements import soil_wrench
+from .force_elements import soil_dissipation, soil_wrench
 
 __all__ = ["Dynamics", "REACTION_MASS_JOINT", "SLIDE_INDEX", "TABLE_JOINT", "inverse_dynamics",
            "pinocchio_configuration", "to_body", "to_world"]
@@ -76,7 +76,8 @@ class Dynamics:
     def accelerations(self, q, qd, actuator_force, external=None) -> list:
         """Q'' (nv floats) for the state (Q, Q') (sequences of nv floats, paper convention) and
         the actuator's command force [N]; unchecked (the kernel's hot path; `Facility.accelerations`
-        is the checked one).
+        is the checked one). Leaves the force along the slide [N] in ``slide_force`` and the
+        power the soil's dashpots dissipate [W] in ``soil_power``.
 
         ``external``: optional generalised forces added on Q (nv): world-frame force and moment
         on the reaction mass's centre of gravity [N, N, N m], then a force or moment per joint
@@ -103,8 +104,9 @@ class Dynamics:
             P[i + 1] = q[i]
             V[i] = qd[i]
             tau[i] = external[i]
-        tau[SLIDE_INDEX] = external[SLIDE_INDEX] + slide_force(actuator_force, q[SLIDE_INDEX],
-                                                               qd[SLIDE_INDEX], self._k4, self._d4)
+        self.slide_force = slide_force(actuator_force, q[SLIDE_INDEX], qd[SLIDE_INDEX], self._k4, self._d4)
+        self.soil_power = soil_dissipation(self._dashpots, c, s, xd, yd, w)
+        tau[SLIDE_INDEX] = external[SLIDE_INDEX] + self.slide_force
         f[0], f[1] = to_body(c, s, fx, fy)
         f[5] = mz
         a = pin.aba(self.model, self.data, P, V, tau, self._fext).tolist()

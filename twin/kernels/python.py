@@ -7,16 +7,14 @@ step-size control.
 """
 from __future__ import annotations
 
-import math
 from collections import deque
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import ode
 
-from ..drive import slide_force
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
-from ..force_elements import JointElements, soil_dissipation
+from ..force_elements import JointElements
 from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, KernelRun, StateLayout
 
 __all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
@@ -45,9 +43,6 @@ class PythonKernel:
         self.layout = StateLayout.of(facility)
         self.q_eq = [float(v) for v in q_eq]
         self.drive = drive
-        self._soil_dashpots = facility.dashpot_sums
-        self._k4 = facility.oil_column_stiffness
-        self._d4 = facility.oil_column_damping
         self._nv = self.layout.nv
         self._has_elements = bool(self.elements)
         self.evaluations = 0
@@ -71,11 +66,9 @@ class PythonKernel:
                 q, qd, z[2 * nv:2 * nv + self.layout.n_internal])
         else:
             external, internal_rates, joint_power, hysteresis = None, [], 0.0, 0.0
-        qdd = self.dynamics.accelerations(q, qd, force, external)
-        w = qd[2]
-        soil = soil_dissipation(self._soil_dashpots, math.cos(q[2]), math.sin(q[2]), qd[0], qd[1], w)
-        actuator = slide_force(force, q[SLIDE_INDEX], qd[SLIDE_INDEX], self._k4, self._d4) * qd[SLIDE_INDEX]
-        self._powers.append((actuator, soil, joint_power, hysteresis))
+        dynamics = self.dynamics
+        qdd = dynamics.accelerations(q, qd, force, external)
+        self._powers.append((dynamics.slide_force * qd[SLIDE_INDEX], dynamics.soil_power, joint_power, hysteresis))
         return qd + qdd + internal_rates
 
     def rhs(self, t: float, z) -> np.ndarray:
