@@ -9,7 +9,10 @@ shortest), ``frequency = 0``.
 
 A mode is named by the coordinate that holds the largest share of its kinetic energy, with
 the diagonal of the mass matrix, ``e_i = M_ii |phi_i|^2 / sum_j M_jj |phi_j|^2``:
-Q1 "sliding", Q2 "vertical", Q3 "rocking", Q4 "oil column".
+Q1 "sliding", Q2 "vertical", Q3 "rocking", Q4 "oil column", and a further joint's coordinate
+(a specimen's) by its name, e.g. "storey_1". A Bouc-Wen variable z adds a zero eigenvalue
+(``z' = A u'`` integrates: a shift of z with the coordinates it holds in balance); that mode is
+named by the variable, e.g. "storey_1_z" (no energy share if no coordinate feels z, alpha = 1).
 """
 from __future__ import annotations
 
@@ -23,18 +26,18 @@ from .linearize import LinearModel, linearize
 __all__ = ["FrequencyResponse", "Mode", "format_modes", "free_decay", "frequency_response", "modes"]
 
 MOTION_NAMES = ("sliding", "vertical", "rocking", "oil column")
-_UNITS = ("m", "m", "rad", "m")
 
 
 @dataclass(frozen=True)
 class Mode:
     """One mode of the linearised facility.
 
-    name : dominant motion (`MOTION_NAMES`, a numeral appended when two modes share one);
-    frequency : undamped natural frequency f_n = |lambda| / 2 pi [Hz];
+    name : dominant motion (`MOTION_NAMES`, or a further coordinate's name; a numeral appended
+    when two modes share one); frequency : undamped natural frequency f_n = |lambda| / 2 pi [Hz];
     damped_frequency : Im lambda / 2 pi [Hz]; damping_ratio : -Re lambda / |lambda| [-];
-    eigenvalue : lambda [1/s]; shape : (4,) complex amplitudes of Q1..Q4 [m, m, rad, m],
-    the dominant one scaled to 1; energy_share : (4,) kinetic-energy shares of Q1..Q4 (sum 1).
+    eigenvalue : lambda [1/s]; shape : (nv,) complex amplitudes of Q [m, m, rad, m, ...],
+    the dominant one scaled to 1; energy_share : (nv,) kinetic-energy shares of Q (sum 1);
+    coordinates, units : names and units of Q (`LinearModel.state_names`).
     """
 
     name: str
@@ -44,10 +47,12 @@ class Mode:
     eigenvalue: complex
     shape: np.ndarray
     energy_share: np.ndarray
+    coordinates: tuple = ("Q1", "Q2", "Q3", "Q4")
+    units: tuple = ("m", "m", "rad", "m")
 
     @property
     def dominant(self) -> int:
-        """Index (0..3) of the coordinate Q1..Q4 with the largest energy share."""
+        """Index (0..nv-1) of the coordinate of Q with the largest energy share."""
         return int(np.argmax(self.energy_share))
 
 
@@ -58,25 +63,54 @@ def modes(system, *, drive: str = "force") -> list:
     eigenvalues, vectors = np.linalg.eig(model.A)
     scale = max(np.abs(eigenvalues).max(), 1e-300)
     mass_diagonal = np.abs(np.diag(model.mass_matrix))
+    nv = model.nv
+    coordinates = model.coordinate_names
+    units = model.state_units[:nv]
+    vectors = _internal_basis(eigenvalues, vectors, nv, scale)
     found = []
     for k, lam in enumerate(eigenvalues):
         if lam.imag < -1e-9 * scale:
             continue  # the conjugate of a listed mode
-        phi = vectors[:4, k]
+        phi = vectors[:nv, k]
         energy = mass_diagonal * np.abs(phi) ** 2
-        share = energy / energy.sum()  # phi != 0: eigenvectors of A are (phi, lambda phi)
-        dominant = int(np.argmax(share))
-        shape = phi / phi[dominant]
         magnitude = abs(lam)
         rigid = magnitude <= 1e-6 * scale
+        internal = np.abs(vectors[2 * nv:, k])
+        if energy.sum() > 0.0:  # eigenvectors of A are (phi, lambda phi, internal)
+            share = energy / energy.sum()
+            dominant = int(np.argmax(share))
+            name = MOTION_NAMES[dominant] if dominant < len(MOTION_NAMES) else coordinates[dominant]
+            shape = phi / phi[dominant]
+        else:  # phi = 0: an internal state no coordinate feels (lambda = 0)
+            share, shape = np.zeros(nv), np.zeros(nv, dtype=complex)
+        if rigid and internal.size and internal.max() > 1e-6 * np.abs(vectors[:, k]).max():
+            name = model.state_names[2 * nv + int(np.argmax(internal))]  # a shift of a Bouc-Wen z
         found.append(Mode(
-            name=MOTION_NAMES[dominant],
+            name=name,
             frequency=0.0 if rigid else magnitude / (2 * math.pi),
             damped_frequency=max(lam.imag, 0.0) / (2 * math.pi),
             damping_ratio=math.nan if rigid else -lam.real / magnitude,
-            eigenvalue=complex(lam), shape=shape, energy_share=share))
+            eigenvalue=complex(lam), shape=shape, energy_share=share, coordinates=coordinates, units=units))
     found.sort(key=lambda m: (m.frequency, m.damping_ratio))
     return _unique_names(found)
+
+
+def _internal_basis(eigenvalues, vectors, nv, scale):
+    """``vectors`` with the zero eigenvalues the Bouc-Wen variables add re-based so that each
+    holds one variable alone (internal part e_j): their eigenspace is degenerate, any basis of
+    it is one, and this one names each mode after its variable."""
+    n_internal = vectors.shape[0] - 2 * nv
+    if n_internal == 0:
+        return vectors
+    zero = np.flatnonzero(np.abs(eigenvalues) <= 1e-6 * scale)
+    internal = vectors[2 * nv:, zero]
+    held = zero[np.abs(internal).max(axis=0) > 1e-6 * np.abs(vectors[:, zero]).max(axis=0)]
+    block = vectors[2 * nv:, held]
+    if held.size != n_internal or np.linalg.cond(block) > 1e8:
+        return vectors
+    vectors = vectors.copy()
+    vectors[:, held] = vectors[:, held] @ np.linalg.inv(block)
+    return vectors
 
 
 def _unique_names(found) -> list:
@@ -91,8 +125,12 @@ def _unique_names(found) -> list:
 def format_modes(found, *, title: str | None = None) -> str:
     """The modal table as aligned text (the ``twin modes`` command)."""
     lines = [title] if title else []
+    names, units = (found[0].coordinates, found[0].units) if found else (Mode.coordinates, Mode.units)
+    shapes = ", ".join(f"{n} [{u}]" if i + 1 == len(names) or units[i + 1] != u else n
+                       for i, (n, u) in enumerate(zip(names, units)))  # a unit after each run of it
+    shares = "/".join(names)
     lines.append(f"{'mode':<14}{'f_n [Hz]':>10}{'f_d [Hz]':>10}{'zeta [%]':>10}   "
-                 "energy share Q1/Q2/Q3/Q4 [%]   shape Q1, Q2 [m], Q3 [rad], Q4 [m] (dominant = 1)")
+                 f"energy share {shares} [%]   shape {shapes} (dominant = 1)")
     for m in found:
         share = "/".join(f"{100 * e:.0f}" for e in m.energy_share)
         shape = ", ".join(_complex_text(v) for v in m.shape)
