@@ -117,10 +117,23 @@ def test_bad_arguments_are_named(eucentre):
         linearize(eucentre).output_index("Z_acc_x")
 
 
-def test_a_specimen_on_the_table_is_refused_clearly(eucentre):
+def test_joints_below_the_table_from_a_hand_written_urdf(eucentre):
+    """Two drifts of a URDF written by hand (no joint elements: free joints): the Jacobian on
+    nv = 6 against central differences of Facility.accelerations, as above; the states named
+    by the URDF's joints; the free drifts are zero modes."""
     from conftest import two_storey
-    from twin import FacilityError
 
     frame = eucentre.modified(urdf=two_storey(), note="a frame")
-    with pytest.raises(FacilityError, match=r"linearize: .* has joints below the table \['drift_a', 'drift_b'\]"):
-        linearize(frame)
+    q, qd = np.append(Q, [3e-3, -1e-3]), np.append(QD, [0.2, -0.4])
+    jac = acceleration_jacobian(frame, q, qd, FORCE)
+    x0 = np.concatenate([q, qd, [FORCE]])
+    # the free drifts' columns are small (their rates enter only by Coriolis terms, ~1e-3 of
+    # the others): larger steps keep round-off, eps |f| / h, below 1e-8 of them (measured <= 9e-9)
+    steps = np.concatenate([STEPS[:4], [1e-4, 1e-4], STEPS[4:], [1e-2, 1e-2], [1.0]])
+    numeric = central_difference(lambda x: frame.accelerations(x[:6], x[6:12], x[12]), x0, steps)
+    analytic = np.hstack([jac.d_dq, jac.d_dqd, jac.d_dforce[:, None]])
+    assert column_error(analytic, numeric).max() < TOLERANCE
+    model = linearize(frame)
+    assert model.state_names[4:6] == ("drift_a", "drift_b") and model.state_names[-1] == "drift_b_dot"
+    assert model.output_names[4:6] == ("drift_a", "drift_b")
+    assert sum(m.frequency == 0.0 for m in twin.modes(model)) >= 2

@@ -129,8 +129,8 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None,
     if drive not in INPUT_NAMES:
         raise ValueError(f"drive = {drive!r}: expected one of {tuple(INPUT_NAMES)}")
     nv = facility.model.nv
-    q = static_equilibrium(facility) if q is None else state_vector(q, "q", nv)
-    qd = np.zeros(nv) if qd is None else state_vector(qd, "qd", nv)
+    q = static_equilibrium(facility) if q is None else _coordinate_vector(facility, q, "q")
+    qd = np.zeros(nv) if qd is None else _coordinate_vector(facility, qd, "qd")
     if not math.isfinite(actuator_force):
         raise ValueError(f"actuator_force = {actuator_force!r}: must be finite [N]")
     jac = acceleration_jacobian(facility, q, qd, actuator_force)
@@ -159,6 +159,18 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None,
                        output_names=tuple(names), output_units=tuple(units),
                        operating_point=np.concatenate([q, qd]), mass_matrix=jac.mass_matrix,
                        state_names=x_names, state_units=x_units)
+
+
+def _coordinate_vector(facility, value, name: str) -> np.ndarray:
+    """``value`` as one finite float per coordinate of ``facility``, or a ValueError naming
+    ``name`` and the coordinates."""
+    from ..results import coordinates
+
+    names = [n for n, _ in coordinates(facility)]
+    v = np.asarray(value, dtype=float)
+    if v.shape != (len(names),):
+        raise ValueError(f"{name}: expected {len(names)} values (one per {', '.join(names)}), got shape {v.shape}")
+    return state_vector(v, name, len(names))
 
 
 @dataclass(frozen=True)
@@ -265,7 +277,7 @@ def _internal_rows(facility, qd):
     for j, (index, e) in enumerate(elements.hysteretic):
         if e.law.n == 1.0 and qd[index] != 0.0 and (e.law.beta != 0.0 or e.law.gamma != 0.0):
             raise ValueError(f"linearize: HystereticSpring({e.joint!r}) with n = 1 has no derivative "
-                             f"at z = 0 while its rate qd[{index}] = {qd[index]!r} is not 0; linearise at rest")
+                             f"at z = 0 while its rate qd[{index}] = {float(qd[index])!r} is not 0; linearise at rest")
         rows[j, nv + index] = e.law.A
     return rows
 
