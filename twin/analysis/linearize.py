@@ -72,8 +72,8 @@ class LinearModel:
     output_units: tuple
     operating_point: np.ndarray
     mass_matrix: np.ndarray
-    state_names: tuple = ("Q1", "Q2", "Q3", "Q4", "Q1_dot", "Q2_dot", "Q3_dot", "Q4_dot")
-    state_units: tuple = ("m", "m", "rad", "m", "m/s", "m/s", "rad/s", "m/s")
+    state_names: tuple
+    state_units: tuple
 
     @property
     def nv(self) -> int:
