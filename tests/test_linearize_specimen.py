@@ -1,12 +1,14 @@
 """Linear analysis with a specimen on the table (issue 12): the state-space model against central
 differences of the Python kernel's nonlinear right-hand side and of the specimen's output
-kinematics, the coupled modes against an independent two-mass model, and the notch a heavy
-storey carves into the table's frequency response."""
+kinematics, the coupled modes against an independent two-mass model, the notch a heavy storey
+carves into the table's frequency response, and the linear model against the nonlinear twin in
+time (a linear frame; a Bouc-Wen frame below yield, its residual second order)."""
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from scipy.signal import StateSpace, lsim
 
 import twin
 from twin.analysis.linearize import linearize
@@ -200,3 +202,47 @@ def test_bad_operating_points_are_named(frame_facility):
                                          r"while its rate qd\[4\] = 0.1"):
         linearize(kinked, qd=qd)
     assert linearize(kinked).A.shape == (14, 14)  # at rest it is differentiable
+
+
+def linear_and_nonlinear(facility, scale, names, rtol):
+    """The stroke-driven twin under a 3 Hz sine (scaled by ``scale``) and the linear model under
+    the same (r, r') (scipy lsim): the largest difference of each output over its peak."""
+    t = np.arange(0.0, 2.0, 0.002)
+    record = twin.Record(dt=0.002, acc=np.sin(2 * np.pi * 3.0 * t), name="sine 3 Hz", source="test")
+    result = twin.simulate(facility, record, drive="stroke", rtol=rtol, scale=scale)
+    model = linearize(facility, drive="stroke")
+    ref = make_drive(facility, record, "stroke", scale=scale).reference
+    _, y, _ = lsim(StateSpace(model.A, model.B, model.C, model.D), np.column_stack([ref.disp, ref.vel]), ref.t)
+    channels = result.channels()
+    floors_at_rest = np.cumsum(result.equilibrium[4:])  # the channels' floor displacements are absolute
+    errors = {}
+    for name in names:
+        linear = y[:, model.output_index(name)]
+        offset = floors_at_rest[int(name.split("_")[1]) - 1] if name.endswith("_disp") else 0.0
+        errors[name] = np.abs(linear - (channels[name][0] - offset)).max() / np.abs(linear).max()
+    return errors
+
+
+def test_linear_model_reproduces_the_twin_with_a_frame_in_time(eucentre):
+    """A linear two-storey frame under a stroke sine (storey drifts ~4 mm): the linear model's
+    table, floor and reaction-mass outputs against the nonlinear twin's channels differ by the
+    neglected nonlinearity, O(amplitude) ~ 1e-5 of the reaction mass's 0.1 mm, plus rtol 1e-9;
+    measured <= 1.8e-5, tolerance 1e-4."""
+    frame = dataclasses.replace(FRAME, hysteresis=None)
+    names = ("table_acc_x", "B_acc_x", "Q3", "storey_1", "floor_1_acc", "floor_2_acc", "floor_2_disp")
+    errors = linear_and_nonlinear(eucentre.with_specimen(frame), 1.0, names, 1e-9)
+    assert max(errors.values()) < 1e-4, errors
+
+
+def test_the_bouc_wen_linearisation_is_right_to_first_order(frame_facility):
+    """The Bouc-Wen frame well below yield (drifts 43 and 4.3 um against 5 mm): what the linear
+    model leaves out is the |z|^2 term, a residual of relative size ~ (u / u_y)^2, so it drops
+    100x when the amplitude drops 10x (measured 98-100x, 1.5e-7..4.7e-7 at the smaller); a
+    wrong first-order term (z' = A u', the -(1 - alpha) k z coupling) would leave a residual
+    independent of the amplitude."""
+    names = ("table_acc_x", "storey_1", "floor_2_acc")
+    larger = linear_and_nonlinear(frame_facility, 0.01, names, 1e-10)
+    smaller = linear_and_nonlinear(frame_facility, 0.001, names, 1e-10)
+    for name in names:
+        assert 80 < larger[name] / smaller[name] < 120, (name, larger[name], smaller[name])
+        assert smaller[name] < 1e-6, name
