@@ -106,7 +106,7 @@ def _payload(args):
 
 
 def _modes(args) -> int:
-    facility = load_facility(args.facility)
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
     print(format_modes(modes(facility), title=f"{facility.name}: modes about the static equilibrium"))
     return 0
 
@@ -193,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="natural frequencies, damping ratios and mode shapes")
     modal.add_argument("--facility", default="eucentre",
                        help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
+    modal.add_argument("--specimen", default=None, metavar="FILE.toml",
+                       help="a specimen file ([specimen]) on the top plate: the coupled modes")
     modal.set_defaults(func=_modes)
 
     view = commands.add_parser("view", parents=[after_command],
