@@ -8,9 +8,9 @@ with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.
     warnings.simplefilter("ignore", DeprecationWarning)
     import meshcat  # noqa: F401
 
-from .scene import EXAGGERATION, MAX_FPS, MAX_FRAMES, Scene, frame_indices
+from .scene import DRIFT_EXAGGERATION, EXAGGERATION, MAX_FPS, MAX_FRAMES, Scene, frame_indices
 from .server import MeshcatServer, ServerError, shared_server
 from .viewer import RecordingWindow, export_html, run_viewer, view
 
-__all__ = ["EXAGGERATION", "MAX_FPS", "MAX_FRAMES", "MeshcatServer", "RecordingWindow", "Scene",
+__all__ = ["DRIFT_EXAGGERATION", "EXAGGERATION", "MAX_FPS", "MAX_FRAMES", "MeshcatServer", "RecordingWindow", "Scene",
            "ServerError", "export_html", "frame_indices", "run_viewer", "shared_server", "view"]

@@ -1,4 +1,5 @@
-"""The facility as a meshcat scene: bodies from the URDF's visuals, soil elements, sensors.
+"""The facility as a meshcat scene: bodies from the URDF's visuals, soil elements, sensors,
+and a flexible specimen's floors.
 
 The model's plane is XY with Y up; meshcat's world is Z up, so everything hangs under one root
 node ``/meshcat/twin`` turned +90 deg about x. Bodies come from the URDF through
@@ -7,8 +8,13 @@ node ``/meshcat/twin`` turned +90 deg about x. Bodies come from the URDF through
 The reaction mass moves by fractions of a millimetre while the table strokes by decimetres, so
 the reaction mass's motion about the static equilibrium is drawn ``exaggeration`` times larger
 (Q1, Q2, Q3 shown = equilibrium + exaggeration x deviation); the table's stroke Q4 relative to
-the reaction mass stays at true scale. The factor is written in the scene (a label above the
-facility) and in the exported page's title and overlay.
+the reaction mass stays at true scale. A specimen's coordinates after Q4 (a `twin.ShearFrame`'s
+storey drifts, centimetres on a frame of metres) are drawn ``drift_exaggeration`` times larger
+about the equilibrium in the same way, on the drawn table. The factors are written in the scene
+(a label above the facility) and in the exported page's title and overlay; each floor of a
+`twin.ShearFrame` carries its number (a label beside it that moves with it), and each storey
+is drawn as two columns from the floor below (or the top plate) to its floor, at the floor's
+front corners.
 
 Each soil spring and dashpot is a bar from a fixed ground anchor, ``ELEMENT_LENGTH`` behind its
 attachment point along its direction of action, to the (moving) attachment point, drawn just in
@@ -36,12 +42,15 @@ from ..force_elements import element_forces
 from ..sensors import point_kinematics
 
 __all__ = [
-    "EXAGGERATION", "MAX_FPS", "MAX_FRAMES", "Y_UP_TO_Z_UP", "Scene", "force_colours",
+    "DRIFT_EXAGGERATION", "EXAGGERATION", "MAX_FPS", "MAX_FRAMES", "Y_UP_TO_Z_UP", "Scene", "force_colours",
     "frame_indices", "shown_coordinates",
 ]
 
 EXAGGERATION = 1000.0
 """Default scale of the reaction mass's motion about its equilibrium [-]."""
+DRIFT_EXAGGERATION = 10.0
+"""Default scale of a specimen's storey drifts (the coordinates after Q4) about the equilibrium
+[-]: drifts of centimetres drawn as decimetres on a frame metres tall."""
 MAX_FPS = 25.0
 """Default highest frame rate of a recorded animation [1/s]."""
 MAX_FRAMES = 600
@@ -52,6 +61,10 @@ ELEMENT_WIDTH = 0.15
 """Drawn cross-section of a soil element's bar [m]."""
 SENSOR_RADIUS = 0.35
 """Radius of a sensor's marker [m]."""
+COLUMN_WIDTH = 0.12
+"""Drawn cross-section of a storey's column [m]."""
+FLOOR_LABEL_HEIGHT = 0.5
+"""Height of a floor's number label [m], drawn this far to the side of the floor's box."""
 ROOT = "twin"
 Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0, 0.0],
                          [0.0, 0.0, -1.0, 0.0],
@@ -63,20 +76,25 @@ _COMPRESSION, _NEUTRAL, _TENSION = (0.05, 0.6, 0.1), (0.95, 0.93, 0.55), (0.85, 
 _FAMILIES = ("springs", "dashpots")
 
 
-def check_exaggeration(exaggeration) -> float:
-    value = float(exaggeration)
+def check_exaggeration(exaggeration, name: str = "exaggeration") -> float:
+    try:
+        value = float(exaggeration)
+    except (TypeError, ValueError):
+        value = math.nan
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"exaggeration = {exaggeration!r}: must be a finite number > 0")
+        raise ValueError(f"{name} = {exaggeration!r}: must be a finite number > 0")
     return value
 
 
-def shown_coordinates(q, equilibrium, exaggeration) -> np.ndarray:
-    """Q1..Q4 as drawn (n_frames x 4): the reaction mass's Q1, Q2 [m], Q3 [rad] about the
-    equilibrium times ``exaggeration``, Q4 [m] as it is."""
+def shown_coordinates(q, equilibrium, exaggeration, drift_exaggeration: float = 1.0) -> np.ndarray:
+    """Q as drawn (n_frames x nv): the reaction mass's Q1, Q2 [m], Q3 [rad] about the
+    equilibrium times ``exaggeration``, Q4 [m] as it is, the specimen's coordinates after Q4
+    (storey drifts [m]) about the equilibrium times ``drift_exaggeration``."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     eq = np.asarray(equilibrium, dtype=float)
     shown = q.copy()
     shown[:, :3] = eq[:3] + exaggeration * (q[:, :3] - eq[:3])
+    shown[:, 4:] = eq[4:] + drift_exaggeration * (q[:, 4:] - eq[4:])
     return shown
 
 
@@ -124,17 +142,25 @@ class Scene:
     exaggeration : float
         Scale of the reaction mass's motion about the equilibrium [-]; the table's stroke is
         drawn at true scale relative to the reaction mass.
-    equilibrium : (4,), optional
-        Q1..Q4 the exaggeration is taken about [m, m, rad, m] (default: the static equilibrium).
+    drift_exaggeration : float
+        Scale of the specimen's coordinates after Q4 (storey drifts) about the equilibrium [-].
+    equilibrium : (nv,), optional
+        Q the exaggerations are taken about [m, m, rad, m, then the specimen's] (default: the
+        static equilibrium).
     """
 
     def __init__(self, vis: meshcat.Visualizer, facility, *, exaggeration: float = EXAGGERATION,
-                 equilibrium=None):
+                 drift_exaggeration: float = DRIFT_EXAGGERATION, equilibrium=None):
         self.vis = vis
         self.facility = facility
         self.exaggeration = check_exaggeration(exaggeration)
+        self.drift_exaggeration = check_exaggeration(drift_exaggeration, "drift_exaggeration")
+        nv = facility.model.nv
         self.equilibrium = np.asarray(static_equilibrium(facility) if equilibrium is None
                                       else equilibrium, dtype=float)
+        if self.equilibrium.shape != (nv,):
+            raise ValueError(f"equilibrium: shape {self.equilibrium.shape}, expected ({nv},) "
+                             f"(Q1..Q4 and the specimen's coordinates of {facility.name})")
         self._static_spring_force = element_forces(facility.springs, facility.dashpots,
                                                    self.equilibrium, np.zeros(4))[0][0]
         self.visual_model = pin.buildGeomFromUrdfString(facility.model, facility.urdf,
@@ -150,19 +176,35 @@ class Scene:
         self._front = self.extent[1][2] + ELEMENT_WIDTH
         self.elements = self._draw_elements()
         self.sensor_nodes = self._draw_sensors()
+        self.floor_label_nodes = self._draw_floor_labels()
+        self.column_nodes = self._draw_columns()
         self._draw_label()
         self._place_camera()
         self.show(self.equilibrium)
 
     @property
     def caption(self) -> str:
+        drifts = f", specimen drifts x{self.drift_exaggeration:g}" if self.facility.model.nv > 4 else ""
         return (f"{self.facility.name}: reaction-mass motion x{self.exaggeration:g}, "
-                "table stroke at true scale")
+                f"table stroke at true scale{drifts}")
 
     def body_nodes(self) -> list[str]:
         """Scene paths (under ``vis``) of the URDF's visual bodies."""
         return [self.bodies.getViewerNodeName(g, pin.GeometryType.VISUAL)
                 for g in self.visual_model.geometryObjects]
+
+    def floor_nodes(self) -> list[str]:
+        """Scene paths of a `twin.ShearFrame`'s floors, bottom to top (none without one)."""
+        structure = self.facility.structure
+        if structure is None:
+            return []
+        return [self._floor_node(joint) for joint in structure.joints]
+
+    def _floor_node(self, joint: str) -> str:
+        """The visual node of the body on ``joint`` (the floor a storey carries)."""
+        j = self.facility.model.getJointId(joint)
+        return next(node for node, g in zip(self.body_nodes(), self.visual_model.geometryObjects)
+                    if g.parentJoint == j)
 
     # --- drawing ----------------------------------------------------------------------------
     def _draw_elements(self) -> list[_Element]:
@@ -184,15 +226,38 @@ class Scene:
             nodes[name] = node
         return nodes
 
+    def _draw_floor_labels(self) -> list[str]:
+        """``floor i`` beside each floor, a child of its node (so it moves with it)."""
+        nodes = []
+        for i, node in enumerate(self.floor_nodes()):
+            g = self.visual_model.geometryObjects[self.body_nodes().index(node)]
+            half = np.asarray(getattr(g.geometry, "halfSide", np.zeros(3)))
+            png, aspect = _text_png(f"floor {i + 1}")
+            width = FLOOR_LABEL_HEIGHT * aspect
+            path = f"{node}/label"
+            self.vis[path].set_object(mg.Box([width, FLOOR_LABEL_HEIGHT, 0.01]), _label_material(png))
+            self.vis[path].set_transform(_translation(half[0] + FLOOR_LABEL_HEIGHT + 0.5 * width, 0.0, 0.0))
+            nodes.append(path)
+        return nodes
+
+    def _draw_columns(self) -> list[tuple[str, str]]:
+        """Two bars per storey (left, right), bottom to top."""
+        nodes = []
+        for i in range(len(self.floor_nodes())):
+            pair = tuple(f"{ROOT}/specimen/columns/{i + 1}/{side}" for side in ("left", "right"))
+            for node in pair:
+                self.vis[node].set_object(mg.Box([1.0, COLUMN_WIDTH, COLUMN_WIDTH]),
+                                          mg.MeshLambertMaterial(color=0x4a4a4a))
+            nodes.append(pair)
+        return nodes
+
     def _draw_label(self):
         (x0, _, _), (x1, y1, _) = self.extent
         png, aspect = _text_png(self.caption)
         width = 0.8 * (x1 - x0)
         height = width / aspect
-        material = mg.MeshBasicMaterial(map=mg.ImageTexture(image=mg.PngImage(png)), transparent=True,
-                                        side=0)  # front face only: the back shows the text mirrored
         node = self.vis[f"{ROOT}/label"]
-        node.set_object(mg.Box([width, height, 0.01]), material)
+        node.set_object(mg.Box([width, height, 0.01]), _label_material(png))
         node.set_transform(_translation(0.5 * (x0 + x1), y1 + 0.8 * height, 0.0))
 
     def _place_camera(self):
@@ -206,42 +271,60 @@ class Scene:
 
     # --- poses ------------------------------------------------------------------------------
     def poses(self, q):
-        """Poses of everything for histories ``q`` (n_frames x 4, true Q1..Q4):
+        """Poses of everything for histories ``q`` (n_frames x nv, true Q):
         node -> (positions (n_frames x 3), quaternions (x, y, z, w) (n_frames x 4) or None,
         scales (n_frames x 3) or None), in the root node's (model) frame."""
-        shown = shown_coordinates(q, self.equilibrium, self.exaggeration)
+        shown = shown_coordinates(q, self.equilibrium, self.exaggeration, self.drift_exaggeration)
         n = len(shown)
         poses = {}
         data, geometry_data = self.bodies.data, self.bodies.visual_data
         body = {node: (np.zeros((n, 3)), np.zeros((n, 4))) for node in self.body_nodes()}
+        model, storeys = self.facility.model, self._storey_bases()
+        base = np.zeros((len(storeys), n, 3))  # each storey's foot below its floor, drift zero
         for k, Q in enumerate(shown):
-            pin.forwardKinematics(self.facility.model, data, pinocchio_configuration(Q))
-            pin.updateGeometryPlacements(self.facility.model, data, self.visual_model, geometry_data)
+            pin.forwardKinematics(model, data, pinocchio_configuration(Q))
+            pin.updateGeometryPlacements(model, data, self.visual_model, geometry_data)
             for (node, (pos, quat)), placement in zip(body.items(), geometry_data.oMg):
                 pos[k] = placement.translation
                 quat[k] = pin.Quaternion(placement.rotation).coeffs()
+            for i, (parent, foot) in enumerate(storeys):
+                base[i, k] = data.oMi[parent].act(foot)
         poses.update({node: (pos, quat, None) for node, (pos, quat) in body.items()})
         zero = np.zeros_like(shown)
         for e in self.elements:
             elements = getattr(self.facility, e.family)
             p, n_dir = elements.position[e.index], elements.direction[e.index]
             attach = point_kinematics(shown, zero, zero, p)[0]
-            anchor = p - ELEMENT_LENGTH * n_dir
-            span = attach - anchor
-            length = np.hypot(span[:, 0], span[:, 1])
-            half = 0.5 * np.arctan2(span[:, 1], span[:, 0])
-            centre = np.column_stack([0.5 * (attach + anchor), np.full(n, self._front)])
-            quat = np.column_stack([np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)])
-            scale = np.column_stack([length, np.ones(n), np.ones(n)])
-            poses[e.node] = (centre, quat, scale)
+            poses[e.node] = _bar(p - ELEMENT_LENGTH * n_dir, attach, self._front)
+        if self.column_nodes:
+            g = self.visual_model.geometryObjects[self.body_nodes().index(self.floor_nodes()[0])]
+            half_x, _, half_z = g.geometry.halfSide
+            axis = np.column_stack([np.cos(shown[:, 2]), np.sin(shown[:, 2])])
+            for i, (floor, pair) in enumerate(zip(self.floor_nodes(), self.column_nodes)):
+                for side, node in zip((-1.0, 1.0), pair):
+                    offset = side * (half_x - 0.5 * COLUMN_WIDTH) * axis
+                    poses[node] = _bar(base[i, :, :2] + offset, poses[floor][0][:, :2] + offset,
+                                       half_z - 0.5 * COLUMN_WIDTH)
         for name, node in self.sensor_nodes.items():
             point = point_kinematics(shown, zero, zero, self.facility.sensors[name].position)[0]
             poses[node] = (np.column_stack([point, np.full(n, self._front)]), None, None)
         return poses
 
+    def _storey_bases(self) -> list:
+        """(parent joint id, foot (3,) in its frame [m]) of each storey: the point below the
+        storey's joint by the storey's height (the top plate under the first storey)."""
+        structure = self.facility.structure
+        if structure is None:
+            return []
+        model, out = self.facility.model, []
+        for joint, below, height in zip(structure.joints, (0.0, *structure.heights[:-1]), structure.heights):
+            j = model.getJointId(joint)
+            out.append((model.parents[j], model.jointPlacements[j].translation - (0.0, height - below, 0.0)))
+        return out
+
     def colours(self, q, qd, scale=None) -> dict:
         """node -> (n_frames x 3) RGB of every soil element for true histories ``q, qd``
-        (n_frames x 4); ``scale``: family -> force [N] at full colour (default: the peak)."""
+        (n_frames x nv); ``scale``: family -> force [N] at full colour (default: the peak)."""
         springs, dashpots, _ = element_forces(self.facility.springs, self.facility.dashpots, q, qd)
         forces = {"springs": springs - self._static_spring_force, "dashpots": dashpots}
         scale = dict(scale or {})
@@ -253,7 +336,7 @@ class Scene:
                 for e in self.elements}
 
     def show(self, q, qd=None) -> None:
-        """Draw one state Q1..Q4 (4,) [m, m, rad, m] (rates (4,) for the dashpots' colour)."""
+        """Draw one state Q (nv,) [m, m, rad, m, ...] (rates (nv,) for the dashpots' colour)."""
         q = np.asarray(q, dtype=float)[None]
         qd = np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float)[None]
         for node, (pos, quat, scale) in self.poses(q).items():
@@ -322,7 +405,7 @@ class KeyframeAnimation:
 def _extent(model, visual_model):
     """Bounding box (lower (3,), upper (3,)) of the boxes of the visual model at Q = 0 [m]."""
     data, geometry_data = model.createData(), visual_model.createData()
-    pin.forwardKinematics(model, data, pinocchio_configuration(np.zeros(4)))
+    pin.forwardKinematics(model, data, pinocchio_configuration(np.zeros(model.nv)))
     pin.updateGeometryPlacements(model, data, visual_model, geometry_data)
     lower, upper = np.full(3, np.inf), np.full(3, -np.inf)
     for g, placement in zip(visual_model.geometryObjects, geometry_data.oMg):
@@ -345,6 +428,23 @@ def _text_png(text: str):
     buffer = io.BytesIO()
     image.save(buffer, format="PNG")
     return buffer.getvalue(), image.width / image.height
+
+
+def _bar(a, b, z: float):
+    """Pose (centre, quaternion, scale) of a unit bar along x stretched from ``a`` to ``b``
+    (n_frames x 2, model plane [m]) at depth ``z`` [m]."""
+    span = b - a
+    n = len(span)
+    half = 0.5 * np.arctan2(span[:, 1], span[:, 0])
+    centre = np.column_stack([0.5 * (a + b), np.full(n, z)])
+    quat = np.column_stack([np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)])
+    scale = np.column_stack([np.hypot(span[:, 0], span[:, 1]), np.ones(n), np.ones(n)])
+    return centre, quat, scale
+
+
+def _label_material(png: bytes):
+    """A texture of ``png``, front face only (the back would show the text mirrored)."""
+    return mg.MeshBasicMaterial(map=mg.ImageTexture(image=mg.PngImage(png)), transparent=True, side=0)
 
 
 def _hex(rgb) -> int:

@@ -22,7 +22,7 @@ from meshcat.servers.tree import SceneTree, find_node
 from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 
 from ..files import write_atomic
-from .scene import EXAGGERATION, MAX_FPS, MAX_FRAMES, Scene
+from .scene import DRIFT_EXAGGERATION, EXAGGERATION, MAX_FPS, MAX_FRAMES, Scene
 from .server import MeshcatServer, scene_commands, shared_server
 
 __all__ = ["RecordingWindow", "export_html", "recording_visualizer", "run_viewer", "view"]
@@ -92,7 +92,8 @@ def recording_visualizer() -> meshcat.Visualizer:
 
 
 def export_html(facility, result=None, path=None, *, exaggeration: float = EXAGGERATION,
-                max_fps: float = MAX_FPS, max_frames: int = MAX_FRAMES, play: bool = True):
+                drift_exaggeration: float = DRIFT_EXAGGERATION, max_fps: float = MAX_FPS,
+                max_frames: int = MAX_FRAMES, play: bool = True):
     """Write the facility (and the run ``result``, as an animation) to one HTML file.
 
     Parameters
@@ -104,6 +105,8 @@ def export_html(facility, result=None, path=None, *, exaggeration: float = EXAGG
         The file to write (atomically).
     exaggeration : float
         Scale of the reaction mass's motion about the equilibrium [-] (table at true scale).
+    drift_exaggeration : float
+        Scale of a specimen's storey drifts about the equilibrium [-] (its floors animated).
     max_fps : float
         Highest frame rate kept [1/s]; max_frames : int, most frames kept [-] (see
         `twin.viz.scene.frame_indices`).
@@ -115,7 +118,7 @@ def export_html(facility, result=None, path=None, *, exaggeration: float = EXAGG
     if path is None:
         raise ValueError("export_html: path is required")
     vis = recording_visualizer()
-    scene = Scene(vis, facility, exaggeration=exaggeration,
+    scene = Scene(vis, facility, exaggeration=exaggeration, drift_exaggeration=drift_exaggeration,
                   equilibrium=None if result is None else result.equilibrium)
     caption = scene.caption
     if result is not None:
@@ -128,22 +131,23 @@ def export_html(facility, result=None, path=None, *, exaggeration: float = EXAGG
 
 
 def view(facility, result=None, *, html=None, exaggeration: float = EXAGGERATION,
-         server: MeshcatServer | None = None, max_fps: float = MAX_FPS,
-         max_frames: int = MAX_FRAMES):
+         drift_exaggeration: float = DRIFT_EXAGGERATION, server: MeshcatServer | None = None,
+         max_fps: float = MAX_FPS, max_frames: int = MAX_FRAMES):
     """Show a facility (and a run) in meshcat.
 
     With ``html``, write the self-contained page there (`export_html`) and return its path.
     Otherwise draw into ``server`` (default: this process's `shared_server`), load the run as
     an animation, and return the `Scene` (``scene.vis.url()`` is the page to open).
+    ``exaggeration``, ``drift_exaggeration`` [-]: as in `export_html`.
     """
     if html is not None:
         return export_html(facility, result, html, exaggeration=exaggeration,
-                           max_fps=max_fps, max_frames=max_frames)
+                           drift_exaggeration=drift_exaggeration, max_fps=max_fps, max_frames=max_frames)
     server = server or shared_server()
     with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL; callers say it
         vis = meshcat.Visualizer(zmq_url=server.zmq_url)
     vis.delete()
-    scene = Scene(vis, facility, exaggeration=exaggeration,
+    scene = Scene(vis, facility, exaggeration=exaggeration, drift_exaggeration=drift_exaggeration,
                   equilibrium=None if result is None else result.equilibrium)
     if result is not None:
         vis.set_animation(scene.animation(result, max_fps=max_fps, max_frames=max_frames),
@@ -152,12 +156,15 @@ def view(facility, result=None, *, html=None, exaggeration: float = EXAGGERATION
 
 
 def run_viewer(facility, result=None, *, exaggeration: float = EXAGGERATION,
-               duration: float | None = None, stream=None) -> None:
+               drift_exaggeration: float = DRIFT_EXAGGERATION, duration: float | None = None,
+               stream=None) -> None:
     """What ``twin view`` does: start a server, draw, print the URL, serve until Ctrl-C (or
-    ``duration`` [s]), then stop the server."""
+    ``duration`` [s]), then stop the server. ``exaggeration``, ``drift_exaggeration`` [-]: as
+    in `export_html`."""
     stream = stream or sys.stdout
     with MeshcatServer() as server:
-        scene = view(facility, result, exaggeration=exaggeration, server=server)
+        scene = view(facility, result, exaggeration=exaggeration, drift_exaggeration=drift_exaggeration,
+                     server=server)
         print(f"meshcat viewer: {server.web_url}  ({scene.caption}; Ctrl-C to stop)",
               file=stream, flush=True)
         deadline = None if duration is None else time.monotonic() + duration
