@@ -1,5 +1,6 @@
 """Figures of a run (matplotlib, Agg, no pyplot state): time histories, reference against
-achieved table motion, their response spectra, comparisons of runs; and the figures of the
+achieved table motion, their response spectra, comparisons of runs, a flexible specimen's
+floors and its storeys' hysteresis loops; and the figures of the
 notebooks' checks: imposed against computed motion (the paper's Fig. 4), convergence, the design
 model (Fig. 5), soil impedances, table tracking, frequency responses.
 
@@ -24,8 +25,9 @@ from ..results import COORDINATES
 __all__ = [
     "SPECTRUM_DAMPING", "SPECTRUM_PERIODS", "bode_figure", "comparison_figure",
     "convergence_figure", "coordinates_figure", "design_model_figure", "histories_figure",
-    "impedance_figure", "imposed_computed_figure", "new_figure", "psa_figure", "save_figure",
-    "save_run_plots", "spectra_figure", "table_motion_figure", "tracking_figure",
+    "hysteresis_figure", "impedance_figure", "imposed_computed_figure", "new_figure", "psa_figure",
+    "save_figure", "save_run_plots", "specimen_figure", "spectra_figure", "table_motion_figure",
+    "tracking_figure",
 ]
 
 SPECTRUM_DAMPING = 0.05
@@ -143,6 +145,49 @@ def spectra_figure(result, *, periods=SPECTRUM_PERIODS, damping: float = SPECTRU
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     _title(fig, result, f"{100 * damping:g}%-damped pseudo-acceleration spectra")
+    return fig
+
+
+def specimen_figure(result) -> Figure:
+    """A flexible specimen's floors against time (`Result.specimen`): displacements relative to
+    the top plate along the stroke axis [mm] above, absolute accelerations along it [m/s^2]
+    below, one curve per floor, then the top plate's own acceleration (dashed, black)."""
+    s = _specimen(result, "specimen_figure")
+    fig, axes = new_figure(2, row_height=3.0)
+    displacement, acceleration = axes[:, 0]
+    for i in range(s.displacement.shape[1]):
+        displacement.plot(result.t, 1e3 * s.displacement[:, i], lw=0.8, label=f"floor {i + 1}")
+        acceleration.plot(result.t, s.floor_acceleration[:, i], lw=0.8, label=f"floor {i + 1}")
+    acceleration.plot(result.t, s.base_acceleration, color="k", ls="--", lw=0.7, label="top plate")
+    displacement.set_ylabel("relative to the table [mm]")
+    acceleration.set_ylabel("absolute acceleration [m/s$^2$]")
+    acceleration.set_xlabel("t [s]")
+    for ax in (displacement, acceleration):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    _title(fig, result, "specimen: floor displacements and accelerations along the stroke axis")
+    return fig
+
+
+def hysteresis_figure(result) -> Figure:
+    """Each storey's force (springs and damping, `SpecimenResponse.storey_force`) [kN] against
+    its drift [mm]: the hysteresis loops, one panel per storey (bottom storey first)."""
+    s = _specimen(result, "hysteresis_figure")
+    n = s.drift.shape[1]
+    n_cols = min(n, 3)
+    fig, axes = new_figure(-(-n // n_cols), n_cols, width=3.6 * n_cols, row_height=3.2, sharex=False)
+    for i, ax in enumerate(axes.flat):
+        if i >= n:
+            ax.set_visible(False)
+            continue
+        ax.plot(1e3 * s.drift[:, i], 1e-3 * s.storey_force[:, i], lw=0.7)
+        ax.axhline(0.0, color="0.6", lw=0.6, zorder=0)
+        ax.axvline(0.0, color="0.6", lw=0.6, zorder=0)
+        ax.set_title(f"storey {i + 1}", fontsize=10)
+        ax.set_xlabel("drift [mm]")
+        ax.set_ylabel("storey force [kN]")
+        ax.grid(alpha=0.3)
+    _title(fig, result, "specimen: storey force against drift")
     return fig
 
 
@@ -392,17 +437,26 @@ def save_figure(fig: Figure, path, *, dpi: int = 110) -> Path:
 
 def save_run_plots(result, out_dir, *, dpi: int = 110) -> list[Path]:
     """Write a run's figures as PNGs into ``out_dir`` (created): coordinates, actuator,
-    sensors, table_motion, spectra."""
+    sensors, table_motion, spectra; with a flexible specimen also specimen and hysteresis."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = {"coordinates": coordinates_figure(result), "actuator": actuator_figure(result),
                "sensors": sensors_figure(result), "table_motion": table_motion_figure(result),
                "spectra": spectra_figure(result)}
+    if result.specimen is not None:
+        figures.update(specimen=specimen_figure(result), hysteresis=hysteresis_figure(result))
     return [save_figure(fig, out_dir / f"{name}.png", dpi=dpi) for name, fig in figures.items()]
 
 
 def _title(fig, result, what: str) -> None:
     fig.suptitle(f"{what}\n{result.facility.name}; {result.record_name} x{result.scale:g}", fontsize=10)
+
+
+def _specimen(result, where: str):
+    if result.specimen is None:
+        raise ValueError(f"{where}: the run of {result.facility.name} has no flexible specimen "
+                         "(result.specimen is None; see twin.Facility.with_specimen)")
+    return result.specimen
 
 
 def _caption(fig, title: str | None) -> Figure:
