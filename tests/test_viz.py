@@ -24,10 +24,12 @@ from twin import viz
 from twin.force_elements import element_forces
 from twin.sensors import point_kinematics
 from twin.viz import plots
-from twin.viz.scene import Y_UP_TO_Z_UP, force_colours, shown_coordinates
+from twin.viz.scene import Y_UP_TO_Z_UP, _text_png, force_colours, shown_coordinates
 
 CHROMIUM = Path("/usr/bin/chromium")
 EXAGGERATION = 500.0
+DRIFT_EXAGGERATION = 30.0  # not the default (10), so a drawing that ignores the option fails
+FRAME = dict(masses=[20e3, 20e3, 15e3], stiffnesses=[3e7, 2.5e7, 2e7], damping_ratio=0.02)
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +46,30 @@ def run(facility):
 def exported(run, tmp_path_factory):
     path = tmp_path_factory.mktemp("html") / "run.html"
     return run.to_html(path, exaggeration=EXAGGERATION)
+
+
+@pytest.fixture(scope="module")
+def frame_facility():
+    return twin.Facility.eucentre().with_specimen(twin.ShearFrame(**FRAME))
+
+
+@pytest.fixture(scope="module")
+def frame_run(frame_facility):
+    return twin.simulate(frame_facility, twin.el_centro(), t_end=6.0)
+
+
+@pytest.fixture(scope="module")
+def yielding_run():
+    # Bouc-Wen storeys: z saturates at (A / (beta + gamma))^(1/n) = 10 mm, El Centro's drifts reach ~13 mm
+    law = twin.BoucWen(alpha=0.1, n=1, beta=50, gamma=50)
+    facility = twin.Facility.eucentre().with_specimen(twin.ShearFrame(**FRAME, hysteresis=law))
+    return twin.simulate(facility, twin.el_centro(), t_end=6.0)
+
+
+@pytest.fixture(scope="module")
+def frame_exported(frame_run, tmp_path_factory):
+    path = tmp_path_factory.mktemp("html") / "frame.html"
+    return frame_run.to_html(path, exaggeration=EXAGGERATION, drift_exaggeration=DRIFT_EXAGGERATION)
 
 
 def embedded_commands(html: str) -> list[dict]:
@@ -247,6 +273,76 @@ def test_export_of_a_two_body_facility_without_dashpots_or_sensors(tmp_path):
                                  "/meshcat/twin/soil/springs/0", "/meshcat/twin/soil/springs/1"]
 
 
+def drawn_floors(result, keep, exaggeration, drift_exaggeration):
+    """The drawn top plate (n_frames x 2), floors' origins (n_floors x n_frames x 2), drifts
+    (n_frames x n_floors) and Q1..Q4 (n_frames x 4) by the sensors' route (`point_kinematics` of the drawn reaction mass), not Pinocchio's: the
+    top plate's point (table joint + Q4 + the first storey's offset, at height 0) plus the drawn
+    drifts summed along the table, at the floors' heights."""
+    facility, frame = result.facility, result.facility.structure
+    names = [name for name, _ in twin.results.coordinates(facility)]
+    columns = [names.index(j) for j in frame.joints]
+    eq = result.equilibrium[columns]
+    drawn = eq + drift_exaggeration * (result.specimen.drift[keep] - eq)  # the drift x factor
+    shown = shown_coordinates(result.q[keep], result.equilibrium, exaggeration)[:, :4]
+    model = facility.model
+    table = model.jointPlacements[2].translation[:2]
+    first = model.jointPlacements[model.getJointId(frame.joints[0])].translation[:2]
+    plate = table + first - (0.0, frame.heights[0])
+    def at(along, height):
+        p = np.column_stack([plate[0] + shown[:, 3] + along, np.full(len(keep), plate[1] + height)])
+        return point_kinematics(shown, 0 * shown, 0 * shown, p)[0]
+
+    origins = [at(drawn[:, :i + 1].sum(axis=1), h) for i, h in enumerate(frame.heights)]
+    return at(0.0, 0.0), np.array(origins), drawn, shown
+
+
+def test_export_animates_the_frames_floors_with_exaggerated_drifts(frame_run, frame_exported):
+    html = frame_exported.read_text()
+    commands = embedded_commands(html)
+    animation = animation_of(commands)
+    keep = viz.frame_indices(frame_run.t)
+    floors = [f"/meshcat/twin/facility/visuals/floor_{i}_0" for i in (1, 2, 3)]
+    columns = [f"/meshcat/twin/specimen/columns/{i}/{side}" for i in (1, 2, 3) for side in ("left", "right")]
+    assert set(floors + columns) <= set(animation)
+    assert len(animation) == 2 + 3 + 6 + 24 + 24 + 4  # the frame's floors replace the rigid payload
+    plate, origins, drawn, shown = drawn_floors(frame_run, keep, EXAGGERATION, DRIFT_EXAGGERATION)
+    assert np.abs(drawn[:, 0] - frame_run.equilibrium[4]).max() > 0.2  # ~1 cm x 30: a visible lean
+    # float32 keyframes: ~7 digits of coordinates up to ~13 m
+    position = [animation[node][".position"][1] for node in floors]
+    for node, drawn_origin, pos in zip(floors, origins, position):
+        np.testing.assert_allclose(pos[:, :2], drawn_origin, atol=5e-6, err_msg=node)
+    # each floor sits the drawn drift (drift x factor) along the drawn table beyond the one below
+    c, s = np.cos(shown[:, 2]), np.sin(shown[:, 2])
+    below = [plate] + [p[:, :2] for p in position[:-1]]
+    for i, (pos, under) in enumerate(zip(position, below)):
+        rel = pos[:, :2] - under
+        np.testing.assert_allclose(c * rel[:, 0] + s * rel[:, 1], drawn[:, i], atol=5e-6)
+    # a column spans its storey: length hypot(storey height, drawn drift)
+    heights = np.diff([0.0, *frame_run.facility.structure.heights])
+    for i in range(3):
+        length = animation[columns[2 * i]][".scale"][1][:, 0]
+        np.testing.assert_allclose(length, np.hypot(heights[i], drawn[:, i]), atol=5e-6)
+    assert f"specimen drifts x{DRIFT_EXAGGERATION:g}" in re.search(r"<title>(.*)</title>", html).group(1)
+
+
+def test_floors_carry_their_number_and_the_caption_the_factor(frame_facility, facility):
+    vis = viz.viewer.recording_visualizer()
+    scene = viz.Scene(vis, frame_facility, drift_exaggeration=12.5)
+    assert scene.caption.endswith("specimen drifts x12.5")
+    labels = {c["path"]: c["object"] for c in map(umsgpack.unpackb, vis.window.commands())
+              if c["type"] == "set_object" and c["path"].endswith("/label")}
+    for i, node in enumerate(scene.floor_nodes(), start=1):
+        assert node == f"twin/facility/visuals/floor_{i}_0"
+        image = labels[f"/meshcat/{node}/label"]["images"][0]["url"]
+        assert image == "data:image/png;base64," + base64.b64encode(_text_png(f"floor {i}")[0]).decode()
+    rigid = viz.Scene(viz.viewer.recording_visualizer(), facility)
+    assert rigid.floor_nodes() == [] and "drifts" not in rigid.caption
+    with pytest.raises(ValueError, match="drift_exaggeration = 0"):
+        viz.Scene(vis, frame_facility, drift_exaggeration=0)
+    with pytest.raises(ValueError, match=r"equilibrium: shape \(4,\), expected \(7,\)"):
+        viz.Scene(vis, frame_facility, equilibrium=np.zeros(4))
+
+
 def test_physics_never_imports_the_viewer():
     code = ("import sys, twin; twin.simulate(twin.Facility.eucentre(), twin.el_centro(), t_end=0.1); "
             "print(sorted(m for m in sys.modules if m.startswith(('twin.viz', 'meshcat'))))")
@@ -364,6 +460,58 @@ def test_run_plots_are_pngs_of_the_run(run, tmp_path):
     np.testing.assert_array_equal(fig.axes[0].lines[1].get_ydata(), run.table_acceleration[:, 0])
 
 
+def test_specimen_figure_plots_the_floors_against_time(frame_run, run):
+    fig = plots.specimen_figure(frame_run)
+    displacement, acceleration = fig.axes
+    s = frame_run.specimen
+    for i in range(3):
+        np.testing.assert_array_equal(displacement.lines[i].get_ydata(), 1e3 * s.displacement[:, i])
+        np.testing.assert_array_equal(acceleration.lines[i].get_ydata(), s.floor_acceleration[:, i])
+        np.testing.assert_array_equal(displacement.lines[i].get_xdata(), frame_run.t)
+    np.testing.assert_array_equal(acceleration.lines[3].get_ydata(), s.base_acceleration)
+    assert [line.get_label() for line in acceleration.lines] == ["floor 1", "floor 2", "floor 3", "top plate"]
+    with pytest.raises(ValueError, match="specimen_figure: the run of EUCENTRE.* has no flexible specimen"):
+        plots.specimen_figure(run)
+    with pytest.raises(ValueError, match="hysteresis_figure: .* has no flexible specimen"):
+        plots.hysteresis_figure(run)
+
+
+@pytest.mark.parametrize("which", ["frame_run", "yielding_run"])
+def test_hysteresis_figure_plots_each_storeys_force_against_its_drift(which, request):
+    result = request.getfixturevalue(which)
+    fig = plots.hysteresis_figure(result)
+    s = result.specimen
+    assert [ax.get_title() for ax in fig.axes] == ["storey 1", "storey 2", "storey 3"]
+    for i, ax in enumerate(fig.axes):
+        loop = ax.lines[0]
+        np.testing.assert_array_equal(loop.get_xdata(), 1e3 * s.drift[:, i])
+        np.testing.assert_array_equal(loop.get_ydata(), 1e-3 * s.storey_force[:, i])
+    # the loop is the storey's restoring force: springs, plus the modal damping's row C u' (the
+    # storeys' rates from result.qd); without hysteresis the rest is k u to round-off; with Bouc-Wen
+    # it is alpha k u + (1 - alpha) k z, |z| <= (A / (beta + gamma))^(1/n) = 10 mm, a flattened loop
+    frame = result.facility.structure
+    names = [name for name, _ in twin.results.coordinates(result.facility)]
+    rates = result.qd[:, [names.index(j) for j in frame.joints]]
+    restoring = 1e3 * np.array([ax.lines[0].get_ydata() for ax in fig.axes]).T - rates @ frame.damping_matrix().T
+    u, k = 1e-3 * np.array([ax.lines[0].get_xdata() for ax in fig.axes]).T, np.asarray(frame.stiffnesses)
+    if frame.hysteresis is None:
+        np.testing.assert_allclose(restoring, k * u, rtol=0, atol=1e-9 * np.abs(k * u).max())
+    else:
+        hysteretic = np.abs(restoring - 0.1 * k * u) / (0.9 * k)  # |z| [m]
+        assert hysteretic.max() <= 0.01 * (1 + 1e-9) and hysteretic[:, 0].max() > 0.006, hysteretic.max(axis=0)
+        # yielded: the first storey's peak force well below the elastic k u_max
+        assert np.abs(restoring[:, 0]).max() < 0.7 * k[0] * np.abs(u[:, 0]).max()
+
+
+def test_run_plots_of_a_frame_run_add_the_specimen_figures(frame_run, tmp_path):
+    paths = plots.save_run_plots(frame_run, tmp_path / "plots")
+    assert {p.stem for p in paths} == {"coordinates", "actuator", "sensors", "table_motion", "spectra",
+                                       "specimen", "hysteresis"}
+    for p in paths:
+        image = matplotlib.image.imread(p)
+        assert image.shape[0] > 200 and image.std() > 0.01, p
+
+
 def test_spectra_plot_the_records_spectra(run):
     fig = plots.spectra_figure(run)
     dt = run.t[1] - run.t[0]
@@ -454,6 +602,45 @@ def test_browser_plays_the_exported_file(run, exported, tmp_path):
     check_scene(playing)
     changed = np.abs(playing - rest).max(axis=2) > 30
     assert changed[400:560].sum() > 1000  # image rows of the soil elements (from the screenshots)
+
+
+def floor_pixels_mask(image):
+    """The frame's orange floors (URDF rgba 0.85 0.55 0.25, lit), above the table's top (below
+    it, soil elements in tension are orange too)."""
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    orange = (r > 120) & (r > g + 30) & (g > b + 30) & (b < 120)
+    orange[np.nonzero(regions(image)[0])[0].min():] = False
+    return orange
+
+
+def floor_pixels(image):
+    """Image columns of the orange floors, per floor from the top (the orange bands separated
+    by empty rows)."""
+    orange = floor_pixels_mask(image)
+    rows = np.nonzero(orange.any(axis=1))[0]
+    bands = np.split(rows, np.nonzero(np.diff(rows) > 5)[0] + 1)
+    return [np.nonzero(orange[band])[1] for band in bands]
+
+
+@needs_chromium
+def test_browser_shows_the_frame_leaning_with_its_drifts(frame_run, frame_exported, tmp_path):
+    rest = screenshot(paused_at(frame_exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
+    top = frame_run.specimen.displacement[:, 2]
+    k = int(np.argmax(np.abs(top)))
+    peak = screenshot(paused_at(frame_exported, float(frame_run.t[k] - frame_run.t[0]), tmp_path / "peak.html").as_uri(),
+                      tmp_path / "peak.png")
+    at_rest, at_peak = floor_pixels(rest), floor_pixels(peak)
+    assert len(at_rest) == len(at_peak) == 3 and min(map(len, at_rest)) > 200  # three floors drawn
+    table_columns = np.nonzero(regions(rest)[0])[1]
+    assert all(table_columns.min() < f.mean() < table_columns.max() for f in at_rest)  # over it
+    # at the peak the top floor has moved against the bottom one by the drawn 30 x (top minus bottom
+    # displacement, ~2.4 cm) ~ 0.7 m, ~25 px at the view's ~35 px/m (the 24 m block spans ~840 px);
+    # the table's stroke moves both alike and the drawn rocking adds < 0.1 m at 9 m. Perspective
+    # offsets the floors alike in both images (measured 8 px), so the change is the lean; 15 px
+    # is more than a 10x drawing gives, towards the sign of the displacement (+x is right)
+    lean = [(f[0].mean() - f[-1].mean()) for f in (at_rest, at_peak)]
+    relative = top[k] - frame_run.specimen.displacement[k, 0]
+    assert np.sign(lean[1] - lean[0]) == np.sign(relative) and abs(lean[1] - lean[0]) > 15, (lean, relative)
 
 
 # --- the notebooks' figures -------------------------------------------------------------------
