@@ -159,7 +159,7 @@ def specimen_figure(result) -> Figure:
         displacement.plot(result.t, 1e3 * s.displacement[:, i], lw=0.8, label=f"floor {i + 1}")
         acceleration.plot(result.t, s.floor_acceleration[:, i], lw=0.8, label=f"floor {i + 1}")
     acceleration.plot(result.t, s.base_acceleration, color="k", ls="--", lw=0.7, label="top plate")
-    displacement.set_ylabel("relative to the table [mm]")
+    displacement.set_ylabel("displacement [mm]\n(relative to the table)")
     acceleration.set_ylabel("absolute acceleration [m/s$^2$]")
     acceleration.set_xlabel("t [s]")
     for ax in (displacement, acceleration):

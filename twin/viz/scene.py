@@ -195,16 +195,20 @@ class Scene:
 
     def floor_nodes(self) -> list[str]:
         """Scene paths of a `twin.ShearFrame`'s floors, bottom to top (none without one)."""
+        return [node for node, _ in self._floors()]
+
+    def _floors(self) -> list:
+        """(scene path, half sizes (3,) [m]) of the box on each storey's joint, bottom to top."""
         structure = self.facility.structure
         if structure is None:
             return []
-        return [self._floor_node(joint) for joint in structure.joints]
-
-    def _floor_node(self, joint: str) -> str:
-        """The visual node of the body on ``joint`` (the floor a storey carries)."""
-        j = self.facility.model.getJointId(joint)
-        return next(node for node, g in zip(self.body_nodes(), self.visual_model.geometryObjects)
-                    if g.parentJoint == j)
+        bodies = list(zip(self.body_nodes(), self.visual_model.geometryObjects))
+        out = []
+        for joint in structure.joints:
+            j = self.facility.model.getJointId(joint)
+            node, g = next((node, g) for node, g in bodies if g.parentJoint == j)
+            out.append((node, np.asarray(g.geometry.halfSide)))
+        return out
 
     # --- drawing ----------------------------------------------------------------------------
     def _draw_elements(self) -> list[_Element]:
@@ -229,9 +233,7 @@ class Scene:
     def _draw_floor_labels(self) -> list[str]:
         """``floor i`` beside each floor, a child of its node (so it moves with it)."""
         nodes = []
-        for i, node in enumerate(self.floor_nodes()):
-            g = self.visual_model.geometryObjects[self.body_nodes().index(node)]
-            half = np.asarray(getattr(g.geometry, "halfSide", np.zeros(3)))
+        for i, (node, half) in enumerate(self._floors()):
             png, aspect = _text_png(f"floor {i + 1}")
             width = FLOOR_LABEL_HEIGHT * aspect
             path = f"{node}/label"
@@ -296,15 +298,12 @@ class Scene:
             p, n_dir = elements.position[e.index], elements.direction[e.index]
             attach = point_kinematics(shown, zero, zero, p)[0]
             poses[e.node] = _bar(p - ELEMENT_LENGTH * n_dir, attach, self._front)
-        if self.column_nodes:
-            g = self.visual_model.geometryObjects[self.body_nodes().index(self.floor_nodes()[0])]
-            half_x, _, half_z = g.geometry.halfSide
-            axis = np.column_stack([np.cos(shown[:, 2]), np.sin(shown[:, 2])])
-            for i, (floor, pair) in enumerate(zip(self.floor_nodes(), self.column_nodes)):
-                for side, node in zip((-1.0, 1.0), pair):
-                    offset = side * (half_x - 0.5 * COLUMN_WIDTH) * axis
-                    poses[node] = _bar(base[i, :, :2] + offset, poses[floor][0][:, :2] + offset,
-                                       half_z - 0.5 * COLUMN_WIDTH)
+        axis = np.column_stack([np.cos(shown[:, 2]), np.sin(shown[:, 2])])  # the drawn table's
+        for foot, (floor, (half_x, _, half_z)), pair in zip(base, self._floors(), self.column_nodes):
+            for side, node in zip((-1.0, 1.0), pair):
+                offset = side * (half_x - 0.5 * COLUMN_WIDTH) * axis
+                poses[node] = _bar(foot[:, :2] + offset, poses[floor][0][:, :2] + offset,
+                                   half_z - 0.5 * COLUMN_WIDTH)
         for name, node in self.sensor_nodes.items():
             point = point_kinematics(shown, zero, zero, self.facility.sensors[name].position)[0]
             poses[node] = (np.column_stack([point, np.full(n, self._front)]), None, None)
