@@ -275,9 +275,10 @@ def test_export_of_a_two_body_facility_without_dashpots_or_sensors(tmp_path):
 
 def drawn_floors(result, keep, exaggeration, drift_exaggeration):
     """The drawn top plate (n_frames x 2), floors' origins (n_floors x n_frames x 2), drifts
-    (n_frames x n_floors) and Q1..Q4 (n_frames x 4) by the sensors' route (`point_kinematics` of the drawn reaction mass), not Pinocchio's: the
-    top plate's point (table joint + Q4 + the first storey's offset, at height 0) plus the drawn
-    drifts summed along the table, at the floors' heights."""
+    (n_frames x n_floors) and Q1..Q4 (n_frames x 4), by the sensors' route (`point_kinematics`
+    of the drawn reaction mass), not Pinocchio's: the top plate's point (table joint + Q4 + the
+    first storey's offset, at height 0) plus the drawn drifts summed along the table, at the
+    floors' heights."""
     facility, frame = result.facility, result.facility.structure
     names = [name for name, _ in twin.results.coordinates(facility)]
     columns = [names.index(j) for j in frame.joints]
@@ -288,6 +289,7 @@ def drawn_floors(result, keep, exaggeration, drift_exaggeration):
     table = model.jointPlacements[2].translation[:2]
     first = model.jointPlacements[model.getJointId(frame.joints[0])].translation[:2]
     plate = table + first - (0.0, frame.heights[0])
+
     def at(along, height):
         p = np.column_stack([plate[0] + shown[:, 3] + along, np.full(len(keep), plate[1] + height)])
         return point_kinematics(shown, 0 * shown, 0 * shown, p)[0]
@@ -497,7 +499,8 @@ def test_hysteresis_figure_plots_each_storeys_force_against_its_drift(which, req
     if frame.hysteresis is None:
         np.testing.assert_allclose(restoring, k * u, rtol=0, atol=1e-9 * np.abs(k * u).max())
     else:
-        hysteretic = np.abs(restoring - 0.1 * k * u) / (0.9 * k)  # |z| [m]
+        alpha = np.array([law.alpha for law in frame.hysteresis])
+        hysteretic = np.abs(restoring - alpha * k * u) / ((1 - alpha) * k)  # |z| [m]
         assert hysteretic.max() <= 0.01 * (1 + 1e-9) and hysteretic[:, 0].max() > 0.006, hysteretic.max(axis=0)
         # yielded: the first storey's peak force well below the elastic k u_max
         assert np.abs(restoring[:, 0]).max() < 0.7 * k[0] * np.abs(u[:, 0]).max()
@@ -627,8 +630,8 @@ def test_browser_shows_the_frame_leaning_with_its_drifts(frame_run, frame_export
     rest = screenshot(paused_at(frame_exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
     top = frame_run.specimen.displacement[:, 2]
     k = int(np.argmax(np.abs(top)))
-    peak = screenshot(paused_at(frame_exported, float(frame_run.t[k] - frame_run.t[0]), tmp_path / "peak.html").as_uri(),
-                      tmp_path / "peak.png")
+    at = float(frame_run.t[k] - frame_run.t[0])
+    peak = screenshot(paused_at(frame_exported, at, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
     at_rest, at_peak = floor_pixels(rest), floor_pixels(peak)
     assert len(at_rest) == len(at_peak) == 3 and min(map(len, at_rest)) > 200  # three floors drawn
     table_columns = np.nonzero(regions(rest)[0])[1]
