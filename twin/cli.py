@@ -114,16 +114,19 @@ def _modes(args) -> int:
 def _view(args) -> int:
     from . import viz  # lazy: meshcat and pinocchio.visualize
 
-    facility = load_facility(args.facility)
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
     result = None
     if args.record is not None or args.animate:
         result = simulate(facility, load_record(args.record), drive=args.drive, scale=args.scale,
                           t_end=args.t_end, progress=False)
     if args.html:
-        print(f"wrote {viz.export_html(facility, result, args.html, exaggeration=args.exaggeration)}")
+        written = viz.export_html(facility, result, args.html, exaggeration=args.exaggeration,
+                                  drift_exaggeration=args.drift_exaggeration)
+        print(f"wrote {written}")
         return 0
     try:
-        viz.run_viewer(facility, result, exaggeration=args.exaggeration, duration=args.duration)
+        viz.run_viewer(facility, result, exaggeration=args.exaggeration, duration=args.duration,
+                       drift_exaggeration=args.drift_exaggeration)
     except viz.ServerError as err:  # the environment, not twin: a failed run, not a bug
         print(f"twin: viewer failed: {err}", file=sys.stderr)
         return 3
@@ -206,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--exaggeration", type=float, default=1000.0,
                       help="factor on the reaction mass's motion (the table strokes at true scale)")
     view.add_argument("--duration", type=float, default=None, help="serve this long [s] (default: until Ctrl-C)")
+    view.add_argument("--specimen", default=None, metavar="FILE.toml",
+                      help="a specimen file ([specimen]) on the top plate in place of the payload")
+    view.add_argument("--drift-exaggeration", type=float, default=10.0,
+                      help="factor on a specimen's drifts in the drawing [-] (default 10)")
     view.set_defaults(func=_view)
     return parser
 
