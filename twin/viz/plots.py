@@ -175,7 +175,7 @@ def hysteresis_figure(result) -> Figure:
     s = _specimen(result, "hysteresis_figure")
     n = s.drift.shape[1]
     n_cols = min(n, 3)
-    fig, axes = new_figure(-(-n // n_cols), n_cols, width=3.6 * n_cols, row_height=3.2, sharex=False)
+    fig, axes = new_figure(-(-n // n_cols), n_cols, width=max(3.6 * n_cols, 7.0), row_height=3.2, sharex=False)
     for i, ax in enumerate(axes.flat):
         if i >= n:
             ax.set_visible(False)
