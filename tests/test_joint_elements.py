@@ -24,9 +24,8 @@ def test_bouc_wen_variable_under_monotonic_loading_matches_its_closed_form():
 
 
 def test_bouc_wen_without_hysteresis_is_the_linear_spring(eucentre):
-    """beta = gamma = 0, A = 1: z follows u, so alpha k u + (1 - alpha) k z moves like k u for any
-    alpha. z starts at 0 where the settled storey starts (its equilibrium holds with alpha k, see
-    `twin.static_equilibrium`), so the motions about the equilibria are the same."""
+    """beta = gamma = 0, A = 1: z = u from the settled start on (z starts at the settlement, see
+    `twin.static_equilibrium`), so alpha k u + (1 - alpha) k z is k u for any alpha."""
     urdf = two_storey()
     k = 4e7
     linear = eucentre.modified(urdf=urdf, note="linear storeys", joint_elements=[
@@ -38,8 +37,9 @@ def test_bouc_wen_without_hysteresis_is_the_linear_spring(eucentre):
     a, b = (twin.simulate(f, record, drive="force", rtol=1e-9) for f in (linear, bouc_wen))
     peak = np.abs(a.q - a.equilibrium).max(axis=0)
     # two integrations of the same motion at rtol 1e-9 (different state sizes, different steps)
-    np.testing.assert_array_less(np.abs((a.q - a.equilibrium) - (b.q - b.equilibrium)).max(axis=0), 1e-6 * peak)
-    np.testing.assert_allclose(b.internal[:, 0], b.q[:, 4] - b.equilibrium[4], rtol=0, atol=1e-6 * peak[4])
+    np.testing.assert_allclose(a.equilibrium, b.equilibrium, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_less(np.abs(a.q - b.q).max(axis=0), 1e-6 * peak)
+    np.testing.assert_allclose(b.internal[:, 0], b.q[:, 4], rtol=0, atol=1e-6 * peak[4])
 
 
 def test_spring_on_a_storey_gives_the_two_mass_frequency(eucentre):

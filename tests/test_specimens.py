@@ -269,29 +269,52 @@ def test_bad_specimen_files_are_refused(tmp_path, text, message):
 PIER = twin.Cantilever(mass=30e3, height=6.0, stiffness=2.5e8, damping_ratio=0.03)
 
 
-def test_pier_satisfies_its_moment_balance_and_p_delta(eucentre):
+def test_pier_satisfies_its_moment_balance_about_the_moving_base(eucentre):
+    """The pier as a rigid body pivoting at the plate point P: the base's moment M (counter-
+    clockwise on the pier: k theta + c theta', theta leaning it clockwise) and gravity balance
+    I phi'' + m rho x a_T (phi = Q3 - theta its absolute angle, rho = T - P), with P's and the
+    top T's world accelerations from Pinocchio's frame kinematics (not from twin.specimens), and
+    gravity's P-Delta rho x (0, -m g) in it."""
+    import pinocchio as pin
+    from twin.dynamics import pinocchio_configuration, pinocchio_velocity, to_body
+
     facility = eucentre.with_specimen(PIER)
     result = twin.simulate(facility, resample(record_head(4.0), 0.002))
-    s, m, h, g = result.specimen, PIER.mass, PIER.height, eucentre.gravity
-    th, thd, thdd = result.q[:, 4], result.qd[:, 4], result.qdd[:, 4]
-    c3, s3 = np.cos(result.q[:, 2]), np.sin(result.q[:, 2])
-    r = h * np.column_stack([np.sin(th), np.cos(th)])
-    Rr = np.column_stack([c3 * r[:, 0] - s3 * r[:, 1], s3 * r[:, 0] + c3 * r[:, 1]])
-    # the plate's world acceleration: the top's minus its motion about the plate
-    alpha = result.qdd[:, 2] - thdd
-    omega = result.qd[:, 2] - thd
-    a_top_along = s.floor_acceleration[:, 0]
-    a_plate_along = s.base_acceleration
-    # along the axis: a_top = a_plate + (alpha x Rr - omega^2 Rr) . e_along
-    e = np.column_stack([c3, s3])
-    rel = np.column_stack([-alpha * Rr[:, 1], alpha * Rr[:, 0]]) - (omega ** 2)[:, None] * Rr
-    np.testing.assert_allclose(a_top_along, a_plate_along + (rel * e).sum(axis=1), rtol=0,
-                               atol=1e-9 * np.abs(a_top_along).max())
-    # the spring's moment: stiffness, damping and the P-Delta, from the storey force (moment / h)
-    damping = PIER.base_damping(g)
-    np.testing.assert_allclose(s.storey_force[:, 0] * h, PIER.stiffness * th + damping * thd, rtol=0,
-                               atol=1e-9 * PIER.stiffness * np.abs(th).max())
-    assert np.abs(th).max() > 1e-4  # it does rock
+    model, data = facility.model, facility.model.createData()
+    m, h, g = PIER.mass, PIER.height, eucentre.gravity
+    pier = model.getJointId("rocking")
+    top = pin.SE3(np.eye(3), np.array([0.0, h, 0.0]))  # the top mass in the pier joint's frame
+    residuals, scale = [], 0.0
+    for i in range(0, result.t.size, 20):
+        q, qd, qdd = result.q[i], result.qd[i], result.qdd[i]
+        c, s = np.cos(q[2]), np.sin(q[2])
+        v = pinocchio_velocity(q, qd)
+        bx, by = to_body(c, s, qdd[0], qdd[1])
+        a = np.r_[bx + qd[2] * v[1], by - qd[2] * v[0], qdd[2:]]
+        pin.forwardKinematics(model, data, pinocchio_configuration(q), v, a)
+        frame_P = data.oMi[pier]
+        placement_T = frame_P * top
+        # the pier's spatial velocity and acceleration in the world frame, at a point: classical
+        # acceleration = spatial linear + alpha x r + omega x (velocity at r)
+        spatial_v, spatial_a = frame_P.act(data.v[pier]), frame_P.act(data.a[pier])
+
+        def classical(point):
+            velocity = spatial_v.linear + np.cross(spatial_v.angular, point)
+            return spatial_a.linear + np.cross(spatial_a.angular, point) + np.cross(spatial_v.angular, velocity)
+
+        a_T, a_P = classical(placement_T.translation), classical(frame_P.translation)
+        rho = (placement_T.translation - frame_P.translation)[:2]
+        phi_dd = qdd[2] - qdd[4]
+        moment = PIER.stiffness * q[4] + PIER.base_damping(g) * qd[4]
+        gravity = rho[0] * (-m * g)
+        inertial = PIER.top_inertia * phi_dd + m * (rho[0] * a_T[1] - rho[1] * a_T[0])
+        residuals.append(moment + gravity - inertial)
+        scale = max(scale, abs(moment), abs(m * h * a_P[0]))
+    assert np.abs(residuals).max() < 1e-8 * scale
+    assert np.abs(result.q[:, 4]).max() > 1e-4  # it does rock
+    # the specimen's top acceleration along the stroke is Pinocchio's too (last sample)
+    e = np.array([np.cos(result.q[i, 2]), np.sin(result.q[i, 2])])
+    assert result.specimen.floor_acceleration[i, 0] == pytest.approx(a_T[:2] @ e, rel=1e-9, abs=1e-12)
     assert result.energy.closes
 
 

@@ -397,25 +397,40 @@ class JointElements:
     def __bool__(self) -> bool:
         return bool(self.springs or self.damping or self.hysteretic)
 
-    def forces(self, q, qd, internal):
-        """``(generalised forces (nv,), internal rates (n_internal,), dashpot power [W],
-        hysteretic power [W])`` at (Q, Q', internal); the dashpot power is dissipated, the
-        hysteretic one, ``(1 - alpha) k z u'``, absorbed by the springs' z-part."""
+    def generalized_forces(self, q, qd, internal) -> list:
+        """The elements' generalised forces on Q (nv) at (Q, Q', internal), each coordinate a
+        float, or an array over time (``q``, ``qd`` (nv x n_times), ``internal``
+        (n_internal x n_times))."""
         forces = [0.0] * self.nv
-        dissipation = 0.0
         for index, e in self.springs:
             forces[index] += e.force(q[index], qd[index])
-            dissipation += e.damping * qd[index] * qd[index]
         for a, b, c in self.damping:  # -C q' over the coupled coordinates
             forces[a] -= c * qd[b]
-            dissipation += qd[a] * c * qd[b]
-        rates = []
-        hysteresis = 0.0
         for (index, e), z in zip(self.hysteretic, internal):
             forces[index] += e.force(q[index], z)
-            rates.append(e.rate(qd[index], z))
-            hysteresis += (1.0 - e.law.alpha) * e.stiffness * z * qd[index]
-        return forces, rates, dissipation, hysteresis
+        return forces
+
+    def forces(self, q, qd, internal):
+        """``(generalised forces (nv,), internal rates (n_internal,), dashpot power [W],
+        hysteretic power [W])`` at (Q, Q', internal) (floats: the Python kernel's hot path); the
+        dashpot power is dissipated, the hysteretic one, ``(1 - alpha) k z u'``, absorbed by the
+        springs' z-part (dissipated, or stored in z and given back)."""
+        dissipation = 0.0  # summed in the compiled kernel's order
+        for index, e in self.springs:
+            dissipation += e.damping * qd[index] * qd[index]
+        for a, b, c in self.damping:
+            dissipation += qd[a] * c * qd[b]
+        rates = [e.rate(qd[index], z) for (index, e), z in zip(self.hysteretic, internal)]
+        hysteresis = sum((1.0 - e.law.alpha) * e.stiffness * z * qd[index]
+                         for (index, e), z in zip(self.hysteretic, internal))
+        return self.generalized_forces(q, qd, internal), rates, dissipation, hysteresis
+
+    def settled(self, q) -> list:
+        """The internal states of a facility settled statically at ``q`` from rest: each
+        Bouc-Wen variable on its elastic branch, z = u (the virgin curve's z(u) to
+        ``O((u / u_yield)^(n + 1))``; `twin.static_equilibrium` refuses a settlement past a tenth
+        of the yield displacement)."""
+        return [q[index] for index, _ in self.hysteretic]
 
     def potential(self, q) -> np.ndarray:
         """Strain energy of the linear springs and of the Bouc-Wen springs' alpha-part [J] for

@@ -429,29 +429,21 @@ def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
         floor_acceleration[:, i] = (acceleration * along).sum(axis=1)
         moment += moment_about(position - plate_position, mass, inertia, acceleration, qdd[:, 2] + turn,
                                facility.gravity)
-    storey_force = _storey_forces(specimen, u, ud, internal, facility)
+    storey_force = _storey_forces(specimen, index, q, qd, internal, facility)
     return SpecimenResponse(displacement=sway, drift=sway if isinstance(specimen, Cantilever) else u,
                             base_acceleration=(plate_acceleration * along).sum(axis=1),
                             floor_acceleration=floor_acceleration, storey_force=storey_force,
                             base_shear=storey_force[:, 0].copy(), overturning_moment=moment)
 
 
-def _storey_forces(specimen, u, ud, internal, facility):
-    """Spring (linear or hysteretic) plus damping force of each storey [N] (n_times x n_storeys);
-    a pier's base moment over its height."""
-    elements = JointElements(facility.model, facility.joint_elements)
-    z_of = {e.joint: internal[:, j] for j, (_, e) in enumerate(elements.hysteretic)}
-    k = np.asarray(specimen.stiffnesses if isinstance(specimen, ShearFrame) else (specimen.stiffness,))
-    laws = specimen.hysteresis
-    laws = (laws,) if isinstance(laws, BoucWen) else laws
-    if laws is None:
-        elastic = k * u
-    else:
-        alpha = np.array([law.alpha for law in laws])
-        elastic = alpha * k * u + (1 - alpha) * k * np.column_stack([z_of[joint] for joint in specimen.joints])
-    if isinstance(specimen, ShearFrame):
-        return elastic + (ud @ specimen.damping_matrix().T if specimen.damping_ratio > 0 else 0.0)
-    return (elastic + specimen.base_damping(facility.gravity) * ud) / specimen.height
+def _storey_forces(specimen, index, q, qd, internal, facility):
+    """The force each storey's elements resist its drift with [N] (n_times x n_storeys): minus
+    their generalised force on its coordinate (`twin.force_elements.JointElements`, the very
+    elements the run integrated); a pier's base moment over its height."""
+    forces = JointElements(facility.model, facility.joint_elements).generalized_forces(
+        np.asarray(q).T, np.asarray(qd).T, np.asarray(internal).T)
+    resisting = -np.column_stack([np.broadcast_to(forces[i], (len(q),)) for i in index])
+    return resisting if isinstance(specimen, ShearFrame) else resisting / specimen.height
 
 
 # The specimen file's quantities ({value, unit, source} tables, SI) and their units, per kind;

@@ -2,8 +2,9 @@
 
 The springs of Eq. (22) are unstressed at Q = 0 (ERRATA, Section 2), so gravity settles the
 facility; the equilibrium solves ``soil(Q) + oil column(Q4) + joint springs(Q) - gravity(Q) = 0``
-by Newton's method on Pinocchio's generalised gravity. A Bouc-Wen spring holds with its
-alpha-part only (its variable z starts at 0, where a run starts it).
+by Newton's method on Pinocchio's generalised gravity. A Bouc-Wen spring settles on its elastic
+branch, its variable z = u (`twin.force_elements.JointElements.settled`: where a run starts it),
+so it holds with its whole initial stiffness.
 """
 from __future__ import annotations
 
@@ -31,10 +32,10 @@ def static_equilibrium(facility, *, start=None, max_iterations: int = 50) -> np.
     dyn = Dynamics(facility)
     elements = JointElements(facility.model, facility.joint_elements)
     nv = facility.model.nv
-    rest = [0.0] * elements.n_internal
 
     def residual_at(q):
-        external = elements.forces(q.tolist(), [0.0] * nv, rest)[0] if elements else None
+        q = q.tolist()
+        external = elements.generalized_forces(q, [0.0] * nv, elements.settled(q)) if elements else None
         return dyn.static_forces(q, external=external)
 
     q = np.zeros(nv) if start is None else np.array(start, dtype=float)
@@ -44,6 +45,7 @@ def static_equilibrium(facility, *, start=None, max_iterations: int = 50) -> np.
     for _ in range(max_iterations):
         residual = residual_at(q)
         if np.max(np.abs(residual)) <= tolerance:
+            _check_elastic(facility, elements, q)
             return q
         steps = np.full(nv, _STEP)
         steps[2] = _ROTATION_STEP
@@ -55,3 +57,16 @@ def static_equilibrium(facility, *, start=None, max_iterations: int = 50) -> np.
         q = q + np.linalg.lstsq(jacobian, -residual, rcond=1e-13)[0]
     raise FacilityError(f"{facility.name}: no static equilibrium found (residual "
                         f"{np.abs(residual).max():.3g} N after {max_iterations} Newton steps)")
+
+
+def _check_elastic(facility, elements, q):
+    """A Bouc-Wen spring's settlement must stay well below its yield displacement
+    ``(A / (beta + gamma))^(1/n)``, where z = u holds."""
+    for index, e in elements.hysteretic:
+        law = e.law
+        if law.beta + law.gamma > 0 and law.A > 0:
+            yield_displacement = (law.A / (law.beta + law.gamma)) ** (1.0 / law.n)
+            if abs(q[index]) > 0.1 * yield_displacement:
+                raise FacilityError(f"{facility.name}: the spring on '{e.joint}' settles {q[index]:.4g} under "
+                                    f"gravity, beyond a tenth of its yield displacement {yield_displacement:.4g}: "
+                                    "it would not start on its elastic branch")
