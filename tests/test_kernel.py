@@ -80,9 +80,10 @@ def assert_same_history(a, b):
     np.testing.assert_array_less(np.abs(a.qdd - b.qdd).max(axis=0), ROUND_OFF * np.abs(b.qdd).max(axis=0))
     np.testing.assert_allclose(a.actuator_force, b.actuator_force, rtol=0,
                                atol=ROUND_OFF * np.abs(b.actuator_force).max())
-    # the same steps: the Python route re-evaluates f at each sample's start, the compiled one
-    # reuses the last stage (first same as last), except at the very start
-    assert a.stats["rhs_evaluations"] == b.stats["rhs_evaluations"] - (a.t.size - 2)
+    # the same steps, counted alike (the Python kernel discounts SciPy's re-evaluation at each
+    # sample's start, which the compiled one saves by reusing the last stage)
+    for figure in ("rhs_evaluations", "steps", "rejected_steps"):
+        assert a.stats[figure] == b.stats[figure], figure
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

@@ -339,7 +339,7 @@ def test_pier_frequency_is_its_p_delta_softened_closed_form(eucentre):
 def test_a_pier_that_cannot_stand_is_refused(eucentre):
     with pytest.raises(twin.FacilityError, match=r"Cantilever: stiffness = 1000.0 N m/rad does not hold the pier up"):
         eucentre.with_specimen(twin.Cantilever(mass=30e3, height=6.0, stiffness=1e3, damping_ratio=0.02))
-    with pytest.raises(ValueError, match=r"Cantilever: height = -1.0 must be finite numbers > 0"):
+    with pytest.raises(ValueError, match=r"Cantilever: height = -1.0 must be a finite number > 0"):
         twin.Cantilever(mass=30e3, height=-1.0, stiffness=1e8, damping_ratio=0.02)
 
 
@@ -377,3 +377,63 @@ def test_sweeps_and_calibration_vary_the_specimen(eucentre):
     assert np.abs(softer.specimen.drift).max() > np.abs(harder.specimen.drift).max()
     with pytest.raises(ValueError, match=r"specimen_variant: \['specimen_stiffness'\] given, but .* has no flexible specimen"):
         specimen_variant(eucentre, {"specimen_stiffness": 2.0})
+
+
+def test_a_yielding_frame_settles_like_the_linear_one():
+    """On the rocking soil (a real tilt), a Bouc-Wen frame settles on its elastic branch: the
+    linear frame's equilibrium, z = u at the start, even with alpha = 0."""
+    rocking = twin.Facility.bundled("eucentre_rocking")
+    law = twin.BoucWen(alpha=0.0, n=1.0, beta=25.0, gamma=25.0)
+    yielding = twin.ShearFrame(masses=FRAME.masses, stiffnesses=FRAME.stiffnesses, damping_ratio=0.02,
+                               heights=FRAME.heights, hysteresis=law)
+    linear_eq = twin.static_equilibrium(rocking.with_specimen(FRAME))
+    yielding_eq = twin.static_equilibrium(rocking.with_specimen(yielding))
+    np.testing.assert_allclose(yielding_eq, linear_eq, rtol=1e-9, atol=1e-15)
+    assert abs(linear_eq[4]) > 1e-7  # the tilt does load the storeys
+    run = twin.simulate(rocking.with_specimen(yielding), record_head(0.5))
+    np.testing.assert_allclose(run.internal[0], yielding_eq[4:7], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: twin.ShearFrame(masses=[1e3] * 3, stiffnesses=[1e6] * 3, damping_ratio=0.0, heights="369"),
+     r"heights = '369' must be a sequence of numbers"),
+    (lambda: twin.ShearFrame(masses=[True], stiffnesses=[1e6], damping_ratio=0.0), r"masses = \[True\] must be a sequence"),
+    (lambda: twin.ShearFrame(masses={1e4: 1}, stiffnesses=[1e6], damping_ratio=0.0), r"masses = \{10000.0: 1\} must be"),
+    (lambda: twin.ShearFrame(masses=[1e3], stiffnesses=[1e6], damping_ratio=0.0, hysteresis=5), r"hysteresis = 5 must be a BoucWen"),
+    (lambda: twin.Cantilever(mass="3e4", height=6.0, stiffness=1e8, damping_ratio=0.02), r"mass = '3e4' must be a finite number > 0"),
+    (lambda: twin.Cantilever(mass=True, height=6.0, stiffness=1e8, damping_ratio=0.02), r"mass = True must be"),
+    (lambda: twin.JointDamping("storey_1", [[1.0]]), r"joints = 'storey_1' must be distinct joint names"),
+    (lambda: twin.JointDamping(("a", "a"), np.eye(2)), r"must be distinct joint names"),
+    (lambda: twin.JointDamping(("a",), [[float("nan")]]), r"matrix = \[\[nan\]\] must be finite"),
+    (lambda: twin.JointDamping(("a",), "x"), r"matrix = 'x' must be numbers"),
+    (lambda: twin.BoucWen(alpha=0.1, n=1, beta=-100, gamma=-100), r"beta \+ gamma = -200 < 0 with A = 1.0"),
+    (lambda: twin.RigidBlock(6e4, 1.2, 2.0), r"RigidBlock footprint = 2.0 must be 2 numbers"),
+])
+def test_odd_specimen_inputs_are_refused(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_odd_facility_and_run_inputs_are_refused(eucentre):
+    with pytest.raises(twin.FacilityError, match=r"joint_elements = 5 must be a list or tuple"):
+        eucentre.modified(joint_elements=5, note="x")
+    with pytest.raises(twin.FacilityError, match=r"structure = 'junk' must be a twin.ShearFrame"):
+        eucentre.modified(structure="junk", note="x")
+    with pytest.raises(twin.FacilityError, match=r"structure ShearFrame's joints \['storey_1', 'storey_2', 'storey_3'\] "
+                                                 r"are not in the URDF"):
+        eucentre.modified(structure=FRAME, note="x")
+    with pytest.raises(twin.FacilityError, match=r"already carries a ShearFrame"):
+        eucentre.with_specimen(FRAME).with_specimen(FRAME)
+    record = record_head(0.2)
+    framed = eucentre.with_specimen(FRAME)
+    with pytest.raises(ValueError, match=r"initial = \[0, 0\]: expected a mapping"):
+        twin.simulate(framed, record, initial=[0, 0])
+    with pytest.raises(ValueError, match=r"initial\['q'\] = \[0, 0, 0, 0\]: expected 7 finite values"):
+        twin.simulate(framed, record, initial={"q": [0, 0, 0, 0]})
+    with pytest.raises(ValueError, match=r"t_end = '2': must be a finite number > 0 \[s\]"):
+        twin.simulate(framed, record, t_end="2")
+    with pytest.raises(ValueError, match=r"atol = \['a'\]: must be numbers"):
+        twin.simulate(framed, record, atol=["a"])
+    assert twin.simulate(framed, record, rtol=np.float32(1e-6)).stats["rtol"] == pytest.approx(1e-6)
+    with pytest.raises(twin.FacilityError, match=r"field 'specimen.kind' = \['shear_frame'\]: expected one of"):
+        twin.specimens.specimen_from_table({"kind": ["shear_frame"]}, "file.toml")

@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--t-end", type=float, default=None, help="end of the run [s] (default: the record's)")
     run.add_argument("--rtol", type=float, default=1e-6, help="integrator relative tolerance")
     run.add_argument("--specimen", default=None, metavar="FILE.toml",
-                     help="a specimen file ([specimen], a shear frame) on the top plate in place of the payload")
+                     help="a specimen file ([specimen]: a shear frame or a pier) on the top plate in place of the payload")
     run.add_argument("--baseline", choices=tuple(_BASELINES), default="polynomial",
                      help="'polynomial': baseline-correct the record so the table starts and ends at rest "
                           "(default); 'none': drive with the record exactly as given")

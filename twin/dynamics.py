@@ -63,6 +63,8 @@ class Dynamics:
         self._v = np.zeros(self.nv)
         self._tau = np.zeros(self.nv)
         self._no_external = [0.0] * self.nv
+        self.last_slide_force = 0.0  # of the last `accelerations` call [N]
+        self.last_soil_power = 0.0  # [W]
         self._joints = range(SLIDE_INDEX, self.nv)
         self._fext = pin.StdVec_Force()
         for _ in range(self.model.njoints):
@@ -76,8 +78,9 @@ class Dynamics:
     def accelerations(self, q, qd, actuator_force, external=None) -> list:
         """Q'' (nv floats) for the state (Q, Q') (sequences of nv floats, paper convention) and
         the actuator's command force [N]; unchecked (the kernel's hot path; `Facility.accelerations`
-        is the checked one). Leaves the force along the slide [N] in ``slide_force`` and the
-        power the soil's dashpots dissipate [W] in ``soil_power``.
+        is the checked one). Leaves the force along the slide [N] in ``last_slide_force`` and
+        the power the soil's dashpots dissipate [W] in ``last_soil_power`` (the kernel's energy
+        audit reads them).
 
         ``external``: optional generalised forces added on Q (nv): world-frame force and moment
         on the reaction mass's centre of gravity [N, N, N m], then a force or moment per joint
@@ -104,9 +107,9 @@ class Dynamics:
             P[i + 1] = q[i]
             V[i] = qd[i]
             tau[i] = external[i]
-        self.slide_force = slide_force(actuator_force, q[SLIDE_INDEX], qd[SLIDE_INDEX], self._k4, self._d4)
-        self.soil_power = soil_dissipation(self._dashpots, c, s, xd, yd, w)
-        tau[SLIDE_INDEX] = external[SLIDE_INDEX] + self.slide_force
+        self.last_slide_force = slide_force(actuator_force, q[SLIDE_INDEX], qd[SLIDE_INDEX], self._k4, self._d4)
+        self.last_soil_power = soil_dissipation(self._dashpots, c, s, xd, yd, w)
+        tau[SLIDE_INDEX] = external[SLIDE_INDEX] + self.last_slide_force
         f[0], f[1] = to_body(c, s, fx, fy)
         f[5] = mz
         a = pin.aba(self.model, self.data, P, V, tau, self._fext).tolist()

@@ -39,8 +39,9 @@ class EnergyAudit:
     """Energy histories of a run [J] (n_times,), each from the run's start.
 
     kinetic, strain : T(t) - T(0) and V(t) - V(0) (soil and joint springs); gravity_work,
-    actuator_work : work done on the facility; soil_dashpots, joint_dashpots, hysteresis :
-    energy dissipated (absorbed); residual : the balance's left minus right side; scale : the
+    actuator_work : work done on the facility; soil_dashpots, joint_dashpots : energy the
+    dashpots dissipated; hysteresis : energy the Bouc-Wen springs' z-part absorbed (dissipated in
+    their loops, or held in z and given back on unloading); residual : the balance's left minus right side; scale : the
     largest magnitude of any term over the run; tolerance : the residual allowed [J].
     """
 

@@ -276,13 +276,18 @@ class JointDamping:
     matrix: np.ndarray
 
     def __post_init__(self):
-        joints = tuple(self.joints)
-        if not joints or not all(isinstance(j, str) for j in joints):
-            raise ValueError(f"JointDamping: joints = {self.joints!r} must be joint names (str)")
-        matrix = np.array(self.matrix, dtype=float)
-        if matrix.shape != (len(joints), len(joints)) or not np.all(np.isfinite(matrix)):
+        joints = () if isinstance(self.joints, str) else tuple(self.joints)
+        if not joints or not all(isinstance(j, str) for j in joints) or len(set(joints)) != len(joints):
+            raise ValueError(f"JointDamping: joints = {self.joints!r} must be distinct joint names (a tuple of str)")
+        try:
+            matrix = np.array(self.matrix, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"JointDamping{joints}: matrix = {self.matrix!r} must be numbers") from None
+        if matrix.shape != (len(joints), len(joints)):
             raise ValueError(f"JointDamping{joints}: matrix must be {len(joints)} x {len(joints)} finite "
                              f"numbers, got shape {matrix.shape}")
+        if not np.all(np.isfinite(matrix)):
+            raise ValueError(f"JointDamping{joints}: matrix = {matrix.tolist()} must be finite")
         scale = max(np.abs(matrix).max(), 1e-300)
         if np.abs(matrix - matrix.T).max() > 1e-12 * scale or np.linalg.eigvalsh(matrix).min() < -1e-12 * scale:
             raise ValueError(f"JointDamping{joints}: matrix must be symmetric and positive semi-definite")
@@ -313,6 +318,9 @@ class BoucWen:
     def __post_init__(self):
         _check_numbers(self, alpha=(0.0, 1.0), n=(1.0, math.inf), beta=(-math.inf, math.inf),
                        gamma=(-math.inf, math.inf), A=(0.0, math.inf))
+        if self.A > 0 and self.beta + self.gamma < 0:
+            raise ValueError(f"BoucWen: beta + gamma = {self.beta + self.gamma!r} < 0 with A = {self.A!r}: "
+                             "z would grow without bound on loading")
 
     def rate(self, ud, z):
         """z' [m/s or rad/s] at the rate ``ud`` and the variable ``z``."""
@@ -337,10 +345,6 @@ class HystereticSpring:
         _check_numbers(self, stiffness=(0.0, math.inf))
         if not isinstance(self.law, BoucWen):
             raise ValueError(f"HystereticSpring({self.joint!r}): law = {self.law!r} must be a BoucWen")
-
-    @property
-    def alpha(self) -> float:
-        return self.law.alpha
 
     def force(self, u, z):
         """Generalised force on the joint [N or N m] at coordinate ``u`` and variable ``z``."""

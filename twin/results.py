@@ -85,8 +85,9 @@ class Result:
         reproduce (scaled, baseline-corrected record) [m/s^2], [m]
     table_acceleration : (n_times x 2) world-frame absolute acceleration of the table + specimen
         centre of gravity [m/s^2]
-    overturning_moment : (n_times,) moment of the specimen on the top plate [N m]: the rigid
-        payload's, or the flexible specimen's (`SpecimenResponse`); zero without either
+    overturning_moment : (n_times,) the moment the top plate exerts on the specimen about the
+        plate point [N m], counter-clockwise (the specimen's overturning moment is its negative):
+        the rigid payload's, or the flexible specimen's (`SpecimenResponse`); zero without either
     sensors : name -> SensorHistory, world-frame velocity [m/s] and acceleration [m/s^2]
     energy : EnergyAudit, the run's energy balance (`twin.energy`)
     specimen : SpecimenResponse of the facility's flexible specimen (`twin.specimens`), None

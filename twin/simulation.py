@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -73,8 +74,10 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     -------
     Result, with the histories at the record's samples.
     """
-    if not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and 0 < rtol < 1):
-        raise ValueError(f"rtol = {rtol!r}: must be in (0, 1)")
+    if isinstance(rtol, (bool, np.bool_)) or not isinstance(rtol, (int, float, np.floating)) \
+            or not (math.isfinite(rtol) and 0 < rtol < 1):
+        raise ValueError(f"rtol = {rtol!r}: must be a number in (0, 1)")
+    rtol = float(rtol)
     if kernel not in kernels.KERNELS:
         raise ValueError(f"kernel = {kernel!r}: expected one of {tuple(kernels.KERNELS)}")
     the_drive = make_drive(facility, record, drive, scale=scale, baseline=baseline)
@@ -84,7 +87,11 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
         atol = rtol * layout.default_atol_scale()
     else:
         try:
-            atol = np.broadcast_to(np.asarray(atol, dtype=float), (layout.size,)).copy()
+            atol = np.asarray(atol, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"atol = {atol!r}: must be numbers") from None
+        try:
+            atol = np.broadcast_to(atol, (layout.size,)).copy()
         except ValueError:
             raise ValueError(f"atol: expected one value or {layout.size} (dQ, Q', internal states), "
                              f"got shape {np.shape(atol)}") from None
@@ -130,8 +137,9 @@ _INTEGRATORS = {"compiled": "dopri5 in C++, kernel compiled (twin_kernel)",
 def _output_times(record: Record, t_end) -> np.ndarray:
     if t_end is None:
         return record.t.copy()
-    if not (math.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end = {t_end!r}: must be finite and > 0 [s]")
+    if isinstance(t_end, bool) or not isinstance(t_end, (int, float, np.floating)) \
+            or not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end = {t_end!r}: must be a finite number > 0 [s]")
     n = int(math.floor(t_end / record.dt + 1e-9)) + 1
     return np.arange(n) * record.dt
 
@@ -139,6 +147,8 @@ def _output_times(record: Record, t_end) -> np.ndarray:
 def _initial_offsets(initial, nv):
     """``(dq, qd)`` (nv,) each, or None, from ``initial``."""
     offsets = {"q": None, "qd": None}
+    if initial is not None and not isinstance(initial, Mapping):
+        raise ValueError(f"initial = {initial!r}: expected a mapping {{'q': ({nv},), 'qd': ({nv},)}}")
     for key, value in (initial or {}).items():
         if key not in offsets:
             raise ValueError(f"initial: unknown key {key!r}; expected 'q' and/or 'qd'")

@@ -87,7 +87,10 @@ class ShearFrame:
             raise ValueError(f"ShearFrame: heights = {self.heights!r} must be {n} increasing heights [m]")
         laws = self.hysteresis
         if laws is not None:
-            laws = (laws,) * n if isinstance(laws, BoucWen) else tuple(laws)
+            try:
+                laws = (laws,) * n if isinstance(laws, BoucWen) else tuple(laws)
+            except TypeError:
+                laws = ()
             if len(laws) != n or not all(isinstance(law, BoucWen) for law in laws):
                 raise ValueError(f"ShearFrame: hysteresis = {self.hysteresis!r} must be a BoucWen or {n} of them")
         for name, value in (("masses", masses), ("stiffnesses", stiffnesses), ("heights", heights),
@@ -185,10 +188,14 @@ class Cantilever:
     hysteresis: BoucWen | None = None
 
     def __post_init__(self):
-        for name in ("mass", "height", "stiffness"):
-            _positive([getattr(self, name)], name, kind="Cantilever")
-        if self.inertia is not None:
-            _positive([self.inertia], "inertia", kind="Cantilever")
+        for name in ("mass", "height", "stiffness", "inertia"):
+            value = getattr(self, name)
+            if value is None and name == "inertia":
+                continue
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float)) \
+                    or not (math.isfinite(value) and value > 0):
+                raise ValueError(f"Cantilever: {name} = {value!r} must be a finite number > 0")
+            object.__setattr__(self, name, float(value))
         zeta = self.damping_ratio
         if isinstance(zeta, bool) or not isinstance(zeta, (int, float)) or not 0.0 <= zeta < 1.0:
             raise ValueError(f"Cantilever: damping_ratio = {zeta!r} must be a number in [0, 1)")
@@ -268,6 +275,8 @@ class RigidBlock:
     footprint: tuple = (2.4, 2.4)
 
     def __post_init__(self):
+        if isinstance(self.footprint, (str, bytes)) or np.shape(self.footprint) != (2,):
+            raise FacilityError(f"RigidBlock footprint = {self.footprint!r} must be 2 numbers (x, z) [m]")
         values = {"mass": self.mass, "height": self.height,
                   "footprint[0]": self.footprint[0], "footprint[1]": self.footprint[1]}
         for label, value in values.items():
@@ -322,8 +331,12 @@ def facility_with_payload(facility, payload: RigidBlock):
 
 def with_specimen(facility, specimen):
     """``facility`` with ``specimen`` on its top plate in place of the rigid payload (the URDF's
-    ``specimen`` link fixed to the table, whose frame is the top plate's point); soil, actuator,
-    sensors and limits unchanged. `twin.Facility.with_specimen` calls it."""
+    ``specimen`` link fixed to the table, whose frame is the top plate's point: the specimen
+    stands at its (x, y); its z and orientation are not used); soil, actuator, sensors and
+    limits unchanged. `twin.Facility.with_specimen` calls it."""
+    if facility.structure is not None:
+        raise FacilityError(f"{facility.name} already carries a {type(facility.structure).__name__}; mount a "
+                            "specimen on the facility without one")
     if isinstance(specimen, RigidBlock):
         return facility_with_payload(facility, specimen)
     if not isinstance(specimen, (ShearFrame, Cantilever)):
@@ -361,8 +374,9 @@ class SpecimenResponse:
         [m/s^2]; floor_acceleration : (n_times x n_storeys) the floors' absolute accelerations
         along it [m/s^2]; storey_force : (n_times x n_storeys) the force each storey's springs
         and damping resist its drift with [N]; base_shear : (n_times,) the first storey's [N];
-        overturning_moment : (n_times,) the specimen's moment on the top plate [N m],
-        counter-clockwise, gravity included.
+        overturning_moment : (n_times,) the moment the top plate exerts on the specimen about
+        the plate point [N m], counter-clockwise, gravity included (the specimen's overturning
+        moment on the plate is its negative; `Result.overturning_moment` has the same sign).
     """
 
     displacement: np.ndarray
@@ -477,7 +491,7 @@ def specimen_from_table(table: dict, where: str):
     [m], stiffness [N m/rad], damping_ratio [-], optional inertia [kg m^2]; and an optional
     ``[specimen.hysteresis]`` (alpha, n [-], beta, gamma [1/m^n or 1/rad^n], optional A [-])."""
     kind = table.get("kind")
-    if kind not in _KINDS:
+    if not isinstance(kind, str) or kind not in _KINDS:
         raise FacilityError(f"{where}: field 'specimen.kind' = {kind!r}: expected one of {sorted(_KINDS)}")
     cls, units, length, optional = _KINDS[kind]
     allowed = {"kind", "source", "hysteresis", *units}
@@ -488,13 +502,13 @@ def specimen_from_table(table: dict, where: str):
     values = {name: _specimen_quantity(table, name, unit, where, required=name not in optional)
               for name, unit in units.items()}
     law = table.get("hysteresis")
-    if law is not None:
-        law_units = {"alpha": "-", "n": "-", "beta": f"1/{length}^n", "gamma": f"1/{length}^n", "A": "-"}
-        if not isinstance(law, dict) or sorted(set(law) - set(law_units) - {"source"}):
-            raise FacilityError(f"{where}: field 'specimen.hysteresis' must be a table of {sorted(law_units)}")
-        values["hysteresis"] = BoucWen(**{name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis")
-                                          for name, unit in law_units.items() if name in law or name != "A"})
+    law_units = {"alpha": "-", "n": "-", "beta": f"1/{length}^n", "gamma": f"1/{length}^n", "A": "-"}
+    if law is not None and (not isinstance(law, dict) or sorted(set(law) - set(law_units) - {"source"})):
+        raise FacilityError(f"{where}: field 'specimen.hysteresis' must be a table of {sorted(law_units)}")
     try:
+        if law is not None:
+            values["hysteresis"] = BoucWen(**{name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis")
+                                              for name, unit in law_units.items() if name in law or name != "A"})
         return cls(**values)
     except ValueError as err:
         raise FacilityError(f"{where}: {err}") from None
@@ -514,6 +528,9 @@ def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=
 
 
 def _positive(values, name, kind="ShearFrame") -> tuple:
+    if isinstance(values, (str, bytes, dict, set)) or not np.ndim(values) == 1 \
+            or any(isinstance(v, (bool, np.bool_, str, bytes)) for v in values):
+        raise ValueError(f"{kind}: {name} = {values!r} must be a sequence of numbers")
     try:
         out = tuple(float(v) for v in values)
     except (TypeError, ValueError):

@@ -160,10 +160,10 @@ class Facility:
 
         ``changes``: any of name, urdf (the bodies are rebuilt from it), springs, dashpots
         (`ElementSet`), oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity
-        [m/s^2], sensors, limits, joint_elements (a sequence of `twin.JointSpringDashpot` and
-        `twin.HystereticSpring` on the URDF's one-coordinate joints below the reaction mass),
-        structure (the flexible specimen those joints are, `twin.ShearFrame`; see
-        `with_specimen`). ``note``
+        [m/s^2], sensors, limits, joint_elements (a list or tuple of `twin.JointSpringDashpot`,
+        `twin.JointDamping` and `twin.HystereticSpring` on the URDF's one-coordinate joints below
+        the reaction mass), structure (the flexible specimen those joints are, `twin.ShearFrame`
+        or `twin.Cantilever`; see `with_specimen`). ``note``
         [text] says what changed; it is kept in ``sources``.
         """
         allowed = set(_VALUE_FIELDS) | {"sensors"}
@@ -183,7 +183,10 @@ class Facility:
         if not (math.isfinite(kwargs["gravity"]) and kwargs["gravity"] >= 0):
             raise FacilityError(f"{where}: gravity = {kwargs['gravity']!r} must be finite and >= 0")
         kwargs["model"].gravity = pin.Motion(np.array([0.0, -kwargs["gravity"], 0, 0, 0, 0]))
-        elements = tuple(kwargs.get("joint_elements", ()))
+        elements = kwargs.get("joint_elements", ())
+        if not isinstance(elements, (list, tuple)):
+            raise FacilityError(f"{where}: joint_elements = {elements!r} must be a list or tuple of joint elements")
+        elements = tuple(elements)
         for i, element in enumerate(elements):
             if not isinstance(element, (JointSpringDashpot, JointDamping, HystereticSpring)):
                 raise FacilityError(f"{where}: joint_elements[{i}] = {element!r}: expected a "
@@ -193,6 +196,17 @@ class Facility:
         except ValueError as err:
             raise FacilityError(f"{where}: {err}") from None
         kwargs["joint_elements"] = elements
+        structure = kwargs.get("structure")
+        if structure is not None:
+            from ..specimens import Cantilever, ShearFrame
+
+            if not isinstance(structure, (ShearFrame, Cantilever)):
+                raise FacilityError(f"{where}: structure = {structure!r} must be a twin.ShearFrame, a "
+                                    "twin.Cantilever or None")
+            missing = [j for j in structure.joints if not kwargs["model"].existJointName(j)]
+            if missing:
+                raise FacilityError(f"{where}: structure {type(structure).__name__}'s joints {missing} are not "
+                                    "in the URDF (mount it with with_specimen)")
         return cls(**kwargs)
 
     # --- derived quantities -----------------------------------------------------------------
@@ -228,8 +242,9 @@ class Facility:
         return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
 
     def with_specimen(self, specimen) -> "Facility":
-        """This facility with ``specimen`` (`twin.ShearFrame`) on its top plate in place of the
-        rigid payload: its storeys become joints of the URDF, its springs and damping joint
+        """This facility with ``specimen`` (`twin.ShearFrame`, `twin.Cantilever` or
+        `twin.RigidBlock`) on its top plate in place of the rigid payload: a flexible one's
+        storeys (or base rotation) become joints of the URDF, its springs and damping joint
         elements, and runs report its response (`Result.specimen`)."""
         from ..specimens import with_specimen
 

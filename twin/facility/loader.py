@@ -25,7 +25,8 @@ def read_config(path: Path, *, urdf_required: bool) -> dict:
     """The facility file's values, checked: name, urdf (the path it names, relative to the file;
     None when absent and not ``urdf_required``), springs, dashpots (`ElementSet`),
     oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity [m/s^2], sensors (name ->
-    `Sensor`), limits (`Limits`), structure (the ``[specimen]``, a `twin.ShearFrame`, or None)."""
+    `Sensor`), limits (`Limits`), structure (the ``[specimen]``: a `twin.ShearFrame`, a
+    `twin.Cantilever`, or None)."""
     config = _read_toml(path)
     _check_schema(config, path)
     return dict(
@@ -44,7 +45,7 @@ def read_config(path: Path, *, urdf_required: bool) -> dict:
 
 
 def _specimen(config, path):
-    """The ``[specimen]`` table as a `twin.ShearFrame` (None without one)."""
+    """The ``[specimen]`` table as a `twin.ShearFrame` or `twin.Cantilever` (None without one)."""
     if "specimen" not in config:
         return None
     from ..specimens import specimen_from_table  # the specimens module needs the facility's values

@@ -68,7 +68,8 @@ class PythonKernel:
             external, internal_rates, joint_power, hysteresis = None, [], 0.0, 0.0
         dynamics = self.dynamics
         qdd = dynamics.accelerations(q, qd, force, external)
-        self._powers.append((dynamics.slide_force * qd[SLIDE_INDEX], dynamics.soil_power, joint_power, hysteresis))
+        self._powers.append((dynamics.last_slide_force * qd[SLIDE_INDEX], dynamics.last_soil_power, joint_power,
+                             hysteresis))
         return qd + qdd + internal_rates
 
     def rhs(self, t: float, z) -> np.ndarray:
@@ -99,13 +100,14 @@ class PythonKernel:
 
         b1, _, b3, b4, b5, b6 = DOPRI5_WEIGHTS
         energy = [0.0] * len(ENERGY_CHANNELS)
-        step = {"t": float(t_out[0])}
+        step = {"t": float(t_out[0]), "accepted": 0}
         self.evaluations = 0
         self._rate(float(t_out[0]), np.asarray(z0, dtype=float).tolist())
         step["p1"] = self._powers[-1]
 
         def accepted(t, y):
             if t > step["t"]:
+                step["accepted"] += 1
                 _, p3, p4, p5, p6, p7 = self._powers
                 h = t - step["t"]
                 for c, (e1, e3, e4, e5, e6) in enumerate(zip(step["p1"], p3, p4, p5, p6)):
@@ -120,11 +122,17 @@ class PythonKernel:
         states = integrate_on_grid(scaled, np.asarray(z0, dtype=float) / units, t_out, rtol=rtol,
                                    atol=float(np.min(atol)), progress=progress, step_callback=accepted,
                                    sample_callback=sample) * units
-        counted = self.evaluations - 1  # the start's evaluation is the integrator's first one again
+        # SciPy's dopri5 evaluates f at each interval's start, then once for its first step's size,
+        # then six times a step; the compiled kernel reuses the last stage at a start (first
+        # same as last): count as it does, so that the same steps give the same statistics
+        intervals = t_out.size - 1
+        scipy_evaluations = self.evaluations - 1  # the start's evaluation above is scipy's first one again
+        attempts = (scipy_evaluations - 2 * intervals) // 6
+        counted = scipy_evaluations - (intervals - 1)
         nv = self.layout.nv
         qdd = np.array([self._rate(t, z)[nv:2 * nv] for t, z in zip(t_out.tolist(), states.tolist())])
         self.evaluations = counted
-        self.stats = {"rhs_evaluations": counted}
+        self.stats = {"rhs_evaluations": counted, "steps": attempts, "rejected_steps": attempts - step["accepted"]}
         model, data = self.dynamics.model, self.dynamics.data
         mechanical = np.empty((t_out.size, 2))
         for i, z in enumerate(states):
