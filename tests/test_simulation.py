@@ -133,10 +133,10 @@ def test_initial_offsets_are_applied(eucentre):
 
 @pytest.mark.parametrize("kwargs, message", [
     (dict(drive="servo"), r"drive = 'servo': expected one of \('force', 'stroke'\)"),
-    (dict(rtol=0.0), r"rtol = 0.0: must be in \(0, 1\)"),
-    (dict(rtol=1.5), r"rtol = 1.5: must be in \(0, 1\)"),
-    (dict(t_end=-1.0), r"t_end = -1.0: must be finite and > 0"),
-    (dict(t_end=float("nan")), r"t_end = nan: must be finite and > 0"),
+    (dict(rtol=0.0), r"rtol = 0.0: must be a number in \(0, 1\)"),
+    (dict(rtol=1.5), r"rtol = 1.5: must be a number in \(0, 1\)"),
+    (dict(t_end=-1.0), r"t_end = -1.0: must be a finite number > 0"),
+    (dict(t_end=float("nan")), r"t_end = nan: must be a finite number > 0"),
     (dict(initial={"dq": np.zeros(4)}), r"initial: unknown key 'dq'; expected 'q' and/or 'qd'"),
     (dict(initial={"q": [0, 0, 1e-4]}), r"initial\['q'\] = \[0, 0, 0.0001\]: expected 4 finite values"),
     (dict(scale=float("inf")), r"scale = inf: must be finite"),
