@@ -437,3 +437,30 @@ def test_odd_facility_and_run_inputs_are_refused(eucentre):
     assert twin.simulate(framed, record, rtol=np.float32(1e-6)).stats["rtol"] == pytest.approx(1e-6)
     with pytest.raises(twin.FacilityError, match=r"field 'specimen.kind' = \['shear_frame'\]: expected one of"):
         twin.specimens.specimen_from_table({"kind": ["shear_frame"]}, "file.toml")
+
+
+def test_the_rigid_block_is_recovered_as_the_storey_stiffens(eucentre):
+    """One storey of mass m at height h, stiffer and stiffer, against the rigid payload of the
+    same mass, centre of mass and inertia: the table's and the reaction mass's motion (Q1..Q4)
+    converge as 1/k (the storey's static flexibility), ten times closer for a ten times stiffer
+    storey."""
+    import xml.etree.ElementTree as ET
+
+    m, h = 60e3, 1.2
+    root = ET.fromstring(eucentre.urdf)
+    inertial = next(link for link in root.findall("link") if link.get("name") == "specimen").find("inertial")
+    inertial.find("origin").set("xyz", f"0 {h!r} 0")
+    inertial.find("mass").set("value", repr(m))
+    inertial.find("inertia").attrib.update(ixx=repr(m), iyy=repr(m), izz=repr(m), ixy="0", ixz="0", iyz="0")
+    rigid = eucentre.modified(urdf=ET.tostring(root, encoding="unicode"), note="the storey as a rigid block")
+    record = record_head(2.0)
+    reference = twin.simulate(rigid, record, rtol=1e-9)
+    errors = []
+    for k in (1e10, 1e11):
+        frame = twin.ShearFrame(masses=[m], stiffnesses=[k], damping_ratio=0.02, heights=[h])
+        run = twin.simulate(eucentre.with_specimen(frame), record, rtol=1e-9)
+        dq = run.q[:, :4] - run.equilibrium[:4]
+        dq_ref = reference.q - reference.equilibrium
+        errors.append((np.abs(dq - dq_ref).max(axis=0) / np.abs(dq_ref).max(axis=0)).max())
+    # measured 1.8e-2 and 1.76e-3 of the peaks (worst of Q1..Q4): 1/k
+    assert errors[1] < 0.15 * errors[0] and errors[1] < 5e-3
