@@ -189,3 +189,21 @@ def two_storey(ma=8000.0, mb=5000.0):
     return with_extra(link("storey_a", ma), link("storey_b", mb),
                       joint("drift_a", "prismatic", "table", "storey_a", xyz="0 3.5 0"),
                       joint("drift_b", "prismatic", "storey_a", "storey_b", xyz="0 3.0 0"))
+
+
+# --------------------------------------------------------------------------- derivatives
+
+def central_difference(fun, x, steps):
+    """Central differences of ``fun`` at ``x`` with a step per component: (n_out x len(x))."""
+    columns = []
+    for j, h in enumerate(steps):
+        e = np.zeros_like(x)
+        e[j] = h
+        columns.append((np.asarray(fun(x + e)) - np.asarray(fun(x - e))) / (2 * h))
+    return np.column_stack(columns)
+
+
+def column_error(analytic, numeric):
+    """Largest error of each column relative to that column's largest entry."""
+    scale = np.maximum(np.abs(analytic).max(axis=0), 1e-300)
+    return np.abs(analytic - numeric).max(axis=0) / scale

@@ -6,6 +6,7 @@ import pytest
 from scipy.signal import StateSpace, lsim
 
 import twin
+from conftest import central_difference, column_error
 from twin.analysis.linearize import acceleration_jacobian, linearize
 from twin.drive import make_drive
 from twin.dynamics import Dynamics
@@ -22,21 +23,6 @@ FORCE = 3e5
 # A missing term of the chain rule (e.g. w J dv/dQ3, ~w c / m relative) is >= 1e-3.
 STEPS = np.array([1e-6, 1e-6, 1e-7, 1e-5, 1e-5, 1e-5, 1e-6, 1e-4])
 TOLERANCE = 1e-7
-
-
-def central_difference(fun, x, steps):
-    columns = []
-    for j, h in enumerate(steps):
-        e = np.zeros_like(x)
-        e[j] = h
-        columns.append((np.asarray(fun(x + e)) - np.asarray(fun(x - e))) / (2 * h))
-    return np.column_stack(columns)
-
-
-def column_error(analytic, numeric):
-    """Largest error of each column relative to that column's largest entry."""
-    scale = np.maximum(np.abs(analytic).max(axis=0), 1e-300)
-    return np.abs(analytic - numeric).max(axis=0) / scale
 
 
 def test_acceleration_jacobian_matches_finite_differences_of_the_rhs(eucentre):

@@ -11,6 +11,7 @@ import pytest
 from scipy.signal import StateSpace, lsim
 
 import twin
+from conftest import central_difference, column_error
 from twin.analysis.linearize import linearize
 from twin.analysis.modes import format_modes, frequency_response, modes
 from twin.drive import make_drive
@@ -30,21 +31,6 @@ FORCE_STEP = 1e3  # [N]: the right-hand side is linear in the command, any step 
 @pytest.fixture(scope="module")
 def frame_facility(eucentre):
     return eucentre.with_specimen(FRAME)
-
-
-def central_difference(fun, x, steps):
-    columns = []
-    for j, h in enumerate(steps):
-        e = np.zeros_like(x)
-        e[j] = h
-        columns.append((np.asarray(fun(x + e)) - np.asarray(fun(x - e))) / (2 * h))
-    return np.column_stack(columns)
-
-
-def column_error(analytic, numeric):
-    """Largest error of each column relative to that column's largest entry."""
-    scale = np.maximum(np.abs(analytic).max(axis=0), 1e-300)
-    return np.abs(analytic - numeric).max(axis=0) / scale
 
 
 def kernel_at(facility, q_eq, force):
