@@ -10,7 +10,7 @@ Quick start::
 from .analysis.calibration import Calibration, calibrate
 from .analysis.equilibrium import static_equilibrium
 from .analysis.linearize import LinearModel, linearize
-from .analysis.modes import FrequencyResponse, Mode, modes
+from .analysis.modes import FrequencyResponse, Mode, frequency_response, modes
 from .analysis.sensitivity import Sensitivity
 from .analysis.sweep import sweep
 from .drive import Drive, make_drive
@@ -28,7 +28,7 @@ __all__ = [
     "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
     "ReferenceMotion", "Result", "Sensitivity", "Sensor", "ShearFrame", "Cantilever", "RigidBlock", "Specimen", "SpecimenResponse", "Tracking", "calibrate",
-    "el_centro", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
+    "el_centro", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
     "simulate", "static_equilibrium", "sweep", "table_tracking",
 ]
 __version__ = "0.1.0"

@@ -23,7 +23,7 @@ import numpy as np
 
 from .linearize import LinearModel, linearize
 
-__all__ = ["FrequencyResponse", "Mode", "format_modes", "free_decay", "frequency_response", "modes"]
+__all__ = ["FrequencyResponse", "Mode", "OUTPUT_ALIASES", "format_modes", "free_decay", "frequency_response", "modes"]
 
 MOTION_NAMES = ("sliding", "vertical", "rocking", "oil column")
 
@@ -168,12 +168,45 @@ class FrequencyResponse:
         return self.response[:, self.outputs.index(output)]
 
 
-def frequency_response(model: LinearModel, frequency, outputs=None) -> FrequencyResponse:
-    """``H(i w) = C (i w I - A)^-1 B + D`` at ``frequency`` [Hz] for ``outputs`` (default all).
+# Output names of a facility's frequency response beside `Result.channels`' ("table_acc_x", ...).
+OUTPUT_ALIASES = {"table_acceleration": "table_acc_x", "stroke": "Q4"}
 
-    For the stroke drive the two input columns (r, r') combine as ``H_r + i w H_r'``: the
-    response per metre of stroke.
+
+def frequency_response(system, frequency, outputs=None, *, drive: str = "force", output: str | None = None):
+    """The frequency response of a `LinearModel`, or of a `Facility` about its equilibrium.
+
+    A `LinearModel`: ``H(i w) = C (i w I - A)^-1 B + D`` at ``frequency`` [Hz] for ``outputs``
+    (default all) per unit of its input (the force [N], or the stroke [m]: for the stroke drive
+    the two input columns (r, r') combine as ``H_r + i w H_r'``): a `FrequencyResponse`.
+
+    A `Facility`: linearised with ``drive``, the response per unit of the reference
+    acceleration [m/s^2] the drive is given (``F = m_II a_ref`` for the force drive, ``r'' =
+    a_ref`` for the stroke drive, so ``frequency`` > 0 there): a `FrequencyResponse`, or with
+    ``output`` (a channel name, "table_acceleration" or "stroke") that one complex response
+    (n_frequencies,).
     """
+    if isinstance(system, LinearModel):
+        if output is not None:
+            raise ValueError("frequency_response: output= is for a facility; give a LinearModel's outputs=")
+        return _model_response(system, frequency, outputs)
+    names = [OUTPUT_ALIASES.get(output, output)] if output is not None else outputs
+    model = linearize(system, drive=drive)
+    response = _model_response(model, frequency, names)
+    w = 2j * math.pi * response.frequency
+    if drive == "force":
+        per_acceleration = system.table_mass * np.ones_like(w)
+    else:
+        if np.any(response.frequency <= 0):
+            raise ValueError("frequency_response: the stroke drive's response per reference acceleration "
+                             "needs frequency > 0 [Hz] (a static acceleration strokes without bound)")
+        per_acceleration = 1.0 / (w * w)
+    scaled = FrequencyResponse(response.frequency, response.response * per_acceleration[:, None], "a_ref",
+                               response.outputs, tuple(f"{u.rsplit('/', 1)[0]}/(m/s^2)" for u in response.units))
+    return scaled if output is None else scaled.response[:, 0]
+
+
+def _model_response(model: LinearModel, frequency, outputs=None) -> FrequencyResponse:
+    """`frequency_response` of a `LinearModel`."""
     f = np.atleast_1d(np.asarray(frequency, dtype=float))
     if f.ndim != 1 or not np.all(np.isfinite(f)) or np.any(f < 0):
         raise ValueError(f"frequency: expected finite values >= 0 [Hz], got {np.asarray(frequency)!r}")

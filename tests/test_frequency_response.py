@@ -1,0 +1,57 @@
+"""A facility's frequency response per unit of reference acceleration (`twin.frequency_response`)
+against the nonlinear twin's: an H1 estimate (Welch, cross over auto spectrum) from a white-noise
+run, for each drive.
+
+The linear model is exact to O(Q3) ~ 1e-5 for these small motions; the estimate's error is the
+spectral estimate's (120 s of noise, 2048-sample segments: ~2-3 % where the coherence passes
+0.98) plus the piecewise-linear drive's first-order hold, (w dt)^2 / 12 < 0.2 % below 20 Hz at
+2 ms. Measured: 2.2 % (stroke) and 2.5 % (force) in magnitude, 3.6 % and 3.0 % complex; the bar
+is 5 %.
+"""
+import numpy as np
+import pytest
+from scipy import signal
+
+import twin
+
+DT = 0.002
+
+
+@pytest.fixture(scope="module")
+def white_noise():
+    rng = np.random.default_rng(2)
+    sos = signal.butter(4, [0.5, 30], btype="band", fs=1 / DT, output="sos")
+    noise = signal.sosfiltfilt(sos, rng.normal(0, 1, int(120 / DT)))
+    return twin.Record(dt=DT, acc=0.5 * noise / noise.std(), name="white noise 0.5-30 Hz")
+
+
+@pytest.mark.parametrize("drive", ["stroke", "force"])
+def test_frequency_response_matches_the_nonlinear_twins_h1(eucentre, white_noise, drive):
+    run = twin.simulate(eucentre, white_noise, drive=drive, baseline=None)
+    a, y = run.reference_acceleration, run.table_acceleration[:, 0]
+    f, cross = signal.csd(a, y, fs=1 / DT, nperseg=2048)
+    _, auto = signal.welch(a, fs=1 / DT, nperseg=2048)
+    _, coherence = signal.coherence(a, y, fs=1 / DT, nperseg=2048)
+    band = (f >= 1) & (f <= 20) & (coherence > 0.98)
+    assert band.sum() > 50
+    H = twin.frequency_response(eucentre, f[band], drive=drive, output="table_acceleration")
+    np.testing.assert_array_less(np.abs(cross[band] / auto[band] - H) / np.abs(H), 0.05)
+
+
+def test_frequency_response_of_a_facility_by_drive(eucentre):
+    f = np.array([2.0, 5.0, 11.0])
+    force = twin.frequency_response(eucentre, f, drive="force")
+    model = twin.linearize(eucentre, drive="force")
+    per_newton = twin.frequency_response(model, f)
+    # per reference acceleration: the force drive's F = m_II a_ref
+    np.testing.assert_allclose(force["table_acc_x"], eucentre.table_mass * per_newton["table_acc_x"], rtol=1e-12)
+    assert force.units[force.outputs.index("table_acc_x")] == "m/s^2/(m/s^2)"
+    stroke = twin.frequency_response(eucentre, f, drive="stroke", output="stroke")
+    # far below the oil column's mode the table follows the stroke: Q4 / a_ref -> 1 / (i w)^2
+    low = twin.frequency_response(eucentre, [0.5], drive="stroke", output="stroke")
+    assert low[0] * (2j * np.pi * 0.5) ** 2 == pytest.approx(1.0, rel=2e-2)
+    assert stroke.shape == (3,)
+    with pytest.raises(ValueError, match=r"needs frequency > 0"):
+        twin.frequency_response(eucentre, [0.0, 1.0], drive="stroke")
+    with pytest.raises(ValueError, match=r"output= is for a facility"):
+        twin.frequency_response(model, f, output="table_acceleration")
