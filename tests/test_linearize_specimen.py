@@ -11,6 +11,7 @@ import pytest
 from scipy.signal import StateSpace, lsim
 
 import twin
+from twin.force_elements import JointElements
 from conftest import central_difference, column_error
 from twin.analysis.linearize import linearize
 from twin.analysis.modes import format_modes, frequency_response, modes
@@ -83,7 +84,9 @@ def test_state_space_matches_central_differences_of_the_kernel(frame_facility, a
     assert model.A.shape == (layout.size, layout.size) and model.mass_matrix.shape == (nv, nv)
     assert model.state_names == ("Q1", "Q2", "Q3", "Q4", "storey_1", "storey_2", "Q1_dot", "Q2_dot", "Q3_dot",
                                  "Q4_dot", "storey_1_dot", "storey_2_dot", "storey_1_z", "storey_2_z")
-    x0 = np.concatenate([np.zeros(nv), qd_op, np.zeros(layout.n_internal), [force]])
+    # the internal states at the operating point: the settled ones, as linearize takes them
+    z_op = JointElements(facility.model, facility.joint_elements).settled(list(q_op))
+    x0 = np.concatenate([np.zeros(nv), qd_op, z_op, [force]])
     steps = np.concatenate([[1e-6, 1e-6, 1e-7, 1e-5, 1e-6, 1e-6], [1e-5, 1e-5, 1e-6, 1e-4, 1e-5, 1e-5],
                             [1e-8, 1e-8], [FORCE_STEP]])
     rhs = central_difference(lambda x: nonlinear(facility, q_op, x[:-1], x[-1])[0], x0, steps)
@@ -91,10 +94,12 @@ def test_state_space_matches_central_differences_of_the_kernel(frame_facility, a
     assert column_error(np.hstack([model.A, model.B]), rhs).max() < 1e-7
     rows = output_rows(model, facility)
     assert column_error(np.hstack([model.C[rows], model.D[rows]]), outputs).max() < 1e-7
-    # the Bouc-Wen rows: z' = A u' at z = 0, coupled into the storeys as -(1 - alpha) k z
+    # at rest the Bouc-Wen rows are z' = (A - |z|^n gamma) u' for the settled z ~ A u: ~A
     for j, joint in enumerate(FRAME.joints):
         row = model.A[2 * nv + j]
-        assert row[model.state_names.index(f"{joint}_dot")] == LAW.A and np.count_nonzero(row) == 1
+        if at_rest:
+            assert row[model.state_names.index(f"{joint}_dot")] == pytest.approx(LAW.A, rel=1e-6)
+            assert np.count_nonzero(row) == 1
 
 
 def test_coupled_modes_of_a_storey_on_the_oil_column(eucentre):
@@ -184,9 +189,11 @@ def test_bad_operating_points_are_named(frame_facility):
         FRAME, hysteresis=twin.BoucWen(alpha=0.1, n=1, beta=100.0, gamma=100.0)))
     qd = np.zeros(6)
     qd[4] = 0.1
+    q = twin.static_equilibrium(kinked)
+    q[4] = 0.0  # an undrifted first storey: z = 0, where n = 1 kinks
     with pytest.raises(ValueError, match=r"HystereticSpring\('storey_1'\) with n = 1 has no derivative at z = 0 "
                                          r"while its rate qd\[4\] = 0.1"):
-        linearize(kinked, qd=qd)
+        linearize(kinked, q=q, qd=qd)
     assert linearize(kinked).A.shape == (14, 14)  # at rest it is differentiable
 
 

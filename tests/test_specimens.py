@@ -464,3 +464,67 @@ def test_the_rigid_block_is_recovered_as_the_storey_stiffens(eucentre):
         errors.append((np.abs(dq - dq_ref).max(axis=0) / np.abs(dq_ref).max(axis=0)).max())
     # measured 1.8e-2 and 1.76e-3 of the peaks (worst of Q1..Q4): 1/k
     assert errors[1] < 0.15 * errors[0] and errors[1] < 5e-3
+
+
+def test_a_pier_is_linearised_drawn_and_planned(eucentre, tmp_path):
+    from twin.cli import main
+
+    facility = eucentre.with_specimen(PIER)
+    found = twin.modes(facility)
+    rocking = max(found, key=lambda m: m.energy_share[4])  # the mode the pier's rotation dominates
+    J = PIER.top_inertia + PIER.mass * PIER.height ** 2
+    f_fixed = math.sqrt((PIER.stiffness - PIER.mass * eucentre.gravity * PIER.height) / J) / (2 * math.pi)
+    assert rocking.frequency == pytest.approx(f_fixed, rel=0.1)  # the table and soil move it a little
+    path = tmp_path / "pier.toml"
+    path.write_text('[specimen]\nkind = "cantilever"\nmass = { value = 3e4, unit = "kg" }\n'
+                    'height = { value = 6.0, unit = "m" }\nstiffness = { value = 2.5e8, unit = "N m/rad" }\n'
+                    'damping_ratio = { value = 0.03, unit = "-" }\n')
+    assert main(["view", "--specimen", str(path), "--html", str(tmp_path / "pier.html")]) == 0
+    assert main(["modes", "--specimen", str(path)]) == 0
+    result = twin.simulate(facility, record_head(3.0))
+    s = result.specimen
+    # a pier's base shear is the base's horizontal reaction, minus the top's inertia along the stroke
+    np.testing.assert_allclose(s.base_shear, -PIER.mass * s.floor_acceleration[:, 0], rtol=0, atol=1e-9 * np.abs(s.base_shear).max())
+    weak = tmp_path / "weak.toml"
+    weak.write_text(path.read_text().replace("2.5e8", "1e3"))
+    assert main(["simulate", "--specimen", str(weak), "--t-end", "0.5", "--quiet", "--out", str(tmp_path / "o")]) == 2
+
+
+def test_settled_bouc_wen_variable_is_on_the_elastic_slope(eucentre):
+    law = twin.BoucWen(alpha=0.1, n=1.0, beta=25.0, gamma=25.0, A=2.0)
+    frame = twin.ShearFrame(masses=[2e4], stiffnesses=[1e7], damping_ratio=0.02, hysteresis=law)
+    rocking = twin.Facility.bundled("eucentre_rocking").with_specimen(frame)
+    q = twin.static_equilibrium(rocking)
+    elements = twin.force_elements.JointElements(rocking.model, rocking.joint_elements)
+    assert elements.settled(list(q)) == pytest.approx([2.0 * q[4]], rel=1e-12)
+    # it holds with its initial stiffness k (alpha + (1 - alpha) A) = 1.9 k
+    linear = twin.Facility.bundled("eucentre_rocking").with_specimen(
+        twin.ShearFrame(masses=[2e4], stiffnesses=[1.9e7], damping_ratio=0.02))
+    assert q[4] == pytest.approx(twin.static_equilibrium(linear)[4], rel=1e-9)
+
+
+def test_plan_takes_a_rigid_block_as_a_payload_and_refuses_mixtures(eucentre):
+    record = record_head(2.0)
+    block = twin.RigidBlock(60e3, 1.2)
+    as_specimen = twin.plan(eucentre, record, specimen=block, find_max_scale=False)
+    as_payload = twin.plan(eucentre, record, payload=block, find_max_scale=False)
+    assert as_specimen.payload == block and "payload 60000 kg" in as_specimen.format()
+    assert [d.demand for d in as_specimen.demands] == [d.demand for d in as_payload.demands]
+    with pytest.raises(ValueError, match=r"already carries a ShearFrame"):
+        twin.plan(eucentre.with_specimen(FRAME), record, payload=block)
+    with pytest.raises(ValueError, match=r"specimen_limits need a specimen"):
+        twin.plan(eucentre, record, specimen_limits={"drift": 0.01})
+
+
+def test_frequency_response_outputs_are_checked(eucentre):
+    f = [2.0, 5.0]
+    one = twin.frequency_response(eucentre, f, "stroke", drive="stroke")
+    assert one.outputs == ("Q4",)
+    with pytest.raises(ValueError, match=r"give output= \(one response\) or outputs="):
+        twin.frequency_response(eucentre, f, ["Q4"], output="table_acceleration")
+    with pytest.raises(ValueError, match=r"outputs = 3 must be output names"):
+        twin.frequency_response(eucentre, f, 3)
+    with pytest.raises(ValueError, match=r"frequency = 'abc': expected numbers"):
+        twin.frequency_response(eucentre, "abc")
+    with pytest.raises(ValueError, match=r"outputs = \[\]"):
+        twin.frequency_response(eucentre, f, [])

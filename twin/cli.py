@@ -222,7 +222,13 @@ _BASELINES = {"polynomial": "polynomial", "none": None}
 
 def _with_specimen(facility, path):
     """``facility`` with the specimen of the file at ``path`` (None: as it is)."""
-    return facility if path is None else facility.with_specimen(read_specimen(path))
+    if path is None:
+        return facility
+    try:
+        return facility.with_specimen(read_specimen(path))
+    except FacilityError as err:
+        message = str(err)
+        raise FacilityError(message if message.startswith(str(path)) else f"{path}: {message}") from None
 
 
 def _facility_and_record(command):

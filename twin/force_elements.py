@@ -334,7 +334,7 @@ class HystereticSpring:
     state of the kernels.
 
     joint : URDF name of a one-coordinate joint; stiffness k [N/m or N m/rad] >= 0 (the initial
-    stiffness); law : `BoucWen`.
+    stiffness is ``k (alpha + (1 - alpha) A)``: k for the usual A = 1); law : `BoucWen`.
     """
 
     joint: str
@@ -431,10 +431,11 @@ class JointElements:
 
     def settled(self, q) -> list:
         """The internal states of a facility settled statically at ``q`` from rest: each
-        Bouc-Wen variable on its elastic branch, z = u (the virgin curve's z(u) to
-        ``O((u / u_yield)^(n + 1))``; `twin.static_equilibrium` refuses a settlement past a tenth
-        of the yield displacement)."""
-        return [q[index] for index, _ in self.hysteretic]
+        Bouc-Wen variable on its elastic branch, z = A u (the virgin curve's slope at z = 0, its
+        z(u) to ``O((z / z_yield)^n)``; `twin.static_equilibrium` refuses a settlement past a
+        tenth of the yield displacement), so the spring holds with its initial stiffness
+        ``k (alpha + (1 - alpha) A)``."""
+        return [e.law.A * q[index] for index, e in self.hysteretic]
 
     def potential(self, q) -> np.ndarray:
         """Strain energy of the linear springs and of the Bouc-Wen springs' alpha-part [J] for

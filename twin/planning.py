@@ -174,8 +174,15 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, specimen
         raise ValueError(f"plan: scale = {scale!r} must be finite and > 0")
     if not (0 < tolerance < 0.5):
         raise ValueError(f"plan: tolerance = {tolerance!r} must be in (0, 0.5)")
+    if isinstance(specimen, RigidBlock):  # a rigid block is a payload
+        payload, specimen = (specimen, None) if payload is None else (payload, specimen)
     if payload is not None and specimen is not None:
         raise ValueError("plan: give a payload or a specimen, not both")
+    if (payload is not None or specimen is not None) and facility.structure is not None:
+        raise ValueError(f"plan: {facility.name} already carries a {type(facility.structure).__name__}; "
+                         "plan a payload or specimen on the facility without one")
+    if specimen_limits and specimen is None and facility.structure is None:
+        raise ValueError("plan: specimen_limits need a specimen (specimen=, or a facility carrying one)")
     unknown = sorted(set(specimen_limits or {}) - set(SPECIMEN_LIMITS))
     if unknown:
         raise ValueError(f"plan: specimen_limits {unknown}: expected some of {sorted(SPECIMEN_LIMITS)}")

@@ -22,6 +22,7 @@ kinematics of `twin.sensors`.
 from __future__ import annotations
 
 import math
+import numbers
 import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -80,7 +81,7 @@ class ShearFrame:
         if len(stiffnesses) != n:
             raise ValueError(f"ShearFrame: {n} masses and {len(stiffnesses)} stiffnesses; one of each per storey")
         zeta = self.damping_ratio
-        if isinstance(zeta, bool) or not isinstance(zeta, (int, float)) or not 0.0 <= zeta < 1.0:
+        if isinstance(zeta, (bool, np.bool_)) or not isinstance(zeta, numbers.Real) or not 0.0 <= zeta < 1.0:
             raise ValueError(f"ShearFrame: damping_ratio = {zeta!r} must be a number in [0, 1)")
         heights = tuple(3.0 * (i + 1) for i in range(n)) if self.heights is None else _positive(self.heights, "heights")
         if len(heights) != n or any(b <= a for a, b in zip(heights[:-1], heights[1:])):
@@ -192,12 +193,12 @@ class Cantilever:
             value = getattr(self, name)
             if value is None and name == "inertia":
                 continue
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float)) \
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
                     or not (math.isfinite(value) and value > 0):
                 raise ValueError(f"Cantilever: {name} = {value!r} must be a finite number > 0")
             object.__setattr__(self, name, float(value))
         zeta = self.damping_ratio
-        if isinstance(zeta, bool) or not isinstance(zeta, (int, float)) or not 0.0 <= zeta < 1.0:
+        if isinstance(zeta, (bool, np.bool_)) or not isinstance(zeta, numbers.Real) or not 0.0 <= zeta < 1.0:
             raise ValueError(f"Cantilever: damping_ratio = {zeta!r} must be a number in [0, 1)")
         if self.hysteresis is not None and not isinstance(self.hysteresis, BoucWen):
             raise ValueError(f"Cantilever: hysteresis = {self.hysteresis!r} must be a BoucWen")
@@ -277,6 +278,7 @@ class RigidBlock:
     def __post_init__(self):
         if isinstance(self.footprint, (str, bytes)) or np.shape(self.footprint) != (2,):
             raise FacilityError(f"RigidBlock footprint = {self.footprint!r} must be 2 numbers (x, z) [m]")
+        object.__setattr__(self, "footprint", tuple(self.footprint))
         values = {"mass": self.mass, "height": self.height,
                   "footprint[0]": self.footprint[0], "footprint[1]": self.footprint[1]}
         for label, value in values.items():
@@ -373,7 +375,9 @@ class SpecimenResponse:
     base_acceleration : (n_times,) the top plate's absolute acceleration along the stroke axis
         [m/s^2]; floor_acceleration : (n_times x n_storeys) the floors' absolute accelerations
         along it [m/s^2]; storey_force : (n_times x n_storeys) the force each storey's springs
-        and damping resist its drift with [N]; base_shear : (n_times,) the first storey's [N];
+        and damping resist its drift with [N] (a pier's: its base moment over its height);
+        base_shear : (n_times,) the first storey's force (a pier's: minus its top mass times
+        the top's acceleration along the stroke, the base's horizontal reaction) [N];
         overturning_moment : (n_times,) the moment the top plate exerts on the specimen about
         the plate point [N m], counter-clockwise, gravity included (the specimen's overturning
         moment on the plate is its negative; `Result.overturning_moment` has the same sign).
@@ -444,10 +448,13 @@ def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
         moment += moment_about(position - plate_position, mass, inertia, acceleration, qdd[:, 2] + turn,
                                facility.gravity)
     storey_force = _storey_forces(specimen, index, q, qd, internal, facility)
+    # a frame's base shear is its first storey's force; a pier's, the top mass's inertia along
+    # the stroke (the base's horizontal reaction, with a storey's sign)
+    base_shear = storey_force[:, 0].copy() if isinstance(specimen, ShearFrame) else -specimen.mass * floor_acceleration[:, 0]
     return SpecimenResponse(displacement=sway, drift=sway if isinstance(specimen, Cantilever) else u,
                             base_acceleration=(plate_acceleration * along).sum(axis=1),
                             floor_acceleration=floor_acceleration, storey_force=storey_force,
-                            base_shear=storey_force[:, 0].copy(), overturning_moment=moment)
+                            base_shear=base_shear, overturning_moment=moment)
 
 
 def _storey_forces(specimen, index, q, qd, internal, facility):

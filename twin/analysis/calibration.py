@@ -57,7 +57,7 @@ RUN_PARAMETERS = ("scale",) + tuple(f"initial_{c}" for c in _COORDINATES) \
 # step and the scaling of the problem where the starting value is 0
 PARAMETER_RANGES = {name: (0.0, math.inf, 1.0) for name in SOIL_PARAMETERS}
 PARAMETER_RANGES.update(stiffness_tilt=(-1.0, 1.0, 1.0), damping_tilt=(-1.0, 1.0, 1.0), scale=(0.0, math.inf, 1.0),
-                        specimen_stiffness=(0.0, math.inf, 1.0), specimen_damping_ratio=(0.0, 1.0, 0.02))
+                        specimen_stiffness=(0.0, math.inf, 1.0), specimen_damping_ratio=(0.0, 0.99, 0.02))
 PARAMETER_RANGES.update({f"initial_{c}": (-math.inf, math.inf, 1e-4 if c == "Q3" else 1e-3) for c in _COORDINATES})
 PARAMETER_RANGES.update({f"initial_{c}_dot": (-math.inf, math.inf, 1e-3 if c == "Q3" else 1e-2) for c in _COORDINATES})
 
@@ -105,8 +105,9 @@ def specimen_variant(facility, values: Mapping[str, float]):
     if not own:
         return built
     factor = own.get("specimen_stiffness", 1.0)
-    if not (math.isfinite(factor) and factor > 0):
-        raise ValueError(f"specimen_variant: specimen_stiffness = {factor!r} must be finite and > 0")
+    if isinstance(factor, bool) or not isinstance(factor, (int, float, np.floating)) \
+            or not (math.isfinite(factor) and factor > 0):
+        raise ValueError(f"specimen_variant: specimen_stiffness = {factor!r} must be a finite number > 0")
     changes = {"damping_ratio": own.get("specimen_damping_ratio", specimen.damping_ratio)}
     if hasattr(specimen, "stiffnesses"):
         changes["stiffnesses"] = tuple(factor * k for k in specimen.stiffnesses)

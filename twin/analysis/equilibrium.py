@@ -3,8 +3,8 @@
 The springs of Eq. (22) are unstressed at Q = 0 (ERRATA, Section 2), so gravity settles the
 facility; the equilibrium solves ``soil(Q) + oil column(Q4) + joint springs(Q) - gravity(Q) = 0``
 by Newton's method on Pinocchio's generalised gravity. A Bouc-Wen spring settles on its elastic
-branch, its variable z = u (`twin.force_elements.JointElements.settled`: where a run starts it),
-so it holds with its whole initial stiffness.
+branch, its variable z = A u (`twin.force_elements.JointElements.settled`: where a run starts
+it), so it holds with its initial stiffness.
 """
 from __future__ import annotations
 
@@ -61,11 +61,11 @@ def static_equilibrium(facility, *, start=None, max_iterations: int = 50) -> np.
 
 def _check_elastic(facility, elements, q):
     """A Bouc-Wen spring's settlement must stay well below its yield displacement
-    ``(A / (beta + gamma))^(1/n)``, where z = u holds."""
+    ``(A / (beta + gamma))^(1/n) / A`` (z's ceiling over the elastic slope A), where z = A u holds."""
     for index, e in elements.hysteretic:
         law = e.law
         if law.beta + law.gamma > 0 and law.A > 0:
-            yield_displacement = (law.A / (law.beta + law.gamma)) ** (1.0 / law.n)
+            yield_displacement = (law.A / (law.beta + law.gamma)) ** (1.0 / law.n) / law.A
             if abs(q[index]) > 0.1 * yield_displacement:
                 raise FacilityError(f"{facility.name}: the spring on '{e.joint}' settles {q[index]:.4g} under "
                                     f"gravity, beyond a tenth of its yield displacement {yield_displacement:.4g}: "

@@ -3,7 +3,7 @@
 State ``x = (dQ (nv), Q' (nv), z (n_internal))``, laid out as `twin.kernels.StateLayout`: the
 deviation of Q1..Q4 and of any further joint's coordinate (a specimen's) from the operating
 point, their rates, then the joint elements' internal states (a `twin.HystereticSpring`'s
-Bouc-Wen variable z, linearised about z = 0 where a run starts). ``x' = A x + B u``, outputs
+Bouc-Wen variable z, linearised on the elastic branch where a run starts, z = A u). ``x' = A x + B u``, outputs
 ``y = C x + D u``; the states are named per model (`LinearModel.state_names`).
 
 Inputs. ``drive="force"``: ``u = F``, the actuator's command force [N] (+F on the table,
@@ -19,7 +19,7 @@ The Jacobian is analytic: Pinocchio's ABA derivatives (``computeABADerivatives``
 (closed form of `twin.force_elements.soil_wrench`, differentiated here), the oil column and
 the joint elements (`twin.force_elements`: a spring-dashpot's ``-k``, ``-c``; a damping
 matrix's ``-C``; a Bouc-Wen spring's ``-alpha k`` on u and ``-(1 - alpha) k`` on z, its
-variable's rate ``z' = A u'`` at z = 0). Pinocchio's planar joint uses
+variable's rate ``z' = A u'`` there). Pinocchio's planar joint uses
 ``q = (x, y, cos th, sin th)`` with tangent steps and velocity ``v`` in the body frame; the
 paper's Q, Q' are world-frame, so the chain rule goes
 ``(Q, Q') -> (tangent, v, tau) -> ABA -> a -> Q'' = R (a + w J v)`` with ``J`` the quarter turn;
@@ -38,6 +38,7 @@ import pinocchio as pin
 from ..drive import slide_force
 from ..dynamics import SLIDE_INDEX, pinocchio_configuration, pinocchio_velocity
 from ..facility import state_vector
+from ..specimens import ShearFrame
 from ..force_elements import JointElements, joint_coordinate, soil_wrench_jacobian
 from .equilibrium import static_equilibrium
 
@@ -57,7 +58,8 @@ class LinearModel:
     ``state_units``, ``input_names``, ``output_names`` with ``output_units``); output names
     follow `twin.Result.channels` (``Q1``, ``storey_1``, ``B_acc_x``, ``table_acc_x``,
     ``floor_1_acc`` ...), each the deviation from its value at the operating point.
-    ``operating_point`` (2 nv,) is (Q, Q'); the internal states are 0 there. ``mass_matrix``
+    ``operating_point`` (2 nv,) is (Q, Q'); the internal states are the settled ones there
+    (`twin.force_elements.JointElements.settled`). ``mass_matrix``
     (nv x nv) is the generalised mass on Q at the operating point [kg, kg m, kg m^2], for
     energy shares.
     """
@@ -111,7 +113,7 @@ def state_names(facility) -> tuple:
 def linearize(facility, *, drive: str = "force", q=None, qd=None,
               actuator_force: float = 0.0) -> LinearModel:
     """The linear model of ``facility`` about ``(q, qd)`` (default: static equilibrium, at rest),
-    internal states at 0.
+    internal states settled (z = A u).
 
     Parameters
     ----------
@@ -141,7 +143,7 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None,
     A[nv:2 * nv, :nv] = jac.d_dq
     A[nv:2 * nv, nv:2 * nv] = jac.d_dqd
     A[nv:2 * nv, 2 * nv:] = jac.d_dinternal
-    A[2 * nv:, :] = _internal_rows(facility, qd)
+    A[2 * nv:, :] = _internal_rows(facility, q, qd)
     force_gain = (np.ones(1) if drive == "force"
                   else np.array([facility.oil_column_stiffness, facility.oil_column_damping]))
     dqdd_du = np.outer(jac.d_dforce, force_gain)
@@ -176,7 +178,7 @@ def _coordinate_vector(facility, value, name: str) -> np.ndarray:
 @dataclass(frozen=True)
 class AccelerationJacobian:
     """Derivatives of Q'' = f(Q, Q', z, F) at one state (the right-hand side of the kernels,
-    joint elements included, internal states z = 0).
+    joint elements included, internal states settled, z = A u).
 
     qdd (nv,): Q'' itself; d_dq, d_dqd (nv x nv): w.r.t. Q and Q'; d_dinternal
     (nv x n_internal): w.r.t. the internal states; d_dforce (nv,): w.r.t. the command force
@@ -193,7 +195,7 @@ class AccelerationJacobian:
 
 def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0) -> AccelerationJacobian:
     """Analytic Jacobian of Q'' w.r.t. (Q, Q', z, F) at (q (nv,) [m, rad], qd (nv,) [m/s, rad/s],
-    z = 0, F [N])."""
+    z = A u, F [N])."""
     nv = facility.model.nv
     q, qd = state_vector(q, "q", nv), state_vector(qd, "qd", nv)
     x, y, th = (float(v) for v in q[:3])
@@ -209,7 +211,7 @@ def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0) -> Accel
     v_lin = v[:2]
     wrench, d_wrench = soil_wrench_jacobian(facility.spring_sums, facility.dashpot_sums, x, y, th, xd, yd, w)
     f_body = Rt @ wrench[:2]
-    joint_forces = np.array(elements.forces(q.tolist(), qd.tolist(), [0.0] * elements.n_internal)[0])
+    joint_forces = np.array(elements.generalized_forces(q.tolist(), qd.tolist(), elements.settled(q.tolist())))
     tau = np.concatenate([f_body, [wrench[2]], joint_forces[SLIDE_INDEX:]])
     tau[SLIDE_INDEX] += slide_force(actuator_force, q[SLIDE_INDEX], qd[SLIDE_INDEX], k4, d4)
 
@@ -267,18 +269,25 @@ def _force_derivatives(elements: JointElements, nv: int):
     return dq, dqd, dz
 
 
-def _internal_rows(facility, qd):
-    """Rows of A for the Bouc-Wen variables at z = 0: ``z' = u' [A - |z|^n (gamma + beta
-    sign(u' z))]`` gives dz'/du' = A and dz'/dz = 0 (``n > 1``, or ``u' = 0``; with n = 1 and
-    u' != 0 the rate has a kink at z = 0, a ValueError)."""
+def _internal_rows(facility, q, qd):
+    """Rows of A for the Bouc-Wen variables at the operating point, their z the settled ones
+    (`JointElements.settled`): ``z' = u' [A - |z|^n (gamma + beta s)]`` with s = sign(u' z)
+    gives dz'/du' = A - |z|^n (gamma + beta s) and dz'/dz = -u' n |z|^(n-1) sign(z) (gamma +
+    beta s); at rest (u' = 0, s = 0) the mean of the loading and unloading slopes, which the
+    settled |z| far below the yield value makes all but equal (with n = 1, z = 0 and u' != 0
+    the rate has a kink: a ValueError)."""
     elements = JointElements(facility.model, facility.joint_elements)
     nv = facility.model.nv
     rows = np.zeros((elements.n_internal, 2 * nv + elements.n_internal))
-    for j, (index, e) in enumerate(elements.hysteretic):
-        if e.law.n == 1.0 and qd[index] != 0.0 and (e.law.beta != 0.0 or e.law.gamma != 0.0):
+    for j, ((index, e), z) in enumerate(zip(elements.hysteretic, elements.settled(list(q)))):
+        law, ud = e.law, float(qd[index])
+        if law.n == 1.0 and z == 0.0 and ud != 0.0 and (law.beta != 0.0 or law.gamma != 0.0):
             raise ValueError(f"linearize: HystereticSpring({e.joint!r}) with n = 1 has no derivative "
-                             f"at z = 0 while its rate qd[{index}] = {float(qd[index])!r} is not 0; linearise at rest")
-        rows[j, nv + index] = e.law.A
+                             f"at z = 0 while its rate qd[{index}] = {ud!r} is not 0; linearise at rest")
+        s = float(np.sign(ud * z))
+        shape = law.gamma + law.beta * s
+        rows[j, nv + index] = law.A - abs(z) ** law.n * shape
+        rows[j, 2 * nv + j] = -ud * law.n * abs(z) ** (law.n - 1.0) * float(np.sign(z)) * shape
     return rows
 
 
@@ -310,7 +319,7 @@ def _output_rows(facility, q, qd, qdd):
     for axis in range(2):
         add(f"table_acc_{'xy'[axis]}", "m/s^2", acc[axis])
     frame = facility.structure
-    if frame is None:
+    if not isinstance(frame, ShearFrame):  # a pier's top is not output here (its coordinate is)
         return names, units, rows
     model = facility.model
     index = [joint_coordinate(model, joint, "specimen") for joint in frame.joints]

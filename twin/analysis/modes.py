@@ -185,10 +185,21 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
     ``output`` (a channel name, "table_acceleration" or "stroke") that one complex response
     (n_frequencies,).
     """
+    if isinstance(outputs, str):
+        outputs = [outputs]
+    if outputs is not None:
+        try:
+            outputs = [OUTPUT_ALIASES.get(name, name) for name in outputs]
+        except TypeError:
+            raise ValueError(f"frequency_response: outputs = {outputs!r} must be output names") from None
+        if not outputs:
+            raise ValueError("frequency_response: outputs = []: name at least one output")
     if isinstance(system, LinearModel):
         if output is not None:
             raise ValueError("frequency_response: output= is for a facility; give a LinearModel's outputs=")
         return _model_response(system, frequency, outputs)
+    if output is not None and outputs is not None:
+        raise ValueError("frequency_response: give output= (one response) or outputs= (a FrequencyResponse), not both")
     names = [OUTPUT_ALIASES.get(output, output)] if output is not None else outputs
     model = linearize(system, drive=drive)
     response = _model_response(model, frequency, names)
@@ -207,8 +218,11 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
 
 def _model_response(model: LinearModel, frequency, outputs=None) -> FrequencyResponse:
     """`frequency_response` of a `LinearModel`."""
-    f = np.atleast_1d(np.asarray(frequency, dtype=float))
-    if f.ndim != 1 or not np.all(np.isfinite(f)) or np.any(f < 0):
+    try:
+        f = np.atleast_1d(np.asarray(frequency, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"frequency = {frequency!r}: expected numbers [Hz]") from None
+    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f < 0):
         raise ValueError(f"frequency: expected finite values >= 0 [Hz], got {np.asarray(frequency)!r}")
     names = list(model.output_names) if outputs is None else list(outputs)
     rows = [model.output_index(n) for n in names]

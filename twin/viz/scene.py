@@ -313,7 +313,7 @@ class Scene:
         """(parent joint id, foot (3,) in its frame [m]) of each storey: the point below the
         storey's joint by the storey's height (the top plate under the first storey)."""
         structure = self.facility.structure
-        if structure is None:
+        if not hasattr(structure, "heights"):  # no specimen, or a pier (its own box is its column)
             return []
         model, out = self.facility.model, []
         for joint, below, height in zip(structure.joints, (0.0, *structure.heights[:-1]), structure.heights):
