@@ -8,8 +8,9 @@ int (1 - alpha) k z u' dt), the balance
 
     (T + V)(t) - (T + V)(0) = W_g(t) + W_a(t) - D(t)
 
-holds exactly for the equations of motion. The kernels integrate W_a and D with the state
-(`twin.kernels.state`), T and V_g come from Pinocchio at the samples, V in closed form; the
+holds exactly for the equations of motion. The kernels integrate the powers of W_a and D along
+their accepted steps with the fifth-order weights (`twin.kernels.state`), T and V_g come from
+Pinocchio at the samples, V in closed form; the
 residual of the balance is therefore the integrator's error, and a run whose residual exceeds
 ``ENERGY_TOLERANCE`` x rtol of the largest energy flow (plus the round-off of the absolute
 energies the differences are taken of, ``ROUND_OFF`` x their size) says so.
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .force_elements import JointElements, soil_potential
+from .force_elements import soil_potential
 from .kernels.state import ENERGY_CHANNELS
 
 __all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "energy_audit"]
@@ -90,7 +91,7 @@ def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     powers ``energy`` (n_times x 4, `ENERGY_CHANNELS`), and ``mechanical`` (n_times x 2: kinetic
     and gravity's potential energy [J])."""
     work = dict(zip(ENERGY_CHANNELS, np.asarray(energy, dtype=float).T))
-    strain = soil_potential(facility.spring_sums, q) + JointElements(facility.model, facility.joint_elements).potential(q)
+    strain = soil_potential(facility.spring_sums, q) + facility.resolved_elements.potential(q)
     absolute = float(np.abs(mechanical).max() + np.abs(strain).max())
     kinetic = mechanical[:, 0] - mechanical[0, 0]
     strain = strain - strain[0]

@@ -19,7 +19,6 @@ from .dynamics import SLIDE_INDEX, TABLE_JOINT
 from .energy import EnergyAudit, energy_audit
 from .facility import Facility
 from .files import write_atomic, write_together
-from .force_elements import JointElements
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
 from .specimens import SpecimenResponse, specimen_response
 
@@ -164,7 +163,7 @@ class Result:
             out[f"{name}_dot"] = (self.qd[:, i], f"{unit}/s")
             out[f"{name}_ddot"] = (self.qdd[:, i], f"{unit}/s^2")
         units = [unit for _, unit in coordinates(self.facility)]
-        hysteretic = JointElements(self.facility.model, self.facility.joint_elements).hysteretic
+        hysteretic = self.facility.resolved_elements.hysteretic
         for j, (index, element) in enumerate(hysteretic):
             out[f"{element.joint}_z"] = (self.internal[:, j], units[index])
         if self.specimen is not None:

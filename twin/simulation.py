@@ -23,7 +23,6 @@ from . import kernels
 from .analysis.equilibrium import static_equilibrium
 from .drive import make_drive, slide_force
 from .dynamics import SLIDE_INDEX
-from .force_elements import JointElements
 from .records import Record
 from .results import Result
 
@@ -106,7 +105,7 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
 
     started = time.perf_counter()
     q_eq = static_equilibrium(facility)
-    z0[layout.internal] = JointElements(facility.model, facility.joint_elements).settled(q_eq)
+    z0[layout.internal] = facility.resolved_elements.settled(q_eq)
     the_kernel = kernels.make_kernel(kernel, facility, the_drive, q_eq)
     run = the_kernel.run(t_out, z0, rtol, atol, progress=progress)
     wall_time = time.perf_counter() - started

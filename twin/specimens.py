@@ -32,8 +32,7 @@ import numpy as np
 
 from .dynamics import SLIDE_INDEX
 from .facility.values import FacilityError
-from .force_elements import (BoucWen, HystereticSpring, JointDamping, JointElements, JointSpringDashpot,
-                             joint_coordinate)
+from .force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot, joint_coordinate
 from .sensors import moment_about, point_kinematics
 
 if sys.version_info >= (3, 11):
@@ -41,7 +40,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Cantilever", "RigidBlock", "ShearFrame", "facility_with_payload", "SpecimenResponse", "read_specimen", "specimen_from_table", "specimen_response",
+__all__ = ["Cantilever", "RigidBlock", "ShearFrame", "facility_with_payload", "plate_point", "SpecimenResponse", "read_specimen", "specimen_from_table", "specimen_response",
            "with_specimen"]
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
@@ -80,9 +79,7 @@ class ShearFrame:
         stiffnesses = _positive(self.stiffnesses, "stiffnesses")
         if len(stiffnesses) != n:
             raise ValueError(f"ShearFrame: {n} masses and {len(stiffnesses)} stiffnesses; one of each per storey")
-        zeta = self.damping_ratio
-        if isinstance(zeta, (bool, np.bool_)) or not isinstance(zeta, numbers.Real) or not 0.0 <= zeta < 1.0:
-            raise ValueError(f"ShearFrame: damping_ratio = {zeta!r} must be a number in [0, 1)")
+        zeta = _damping_ratio(self.damping_ratio, "ShearFrame")
         heights = tuple(3.0 * (i + 1) for i in range(n)) if self.heights is None else _positive(self.heights, "heights")
         if len(heights) != n or any(b <= a for a, b in zip(heights[:-1], heights[1:])):
             raise ValueError(f"ShearFrame: heights = {self.heights!r} must be {n} increasing heights [m]")
@@ -197,9 +194,7 @@ class Cantilever:
                     or not (math.isfinite(value) and value > 0):
                 raise ValueError(f"Cantilever: {name} = {value!r} must be a finite number > 0")
             object.__setattr__(self, name, float(value))
-        zeta = self.damping_ratio
-        if isinstance(zeta, (bool, np.bool_)) or not isinstance(zeta, numbers.Real) or not 0.0 <= zeta < 1.0:
-            raise ValueError(f"Cantilever: damping_ratio = {zeta!r} must be a number in [0, 1)")
+        object.__setattr__(self, "damping_ratio", _damping_ratio(self.damping_ratio, "Cantilever"))
         if self.hysteresis is not None and not isinstance(self.hysteresis, BoucWen):
             raise ValueError(f"Cantilever: hysteresis = {self.hysteresis!r} must be a BoucWen")
 
@@ -404,6 +399,15 @@ class SpecimenResponse:
         return "\n".join(lines)
 
 
+def plate_point(facility) -> np.ndarray:
+    """The top-plate point a mounted specimen stands on, in the reaction mass's frame at Q4 = 0
+    (x, y) [m]: its first joint's origin, less the first storey's height for a frame."""
+    specimen, model = facility.structure, facility.model
+    base = model.getJointId(specimen.joints[0])
+    plate = model.jointPlacements[model.parents[base]].translation[:2] + model.jointPlacements[base].translation[:2]
+    return plate - (0.0, specimen.heights[0]) if isinstance(specimen, ShearFrame) else plate
+
+
 def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
     """The `SpecimenResponse` of ``facility.structure`` for the histories ``q, qd, qdd``
     (n_times x nv) and the internal states (n_times x n_internal). For a `Cantilever` the one
@@ -414,10 +418,8 @@ def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
     index = [joint_coordinate(model, joint, "specimen") for joint in specimen.joints]
     u, ud, udd = (np.asarray(h)[:, index] for h in (q, qd, qdd))
     along = np.column_stack([np.cos(q[:, 2]), np.sin(q[:, 2])])  # the stroke axis in the world
-    base = model.getJointId(specimen.joints[0])
-    plate = model.jointPlacements[model.parents[base]].translation[:2] + model.jointPlacements[base].translation[:2]
+    plate = plate_point(facility)
     if isinstance(specimen, ShearFrame):
-        plate = plate - (0.0, specimen.heights[0])
         sway, sway_d, sway_dd = (np.cumsum(h, axis=1) for h in (u, ud, udd))
         rise = np.broadcast_to(np.asarray(specimen.heights), u.shape)
         rise_d = rise_dd = np.zeros_like(u)
@@ -461,7 +463,7 @@ def _storey_forces(specimen, index, q, qd, internal, facility):
     """The force each storey's elements resist its drift with [N] (n_times x n_storeys): minus
     their generalised force on its coordinate (`twin.force_elements.JointElements`, the very
     elements the run integrated); a pier's base moment over its height."""
-    forces = JointElements(facility.model, facility.joint_elements).generalized_forces(
+    forces = facility.resolved_elements.generalized_forces(
         np.asarray(q).T, np.asarray(qd).T, np.asarray(internal).T)
     resisting = -np.column_stack([np.broadcast_to(forces[i], (len(q),)) for i in index])
     return resisting if isinstance(specimen, ShearFrame) else resisting / specimen.height
@@ -534,15 +536,23 @@ def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=
     return node["value"]
 
 
-def _positive(values, name, kind="ShearFrame") -> tuple:
-    if isinstance(values, (str, bytes, dict, set)) or not np.ndim(values) == 1 \
-            or any(isinstance(v, (bool, np.bool_, str, bytes)) for v in values):
-        raise ValueError(f"{kind}: {name} = {values!r} must be a sequence of numbers")
+def _positive(values, name) -> tuple:
+    """A ShearFrame's sequence ``values`` as floats, each finite and > 0."""
     try:
-        out = tuple(float(v) for v in values)
-    except (TypeError, ValueError):
-        raise ValueError(f"{kind}: {name} = {values!r} must be a sequence of numbers") from None
+        sequence = not isinstance(values, (str, bytes, dict, set)) and np.ndim(values) == 1 \
+            and not any(isinstance(v, (bool, np.bool_, str, bytes)) for v in values)
+        out = tuple(float(v) for v in values) if sequence else None
+    except (TypeError, ValueError):  # not iterable, ragged, or not numbers
+        out = None
+    if out is None:
+        raise ValueError(f"ShearFrame: {name} = {values!r} must be a sequence of numbers")
     if not out or not all(math.isfinite(v) and v > 0 for v in out):
-        shown = values[0] if kind != "ShearFrame" and len(values) == 1 else values
-        raise ValueError(f"{kind}: {name} = {shown!r} must be finite numbers > 0")
+        raise ValueError(f"ShearFrame: {name} = {values!r} must be finite numbers > 0")
     return out
+
+
+def _damping_ratio(value, kind) -> float:
+    """A specimen's damping ratio as a float in [0, 1), or a ValueError naming ``kind``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not 0.0 <= value < 1.0:
+        raise ValueError(f"{kind}: damping_ratio = {value!r} must be a number in [0, 1)")
+    return float(value)

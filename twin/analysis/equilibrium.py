@@ -12,7 +12,6 @@ import numpy as np
 
 from ..dynamics import Dynamics
 from ..facility import FacilityError
-from ..force_elements import JointElements
 
 __all__ = ["static_equilibrium"]
 
@@ -30,7 +29,7 @@ def static_equilibrium(facility, *, start=None, max_iterations: int = 50) -> np.
     no oil column on a tilted reaction mass).
     """
     dyn = Dynamics(facility)
-    elements = JointElements(facility.model, facility.joint_elements)
+    elements = facility.resolved_elements
     nv = facility.model.nv
 
     def residual_at(q):

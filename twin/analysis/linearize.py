@@ -38,7 +38,7 @@ import pinocchio as pin
 from ..drive import slide_force
 from ..dynamics import SLIDE_INDEX, pinocchio_configuration, pinocchio_velocity
 from ..facility import state_vector
-from ..specimens import ShearFrame
+from ..specimens import ShearFrame, plate_point
 from ..force_elements import JointElements, joint_coordinate, soil_wrench_jacobian
 from .equilibrium import static_equilibrium
 
@@ -102,7 +102,7 @@ def state_names(facility) -> tuple:
     from ..results import coordinates
 
     coords = coordinates(facility)
-    hysteretic = JointElements(facility.model, facility.joint_elements).hysteretic
+    hysteretic = facility.resolved_elements.hysteretic
     names = [n for n, _ in coords] + [f"{n}_dot" for n, _ in coords]
     units = [u for _, u in coords] + [f"{u}/s" for _, u in coords]
     names += [f"{e.joint}_z" for _, e in hysteretic]
@@ -204,7 +204,7 @@ def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0) -> Accel
     Rt = np.array([[c, s], [-s, c]])  # R^T: world -> body
     model, data = facility.model, facility.model.createData()
     k4, d4 = facility.oil_column_stiffness, facility.oil_column_damping
-    elements = JointElements(model, facility.joint_elements)
+    elements = facility.resolved_elements
 
     q_pin = pinocchio_configuration(q)
     v = pinocchio_velocity(q, qd)
@@ -276,7 +276,7 @@ def _internal_rows(facility, q, qd):
     beta s); at rest (u' = 0, s = 0) the mean of the loading and unloading slopes, which the
     settled |z| far below the yield value makes all but equal (with n = 1, z = 0 and u' != 0
     the rate has a kink: a ValueError)."""
-    elements = JointElements(facility.model, facility.joint_elements)
+    elements = facility.resolved_elements
     nv = facility.model.nv
     rows = np.zeros((elements.n_internal, 2 * nv + elements.n_internal))
     for j, ((index, e), z) in enumerate(zip(elements.hysteretic, elements.settled(list(q)))):
@@ -323,9 +323,7 @@ def _output_rows(facility, q, qd, qdd):
         return names, units, rows
     model = facility.model
     index = [joint_coordinate(model, joint, "specimen") for joint in frame.joints]
-    storey = model.getJointId(frame.joints[0])
-    plate = model.jointPlacements[model.parents[storey]].translation[:2] \
-        + model.jointPlacements[storey].translation[:2] - (0.0, frame.heights[0])
+    plate = plate_point(facility)
     along = np.array([math.cos(q[2]), math.sin(q[2])])  # the stroke axis in the world
     for i, height in enumerate(frame.heights):
         riding = (SLIDE_INDEX, *index[:i + 1])

@@ -59,12 +59,15 @@ class Facility:
     sources: Mapping[str, str] = field(default_factory=dict, repr=False)
     spring_sums: LinearSoil = field(init=False, repr=False)
     dashpot_sums: LinearSoil = field(init=False, repr=False)
+    resolved_elements: JointElements = field(init=False, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "sensors", MappingProxyType(dict(self.sensors)))
         object.__setattr__(self, "sources", MappingProxyType(dict(self.sources)))
         object.__setattr__(self, "spring_sums", LinearSoil.of(self.springs))
         object.__setattr__(self, "dashpot_sums", LinearSoil.of(self.dashpots))
+        # the joint elements against the model once: their coordinates and internal states
+        object.__setattr__(self, "resolved_elements", JointElements(self.model, self.joint_elements))
 
     # --- constructors -------------------------------------------------------------------
     @classmethod
@@ -191,10 +194,6 @@ class Facility:
             if not isinstance(element, (JointSpringDashpot, JointDamping, HystereticSpring)):
                 raise FacilityError(f"{where}: joint_elements[{i}] = {element!r}: expected a "
                                     "JointSpringDashpot, a JointDamping or a HystereticSpring")
-        try:
-            JointElements(kwargs["model"], elements)
-        except ValueError as err:
-            raise FacilityError(f"{where}: {err}") from None
         kwargs["joint_elements"] = elements
         structure = kwargs.get("structure")
         if structure is not None:
@@ -207,7 +206,10 @@ class Facility:
             if missing:
                 raise FacilityError(f"{where}: structure {type(structure).__name__}'s joints {missing} are not "
                                     "in the URDF (mount it with with_specimen)")
-        return cls(**kwargs)
+        try:
+            return cls(**kwargs)
+        except ValueError as err:  # an element on a joint the model has not (from JointElements)
+            raise FacilityError(f"{where}: {err}") from None
 
     # --- derived quantities -----------------------------------------------------------------
     @property

@@ -14,11 +14,11 @@ kernel with a warning.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
 
-from ..force_elements import JointElements
 from .python import MAX_STEPS_PER_SAMPLE
 from .state import KernelRun, StateLayout
 
@@ -68,8 +68,7 @@ class CompiledKernel:
         if module is None:
             raise RuntimeError(f"compiled kernel unavailable: {reason}")
         springs, dashpots = facility.springs, facility.dashpots
-        elements = JointElements(facility.model, facility.joint_elements)
-        joint_springs, joint_damping, hysteretic = elements.arrays()
+        joint_springs, joint_damping, hysteretic = facility.resolved_elements.arrays()
         self.layout = StateLayout.of(facility)
         self._kernel = module.Kernel(
             urdf=facility.urdf, gravity=_c(facility.model.gravity.vector),
@@ -120,5 +119,4 @@ def _c(a) -> np.ndarray:
 
 def _sums(soil) -> np.ndarray:
     """The ten LinearSoil sums, in its field order (the C++ struct's)."""
-    return np.array([soil.nxx, soil.nxy, soil.nyy, soil.nex, soil.ney, soil.ndx, soil.ndy,
-                     soil.dd, soil.de, soil.ee])
+    return np.array(dataclasses.astuple(soil))

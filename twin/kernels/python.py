@@ -14,7 +14,6 @@ import pinocchio as pin
 from scipy.integrate import ode
 
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
-from ..force_elements import JointElements
 from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, KernelRun, StateLayout
 
 __all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
@@ -39,7 +38,7 @@ class PythonKernel:
 
     def __init__(self, facility, drive, q_eq):
         self.dynamics = Dynamics(facility)
-        self.elements = JointElements(facility.model, facility.joint_elements)
+        self.elements = facility.resolved_elements
         self.layout = StateLayout.of(facility)
         self.q_eq = [float(v) for v in q_eq]
         self.drive = drive
@@ -135,10 +134,10 @@ class PythonKernel:
         self.stats = {"rhs_evaluations": counted, "steps": attempts, "rejected_steps": attempts - step["accepted"]}
         model, data = self.dynamics.model, self.dynamics.data
         mechanical = np.empty((t_out.size, 2))
-        for i, z in enumerate(states):
-            q = pinocchio_configuration(self.q_eq + z[:nv])
-            mechanical[i] = (pin.computeKineticEnergy(model, data, q, pinocchio_velocity(self.q_eq + z[:nv], z[nv:2 * nv])),
-                             pin.computePotentialEnergy(model, data, q))
+        for i, (q, qd) in enumerate(zip(states[:, :nv] + self.q_eq, states[:, nv:2 * nv])):
+            # kinematics once for both energies, as the compiled kernel does
+            pin.forwardKinematics(model, data, pinocchio_configuration(q), pinocchio_velocity(q, qd))
+            mechanical[i] = pin.computeKineticEnergy(model, data), pin.computePotentialEnergy(model, data)
         command = np.array([self.drive.command_at(t) for t in t_out.tolist()])
         return KernelRun(states, qdd, command, energies, mechanical)
 

@@ -51,9 +51,7 @@ class StateLayout:
     @classmethod
     def of(cls, facility) -> "StateLayout":
         """The layout of ``facility``'s state: its model's nv, its joint elements' internal states."""
-        from ..force_elements import JointElements
-
-        return cls(facility.model.nv, JointElements(facility.model, facility.joint_elements).n_internal)
+        return cls(facility.model.nv, facility.resolved_elements.n_internal)
 
     @property
     def size(self) -> int:
