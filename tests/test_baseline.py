@@ -58,7 +58,7 @@ def test_stroke_drive_needs_an_oil_column(eucentre):
     with pytest.raises(ValueError, match=r"drive = 'stroke': .* has oil_column_stiffness = 0.0 N/m; the stroke "
                                          r"drive needs > 0 \(the oil column is what connects the piston to the table\)"):
         twin.simulate(loose, record_head(1.0))
-    assert twin.simulate(loose, record_head(0.5), drive="force").stats["kernel"]
+    assert np.isfinite(twin.simulate(loose, record_head(0.5), drive="force").q).all()
 
 
 def test_a_scale_beyond_any_ground_motion_is_refused(eucentre):

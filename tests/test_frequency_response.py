@@ -49,8 +49,9 @@ def test_frequency_response_of_a_facility_by_drive(eucentre):
     stroke = twin.frequency_response(eucentre, f, drive="stroke", output="stroke")
     # far below the oil column's mode the table follows the stroke: Q4 / a_ref -> 1 / (i w)^2
     low = twin.frequency_response(eucentre, [0.5], drive="stroke", output="stroke")
-    assert low[0] * (2j * np.pi * 0.5) ** 2 == pytest.approx(1.0, rel=2e-2)
-    assert stroke.shape == (3,)
+    # (the departure is ~(f / f_oil)^2: 0.2 % at 0.5 Hz, measured 2.1e-3; 3 % at 2 Hz)
+    assert low[0] * (2j * np.pi * 0.5) ** 2 == pytest.approx(1.0, rel=5e-3)
+    assert stroke[0] * (2j * np.pi * 2.0) ** 2 == pytest.approx(1.0, rel=5e-2)
     with pytest.raises(ValueError, match=r"needs frequency > 0"):
         twin.frequency_response(eucentre, [0.0, 1.0], drive="stroke")
     with pytest.raises(ValueError, match=r"output= is for a facility"):

@@ -95,9 +95,9 @@ def test_state_space_matches_central_differences_of_the_kernel(frame_facility, a
     rows = output_rows(model, facility)
     assert column_error(np.hstack([model.C[rows], model.D[rows]]), outputs).max() < 1e-7
     # at rest the Bouc-Wen rows are z' = (A - |z|^n gamma) u' for the settled z ~ A u: ~A
-    for j, joint in enumerate(FRAME.joints):
-        row = model.A[2 * nv + j]
-        if at_rest:
+    if at_rest:
+        for j, joint in enumerate(FRAME.joints):
+            row = model.A[2 * nv + j]
             assert row[model.state_names.index(f"{joint}_dot")] == pytest.approx(LAW.A, rel=1e-6)
             assert np.count_nonzero(row) == 1
 
@@ -156,7 +156,6 @@ def test_a_heavy_storey_notches_the_tables_frequency_response(eucentre):
 
     flexible, rigid = magnitude(eucentre.with_specimen(frame)), magnitude(eucentre)
     notch = int(np.argmin(flexible))
-    assert f[notch] == pytest.approx(4.0, rel=0.05)
     assert f[notch] == pytest.approx(4.0, rel=0.01)
     assert rigid[notch] > 2 * flexible[notch]
 

@@ -5,8 +5,8 @@ change of the model or of the text that moves a figure fails here; so does a rew
 loses a figure (the patterns quote the sentences). The runs are shared by module fixtures.
 
 Left out, and why:
-- timings (the speed table, the engines table, the sweep's 55.8 s, the FFT's 3-10 ms, the RK's
-  1 s, the soil's 0.0756 s for 4 to 400 springs): they depend on the machine and its load.
+- timings (the speed table, the engines table, the sweep's wall time, the FFT's 3-10 ms, the RK's
+  1 s, the soil's times for 4 to 400 springs): they depend on the machine and its load.
   `python bench/readme.py --check` reruns the speed table; here only its text is checked (it
   is one self-consistent measurement in the format bench/readme.py writes). The engines table
   needs MuJoCo and Drake (`bench/engines.py`);
