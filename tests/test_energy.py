@@ -24,8 +24,8 @@ def el_centro_runs(eucentre):
 def test_balance_closes_on_el_centro(el_centro_runs, drive):
     audit = el_centro_runs[drive].energy
     assert audit.closes
-    # integration error, not a loose tolerance: ten times the measured share of the largest flow
-    assert audit.max_residual < {"stroke": 5e-6, "force": 5e-5}[drive] * audit.scale
+    # integration error, not a loose tolerance: 3.6-10 times the measured share of the largest flow
+    assert audit.max_residual < {"stroke": 5e-6, "force": 2e-5}[drive] * audit.scale
     # the soil's dashpots dissipate what the actuator puts in, to within what is left moving
     assert audit.soil_dashpots[-1] > 0.9 * audit.actuator_work[-1] > 0
     assert np.all(np.diff(audit.soil_dashpots) >= -1e-9 * audit.scale)  # dissipation never returns
