@@ -11,8 +11,8 @@ Both drives reduce to a piecewise-linear command force ``F_cmd(t)`` [N] on the t
 
 The reference motion is the scaled record, baseline-corrected (``baseline="polynomial"``, the
 default) or exactly as given (``baseline=None``: records already processed, test signals with a
-mean stroke); see `twin.records.reference_motion`. This is the seam where a closed-loop
-servo-hydraulic drive will plug in.
+mean stroke); see `twin.records.reference_motion`. The third drive, ``"servo"``, closes the loop:
+the servo-valve, the oil in two chambers and the digital controller (`twin.servo.ServoDrive`).
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from .records import G, MAX_GROUND_ACCELERATION, Record, RecordError, ReferenceM
 
 __all__ = ["DRIVES", "Drive", "make_drive", "slide_force"]
 
-DRIVES = ("force", "stroke")
+DRIVES = ("force", "stroke", "servo")
 
 
 def slide_force(command, stroke, stroke_rate, oil_column_stiffness, oil_column_damping):
@@ -75,11 +75,16 @@ class Drive:
 
 
 def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float = 1.0,
-               baseline: str | None = "polynomial") -> Drive:
+               baseline: str | None = "polynomial"):
     """The drive of ``kind`` for ``record`` (acceleration scaled by ``scale`` [-]) on
-    ``facility``; ``baseline`` as `twin.records.reference_motion`."""
+    ``facility``: a `Drive`, or for "servo" a `twin.servo.ServoDrive` (the facility's
+    ``[servo]``, its gains `twin.servo.default_tuning`'s unless given); ``baseline`` as
+    `twin.records.reference_motion`."""
     if kind not in DRIVES:
         raise ValueError(f"drive = {kind!r}: expected one of {DRIVES}")
+    if kind == "servo" and facility.servo is None:
+        raise ValueError(f"drive = 'servo': {facility.name} has no [servo] section (actuator, valve and "
+                         "controller); use drive='stroke' or 'force', or give the facility a twin.Servo")
     if kind == "stroke" and not facility.oil_column_stiffness > 0:
         raise ValueError(f"drive = 'stroke': {facility.name} has oil_column_stiffness = "
                          f"{facility.oil_column_stiffness!r} N/m; the stroke drive needs > 0 (the oil "
@@ -92,6 +97,10 @@ def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float =
                           f"{peak:.4g} m/s^2 ({peak / G:.3g} g), beyond any ground motion (at most "
                           f"{MAX_GROUND_ACCELERATION / G:g} g)")
     ref = reference_motion(record, scale=scale, baseline=baseline)
+    if kind == "servo":
+        from .servo import ServoDrive
+
+        return ServoDrive("servo", facility.servo.tuned(facility), ref, tuple(float(v) for v in facility.table_offset))
     if kind == "force":
         command = facility.table_mass * ref.acc
         after_end = 0.0

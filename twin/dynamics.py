@@ -53,9 +53,11 @@ def pinocchio_velocity(Q, Qd) -> np.ndarray:
 
 
 class Dynamics:
-    """Work data for one facility (the ``pin.Data`` and buffers); the facility stays untouched."""
+    """Work data for one facility (the ``pin.Data`` and buffers); the facility stays untouched.
+    ``oil_column=False`` leaves out the open-loop drives' oil column (k4, d4): the servo drive's
+    chambers are its oil column."""
 
-    def __init__(self, facility):
+    def __init__(self, facility, *, oil_column: bool = True):
         self.model = facility.model
         self.data = facility.model.createData()
         self.nv = self.model.nv
@@ -72,8 +74,8 @@ class Dynamics:
         self._soil = self._fext[REACTION_MASS_JOINT].vector  # a view: sets the reaction mass's force
         self._springs = facility.spring_sums
         self._dashpots = facility.dashpot_sums
-        self._k4 = facility.oil_column_stiffness
-        self._d4 = facility.oil_column_damping
+        self._k4 = facility.oil_column_stiffness if oil_column else 0.0
+        self._d4 = facility.oil_column_damping if oil_column else 0.0
 
     def accelerations(self, q, qd, actuator_force, external=None) -> list:
         """Q'' (nv floats) for the state (Q, Q') (sequences of nv floats, paper convention) and

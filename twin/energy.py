@@ -56,6 +56,12 @@ class EnergyAudit:
     residual: np.ndarray
     scale: float
     tolerance: float
+    hydraulic_supply: np.ndarray = None
+    valve_throttling: np.ndarray = None
+    leakage: np.ndarray = None
+    oil_compression: np.ndarray = None
+    seal_friction: np.ndarray = None
+    hydraulic_residual: np.ndarray = None
 
     @property
     def max_residual(self) -> float:
@@ -88,7 +94,7 @@ class EnergyAudit:
 
 def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     """The audit of a run from its coordinates ``q`` (n_times x nv), the kernels' integrated
-    powers ``energy`` (n_times x 4, `ENERGY_CHANNELS`), and ``mechanical`` (n_times x 2: kinetic
+    powers ``energy`` (n_times x 9, `ENERGY_CHANNELS`), and ``mechanical`` (n_times x 2: kinetic
     and gravity's potential energy [J])."""
     work = dict(zip(ENERGY_CHANNELS, np.asarray(energy, dtype=float).T))
     strain = soil_potential(facility.spring_sums, q) + facility.resolved_elements.potential(q)
@@ -98,10 +104,15 @@ def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     gravity_work = -(mechanical[:, 1] - mechanical[0, 1])
     dissipated = work["soil_dashpots"] + work["joint_dashpots"] + work["hysteresis"]
     residual = kinetic + strain - gravity_work - work["actuator_work"] + dissipated
-    terms = (kinetic, strain, gravity_work, *work.values())
+    terms = (kinetic, strain, gravity_work, work["actuator_work"], work["soil_dashpots"], work["joint_dashpots"],
+             work["hysteresis"])
     scale = float(max(np.abs(term).max() for term in terms))
+    hydraulic = {name: work[name] for name in ENERGY_CHANNELS[4:]}
+    hydraulic_residual = (hydraulic["hydraulic_supply"] - hydraulic["valve_throttling"] - hydraulic["leakage"]
+                          - hydraulic["oil_compression"] - hydraulic["seal_friction"] - work["actuator_work"])
     return EnergyAudit(kinetic=kinetic, strain=strain, gravity_work=gravity_work,
                        actuator_work=work["actuator_work"], soil_dashpots=work["soil_dashpots"],
                        joint_dashpots=work["joint_dashpots"], hysteresis=work["hysteresis"],
                        residual=residual, scale=scale,
-                       tolerance=ENERGY_TOLERANCE * rtol * scale + ROUND_OFF * absolute)
+                       tolerance=ENERGY_TOLERANCE * rtol * scale + ROUND_OFF * absolute,
+                       hydraulic_residual=hydraulic_residual, **hydraulic)

@@ -25,6 +25,7 @@ from .drive import make_drive, slide_force
 from .dynamics import SLIDE_INDEX
 from .records import Record
 from .results import Result
+from .servo import piston_force
 
 __all__ = ["DEFAULT_ATOL_SCALE", "simulate"]
 
@@ -43,8 +44,8 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     facility : Facility
     record : Record
         Ground acceleration the table must reproduce [m/s^2].
-    drive : "stroke" or "force"
-        See `twin.drive`.
+    drive : "stroke", "force" or "servo"
+        See `twin.drive`; "servo": the closed loop of `twin.servo` (the facility's ``[servo]``).
     scale : float
         Factor on the record's acceleration [-].
     rtol : float
@@ -81,7 +82,7 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
         raise ValueError(f"kernel = {kernel!r}: expected one of {tuple(kernels.KERNELS)}")
     the_drive = make_drive(facility, record, drive, scale=scale, baseline=baseline)
     nv = facility.model.nv
-    layout = kernels.StateLayout.of(facility)
+    layout = kernels.StateLayout.of(facility, drive)
     if atol is None:
         atol = rtol * layout.default_atol_scale()
     else:
@@ -106,16 +107,23 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     started = time.perf_counter()
     q_eq = static_equilibrium(facility)
     z0[layout.internal] = facility.resolved_elements.settled(q_eq)
+    if layout.n_servo:
+        z0[layout.servo] = the_drive.start(facility, q_eq)[1]
     the_kernel = kernels.make_kernel(kernel, facility, the_drive, q_eq)
     run = the_kernel.run(t_out, z0, rtol, atol, progress=progress)
     wall_time = time.perf_counter() - started
 
     q = run.states[:, layout.position] + q_eq
     qd = run.states[:, layout.velocity]
+    if layout.n_servo:
+        servo_states = run.states[:, layout.servo]
+        actuator_force = piston_force(the_drive.servo, qd[:, SLIDE_INDEX], servo_states[:, 2], servo_states[:, 3])
+    else:
+        actuator_force = slide_force(run.command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
+                                     facility.oil_column_stiffness, facility.oil_column_damping)
     result = Result.of_run(
         facility, record, the_drive, scale=scale, t=t_out, q=q, qd=qd, qdd=run.qdd,
-        actuator_force=slide_force(run.command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], facility.oil_column_stiffness,
-                                   facility.oil_column_damping),
+        actuator_force=actuator_force,
         equilibrium=q_eq, internal=run.states[:, layout.internal], energy=run.energy,
         mechanical=run.mechanical,
         stats=dict(the_kernel.stats, wall_time_s=wall_time, rtol=rtol, atol=atol.tolist(),

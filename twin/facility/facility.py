@@ -56,6 +56,7 @@ class Facility:
     specimen: Specimen | None = field(default=None, repr=False)
     joint_elements: tuple = field(default=(), repr=False)
     structure: object = field(default=None, repr=False)
+    servo: object = field(default=None, repr=False)
     sources: Mapping[str, str] = field(default_factory=dict, repr=False)
     spring_sums: LinearSoil = field(init=False, repr=False)
     dashpot_sums: LinearSoil = field(init=False, repr=False)
@@ -166,7 +167,8 @@ class Facility:
         [m/s^2], sensors, limits, joint_elements (a list or tuple of `twin.JointSpringDashpot`,
         `twin.JointDamping` and `twin.HystereticSpring` on the URDF's one-coordinate joints below
         the reaction mass), structure (the flexible specimen those joints are, `twin.ShearFrame`
-        or `twin.Cantilever`; see `with_specimen`). ``note``
+        or `twin.Cantilever`; see `with_specimen`), servo (the closed-loop drive's actuator and
+        controller, `twin.Servo`, or None). ``note``
         [text] says what changed; it is kept in ``sources``.
         """
         allowed = set(_VALUE_FIELDS) | {"sensors"}
@@ -195,6 +197,12 @@ class Facility:
                 raise FacilityError(f"{where}: joint_elements[{i}] = {element!r}: expected a "
                                     "JointSpringDashpot, a JointDamping or a HystereticSpring")
         kwargs["joint_elements"] = elements
+        servo = kwargs.get("servo")
+        if servo is not None:
+            from ..servo import Servo
+
+            if not isinstance(servo, Servo):
+                raise FacilityError(f"{where}: servo = {servo!r} must be a twin.Servo or None")
         structure = kwargs.get("structure")
         if structure is not None:
             from ..specimens import Cantilever, ShearFrame
@@ -283,7 +291,7 @@ class Facility:
 
 
 _VALUE_FIELDS = ("name", "urdf", "springs", "dashpots", "oil_column_stiffness", "oil_column_damping",
-                 "gravity", "limits", "joint_elements", "structure")
+                 "gravity", "limits", "joint_elements", "structure", "servo")
 
 
 def _unpickle_facility(values):

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from ..force_elements import ElementSet
+from ..servo import SERVO_UNITS, Servo
 from .values import LIMIT_UNITS, FacilityError, Limits, Sensor
 
 if sys.version_info >= (3, 11):
@@ -41,7 +42,26 @@ def read_config(path: Path, *, urdf_required: bool) -> dict:
         limits=Limits(**{name: _quantity(config, f"limits.{name}", path, required=False)
                          for name in Limits.__dataclass_fields__}),
         structure=_specimen(config, path),
+        servo=_servo(config, path),
     )
+
+
+def _servo(config, path):
+    """The ``[servo]`` section as a `twin.Servo` (None without one): every parameter a
+    ``{value, unit, source}`` table in the unit of `twin.servo.SERVO_UNITS`."""
+    if "servo" not in config:
+        return None
+    values = {name: _quantity(config, f"servo.{name}", path, required=False) for name in SERVO_UNITS}
+    try:
+        return Servo.from_values({name: v for name, v in values.items() if v is not None})
+    except (TypeError, ValueError) as err:
+        message = str(err)
+        if isinstance(err, TypeError):  # a required parameter missing
+            missing = [n for n in ("supply_pressure", "return_pressure", "piston_area", "half_stroke",
+                                   "dead_volume", "bulk_modulus", "rated_flow", "rated_pressure_drop")
+                       if values[n] is None]
+            message = f"missing field(s) {', '.join(repr('servo.' + n) for n in missing)}"
+        raise FacilityError(f"{path}: [servo]: {message}") from None
 
 
 def _specimen(config, path):
@@ -89,10 +109,11 @@ def _field(config, dotted, path, kind):
 # misspelt key or a value in other units is an error, not a silent default.
 _UNITS = {"gravity": "m/s^2", "actuator.oil_column_stiffness": "N/m",
           "actuator.oil_column_damping": "N s/m",
-          **{f"limits.{name}": unit for name, unit in LIMIT_UNITS.items()}}
-_KEYS = {"": {"name", "urdf", "gravity", "actuator", "soil", "sensors", "limits", "specimen"},
+          **{f"limits.{name}": unit for name, unit in LIMIT_UNITS.items()},
+          **{f"servo.{name}": unit for name, unit in SERVO_UNITS.items()}}
+_KEYS = {"": {"name", "urdf", "gravity", "actuator", "soil", "sensors", "limits", "specimen", "servo"},
          "actuator": {"oil_column_stiffness", "oil_column_damping"}, "soil": {"springs", "dashpots"},
-         "limits": set(Limits.__dataclass_fields__)}
+         "limits": set(Limits.__dataclass_fields__), "servo": set(SERVO_UNITS)}
 
 
 def _check_keys(node, allowed, where, path):

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from collections import deque
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import ode
 
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
+from ..servo import controller_command, event_grid, highpass_step, reference_at, servo_rates, table_acceleration_x
 from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, KernelRun, StateLayout
 
 __all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
@@ -28,8 +31,10 @@ class PythonKernel:
     Parameters
     ----------
     facility : Facility
-    drive : Drive
-        The command [N] at the record's samples and after its end.
+    drive : Drive or ServoDrive
+        The command [N] at the record's samples and after its end; or the closed loop
+        (`twin.servo`): the servo's states follow the joint elements', the controller runs at
+        its ticks and the valve command is held between them.
     q_eq : (nv,)
         Static equilibrium Q [m, rad]: the state's position block is the deviation from it.
     """
@@ -37,9 +42,10 @@ class PythonKernel:
     name = "python"
 
     def __init__(self, facility, drive, q_eq):
-        self.dynamics = Dynamics(facility)
+        self.servo = drive.kind == "servo"
+        self.dynamics = Dynamics(facility, oil_column=not self.servo)
         self.elements = facility.resolved_elements
-        self.layout = StateLayout.of(facility)
+        self.layout = StateLayout.of(facility, drive.kind)
         self.q_eq = [float(v) for v in q_eq]
         self.drive = drive
         self._nv = self.layout.nv
@@ -47,10 +53,15 @@ class PythonKernel:
         self.evaluations = 0
         self.stats = {}
         self._powers = deque(maxlen=6)  # the powers of the last evaluations: one step's stages 2..7
+        self.held = 0.0  # the servo's valve command after hold and saturation [-]
+        if self.servo:
+            self._numbers = drive.servo.numbers()
+            self._stroke_zero = drive.start(facility, q_eq)[0]
+            self._rate = self._servo_rate
 
     def command_at(self, t: float) -> float:
-        """F_cmd(t) [N] (`Drive.command_at`)."""
-        return self.drive.command_at(t)
+        """F_cmd(t) [N] (`Drive.command_at`); the servo's held valve command [-]."""
+        return self.held if self.servo else self.drive.command_at(t)
 
     def _rate(self, t, z) -> list:
         """z' at (t [s], z) on plain floats (the hot path); the energy powers [W] of
@@ -68,8 +79,27 @@ class PythonKernel:
         dynamics = self.dynamics
         qdd = dynamics.accelerations(q, qd, force, external)
         self._powers.append((dynamics.last_slide_force * qd[SLIDE_INDEX], dynamics.last_soil_power, joint_power,
-                             hysteresis))
+                             hysteresis, 0.0, 0.0, 0.0, 0.0, 0.0))
         return qd + qdd + internal_rates
+
+    def _servo_rate(self, t, z) -> list:
+        """`_rate` with the servo: the piston's force from the chambers, the spool and pressure rates."""
+        self.evaluations += 1
+        nv = self._nv
+        q = [a + b for a, b in zip(self.q_eq, z)]
+        qd = z[nv:2 * nv]
+        o = 2 * nv + self.layout.n_internal
+        force, dx, dxd, dpa, dpb, hydraulic = servo_rates(self._numbers, q[SLIDE_INDEX], qd[SLIDE_INDEX], z[o],
+                                                          z[o + 1], z[o + 2], z[o + 3], self.held)
+        if self._has_elements:
+            external, internal_rates, joint_power, hysteresis = self.elements.forces(q, qd, z[2 * nv:o])
+        else:
+            external, internal_rates, joint_power, hysteresis = None, [], 0.0, 0.0
+        dynamics = self.dynamics
+        qdd = dynamics.accelerations(q, qd, force, external)
+        self._powers.append((dynamics.last_slide_force * qd[SLIDE_INDEX], dynamics.last_soil_power, joint_power,
+                             hysteresis, *hydraulic))
+        return qd + qdd + internal_rates + [dx, dxd, dpa, dpb]
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""
@@ -88,7 +118,9 @@ class PythonKernel:
         scalar atol: the state is integrated divided component-wise by ``atol / min(atol)``,
         which gives the same error test as a vector atol. Its step callback adds each accepted
         step's powers with the fifth-order weights: the last six evaluations before it are
-        that step's stages 2..7, stage 1 is the previous step's stage 7.
+        that step's stages 2..7, stage 1 is the previous step's stage 7. With the servo the
+        integration lands on `twin.servo.event_grid` (samples, ticks, delayed commands) and
+        the controller acts at each tick (`_controller`).
         """
         units = np.asarray(atol, dtype=float) / np.min(atol)
         unit_list = units.tolist()
@@ -100,7 +132,14 @@ class PythonKernel:
         b1, _, b3, b4, b5, b6 = DOPRI5_WEIGHTS
         energy = [0.0] * len(ENERGY_CHANNELS)
         step = {"t": float(t_out[0]), "accepted": 0}
+        if self.servo:
+            grid, output, tick, apply = event_grid(t_out, self.drive.servo.controller_rate, self.drive.servo.valve_delay)
+            control = self._controller(grid, tick, apply, z0)
+        else:
+            grid, output, control = np.asarray(t_out, dtype=float), np.arange(t_out.size), None
         self.evaluations = 0
+        if control is not None:
+            control(0, np.asarray(z0, dtype=float).tolist())
         self._rate(float(t_out[0]), np.asarray(z0, dtype=float).tolist())
         step["p1"] = self._powers[-1]
 
@@ -114,20 +153,29 @@ class PythonKernel:
                 step["t"], step["p1"] = t, p7
 
         energies = np.zeros((t_out.size, len(ENERGY_CHANNELS)))
+        commands = np.zeros(t_out.size)
+        commands[0] = self.command_at(float(t_out[0])) if control is None else self._u
 
-        def sample(i):
-            energies[i] = energy
+        def sample(i, y):
+            if control is not None and i > 0:
+                control(i, (y * units).tolist())
+            if output[i] > 0:
+                energies[output[i]] = energy
+                commands[output[i]] = self.command_at(float(grid[i])) if control is None else self._u
 
-        states = integrate_on_grid(scaled, np.asarray(z0, dtype=float) / units, t_out, rtol=rtol,
+        states = integrate_on_grid(scaled, np.asarray(z0, dtype=float) / units, grid, rtol=rtol,
                                    atol=float(np.min(atol)), progress=progress, step_callback=accepted,
                                    sample_callback=sample) * units
+        states = states[output >= 0]
         # SciPy's dopri5 evaluates f at each interval's start, then once for its first step's size,
         # then six times a step; the compiled kernel reuses the last stage at a start (first
-        # same as last): count as it does, so that the same steps give the same statistics
-        intervals = t_out.size - 1
+        # same as last) unless the servo's valve command changed there: count as it does, so
+        # that the same steps give the same statistics
+        intervals = grid.size - 1
         scipy_evaluations = self.evaluations - 1  # the start's evaluation above is scipy's first one again
         attempts = (scipy_evaluations - 2 * intervals) // 6
-        counted = scipy_evaluations - (intervals - 1)
+        restarts = int(np.count_nonzero(apply[1:-1] >= 0)) if self.servo else 0
+        counted = scipy_evaluations - (intervals - 1) + restarts
         nv = self.layout.nv
         qdd = np.array([self._rate(t, z)[nv:2 * nv] for t, z in zip(t_out.tolist(), states.tolist())])
         self.evaluations = counted
@@ -138,8 +186,44 @@ class PythonKernel:
             # kinematics once for both energies, as the compiled kernel does
             pin.forwardKinematics(model, data, pinocchio_configuration(q), pinocchio_velocity(q, qd))
             mechanical[i] = pin.computeKineticEnergy(model, data), pin.computePotentialEnergy(model, data)
-        command = np.array([self.drive.command_at(t) for t in t_out.tolist()])
-        return KernelRun(states, qdd, command, energies, mechanical)
+        return KernelRun(states, qdd, commands, energies, mechanical)
+
+    def _controller(self, grid, tick, apply, z0):
+        """The digital controller over ``grid``: ``control(g, z)`` at grid point ``g`` with the
+        state ``z`` there runs tick ``tick[g]`` (reads the sensors, steps the pressure
+        high-pass, computes u) and hands the spool the command of tick ``apply[g]`` (held,
+        saturated at +-1)."""
+        drive = self.drive
+        gains = drive.servo.gains.as_tuple()
+        alpha = drive.controller_numbers()[7]
+        reference = reference_at(drive.reference, grid[tick >= 0]).tolist()
+        commands = [0.0] * len(reference)
+        nv, o = self._nv, 2 * self._nv + self.layout.n_internal
+        px, py = drive.table_point
+        stroke_zero = self._stroke_zero
+        memory = {"filtered": 0.0, "previous": z0[o + 2] - z0[o + 3]}
+        self._u = 0.0
+
+        def control(g, z):
+            k = int(tick[g])
+            if k >= 0:
+                qdd = self._rate(float(grid[g]), z)[nv:2 * nv]  # an extra evaluation, not the integrator's
+                self._powers.pop()
+                self.evaluations -= 1
+                th, w, stroke, stroke_rate = self.q_eq[2] + z[2], z[nv + 2], self.q_eq[3] + z[3], z[nv + 3]
+                a = table_acceleration_x(math.cos(th), math.sin(th), px + stroke, py, qdd[0], w, qdd[2], stroke_rate,
+                                         qdd[3])
+                dp = z[o + 2] - z[o + 3]
+                memory["filtered"] = highpass_step(alpha, memory["filtered"], dp, memory["previous"])
+                memory["previous"] = dp
+                d_r, v_r, a_r, j_r = reference[k]
+                commands[k] = self._u = controller_command(gains, d_r, v_r, a_r, j_r, stroke - stroke_zero,
+                                                           stroke_rate, a, memory["filtered"])
+            j = int(apply[g])
+            if j >= 0:
+                self.held = min(1.0, max(-1.0, commands[j]))
+
+        return control
 
 
 def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=False,
@@ -148,13 +232,16 @@ def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=F
     ``t_out`` [s] to the next (no step straddles a kink of an input piecewise linear on the
     grid); the states (n_times x n_state). A failed step is a RuntimeError saying where.
     ``step_callback(t, y)`` is called after each accepted step (and at each interval's start),
-    ``sample_callback(i)`` at each grid time ``t_out[i]`` once the state is there."""
+    ``sample_callback(i, y)`` at each grid time ``t_out[i]`` with the state there (y is the
+    integrated one, from i = 0)."""
     solver = ode(rhs).set_integrator(method, rtol=rtol, atol=atol, nsteps=MAX_STEPS_PER_SAMPLE)
     if step_callback is not None:
         solver.set_solout(step_callback)
     solver.set_initial_value(y0, t_out[0])
     states = np.empty((t_out.size, np.size(y0)))
     states[0] = y0
+    if sample_callback is not None:
+        sample_callback(0, states[0])
     bar = _progress_bar(t_out.size, progress)
     chunk = max(1, t_out.size // 200)
     for i in range(1, t_out.size):
@@ -163,7 +250,7 @@ def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=F
             raise RuntimeError(f"integration failed at t = {solver.t:.6g} s ({method} status "
                                f"{solver.get_return_code()})")
         if sample_callback is not None:
-            sample_callback(i)
+            sample_callback(i, states[i])
         if bar is not None and i % chunk == 0:
             bar.update(chunk)
     if bar is not None:

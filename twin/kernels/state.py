@@ -1,11 +1,13 @@
 """The state both kernels integrate, laid out once.
 
-    z = [ Q - Q_eq (nv) | Q' (nv) | internal (n_internal) ]
+    z = [ Q - Q_eq (nv) | Q' (nv) | internal (n_internal) | servo (n_servo) ]
 
 ``Q`` in the paper's coordinates: Q1, Q2 [m] and Q3 [rad] of the reaction mass on the planar
 joint (world frame), Q4 [m] on the slide, then one coordinate per further joint of the URDF
 (a specimen's), in Pinocchio's joint order. The internal states are the joint elements'
-(one ``z`` per `twin.force_elements.HystereticSpring`, in the facility's element order).
+(one ``z`` per `twin.force_elements.HystereticSpring`, in the facility's element order); with
+the servo drive, its four states follow (`SERVO_STATES`: spool opening [-] and its rate [1/s],
+chamber pressures p_A, p_B [Pa], `twin.servo`).
 
 Beside the state, both kernels integrate the powers of `ENERGY_CHANNELS` [W] along each
 accepted step with the weights of Dormand-Prince's fifth-order solution (`DOPRI5_WEIGHTS`): the
@@ -19,12 +21,20 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "KernelRun", "StateLayout"]
+__all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "KernelRun", "SERVO_STATES", "StateLayout"]
 
 # Integrated powers, in this order in both kernels: the actuator's work on the table (the
 # force along the slide, oil column included, times Q4'), and the energy dissipated by the
-# soil's dashpots, by the joints' dashpots and absorbed by the Bouc-Wen springs' z-part.
-ENERGY_CHANNELS = ("actuator_work", "soil_dashpots", "joint_dashpots", "hysteresis")
+# soil's dashpots, by the joints' dashpots and absorbed by the Bouc-Wen springs' z-part; then
+# the servo's (zero with the open-loop drives): the hydraulic power the supply delivers, and
+# what valve throttling (lands, relief and anti-cavitation valves), leakage, the oil's
+# compression and the seals' friction take of it (`twin.servo.servo_rates`).
+ENERGY_CHANNELS = ("actuator_work", "soil_dashpots", "joint_dashpots", "hysteresis", "hydraulic_supply",
+                   "valve_throttling", "leakage", "oil_compression", "seal_friction")
+
+# The servo drive's states and their absolute tolerances per unit of rtol.
+SERVO_STATES = ("valve_opening", "valve_opening_rate", "pressure_a", "pressure_b")
+SERVO_ATOL = (1e-4, 1e-2, 1e3, 1e3)
 
 # Absolute tolerances per unit of rtol: a micrometre (a tenth of a microradian) on the reaction
 # mass, a tenth of a millimetre (or milliradian) on the slide, any further joint and Bouc-Wen
@@ -43,19 +53,22 @@ DOPRI5_WEIGHTS = (35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 67
 @dataclass(frozen=True)
 class StateLayout:
     """Sizes and slices of the state of a facility: ``nv`` coordinates, ``n_internal`` internal
-    states."""
+    states of its joint elements, ``n_servo`` of the servo drive (0 or 4)."""
 
     nv: int
     n_internal: int = 0
+    n_servo: int = 0
 
     @classmethod
-    def of(cls, facility) -> "StateLayout":
-        """The layout of ``facility``'s state: its model's nv, its joint elements' internal states."""
-        return cls(facility.model.nv, facility.resolved_elements.n_internal)
+    def of(cls, facility, drive: str = "stroke") -> "StateLayout":
+        """The layout of ``facility``'s state under ``drive`` (its kind): its model's nv, its joint
+        elements' internal states, the servo's."""
+        return cls(facility.model.nv, facility.resolved_elements.n_internal,
+                   len(SERVO_STATES) if drive == "servo" else 0)
 
     @property
     def size(self) -> int:
-        return 2 * self.nv + self.n_internal
+        return 2 * self.nv + self.n_internal + self.n_servo
 
     @property
     def position(self) -> slice:
@@ -69,11 +82,16 @@ class StateLayout:
     def internal(self) -> slice:
         return slice(2 * self.nv, 2 * self.nv + self.n_internal)
 
+    @property
+    def servo(self) -> slice:
+        return slice(2 * self.nv + self.n_internal, self.size)
+
     def default_atol_scale(self) -> np.ndarray:
         """Absolute tolerances per unit of rtol (size,), see the module's constants."""
         position = np.full(self.nv, JOINT_ATOL)
         position[:3] = REACTION_MASS_ATOL
-        return np.concatenate([position, RATE_FACTOR * position, np.full(self.n_internal, JOINT_ATOL)])
+        return np.concatenate([position, RATE_FACTOR * position, np.full(self.n_internal, JOINT_ATOL),
+                               SERVO_ATOL[:self.n_servo]])
 
     def initial_state(self, dq=None, qd=None) -> np.ndarray:
         """The state at the start: offsets ``dq`` from the equilibrium and rates ``qd`` (nv,),
@@ -89,8 +107,9 @@ class StateLayout:
 class KernelRun(NamedTuple):
     """What a kernel's ``run`` returns, at each output time (n_times on axis 0).
 
-    states (n_times x size): the state; qdd (n_times x nv): Q''; command (n_times,): F_cmd [N];
-    energy (n_times x 4): the integrated powers of `ENERGY_CHANNELS` [J]; mechanical
+    states (n_times x size): the state; qdd (n_times x nv): Q''; command (n_times,): F_cmd [N]
+    (the servo drive: the controller's valve command [-], before saturation); energy
+    (n_times x 9): the integrated powers of `ENERGY_CHANNELS` [J]; mechanical
     (n_times x 2): kinetic and gravity's potential energy [J] (Pinocchio's).
     """
 
