@@ -172,7 +172,79 @@ inline double bouc_wen_rate(const Hysteretic &h, double ud, double z) {
   return ud * (h.amplitude - std::pow(std::abs(z), h.exponent) * (h.gamma + h.beta * sign));
 }
 
-constexpr int N_ENERGY = 4;  // actuator work, soil dashpots, joint dashpots, hysteresis
+// actuator work, soil dashpots, joint dashpots, hysteresis; the servo's hydraulic supply, valve
+// throttling, leakage, oil compression, seal friction (twin.kernels.state.ENERGY_CHANNELS)
+// The servo's numbers in the order of twin.servo.Servo.numbers.
+struct Servo {
+  double Ps, Pr, A, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, G;
+};
+
+// The servo's rates at one state (twin.servo.servo_rates, same terms, same order).
+struct ServoRates {
+  double force, xd, xdd, pad, pbd;
+  double supply, throttling, leakage, compression, friction;
+};
+
+// twin.servo._orifice: dp / (dp^2 + p_t^2)^(1/4).
+inline double orifice(double drop, double pt2) { return drop / std::sqrt(std::sqrt(drop * drop + pt2)); }
+
+ServoRates servo_rates(const Servo &n, double stroke, double stroke_rate, double x, double xd, double pa,
+                       double pb, double command) {
+  ServoRates r{};
+  r.xd = xd;
+  r.xdd = n.wv * n.wv * (command - x) - 2.0 * n.zv * n.wv * xd;
+  const double opening = (-1.0 <= x && x <= 1.0) ? x : (x > 1.0 ? 1.0 : -1.0);
+  double qa, qb;
+  if (opening >= 0.0) {
+    qa = n.Kv * opening * orifice(n.Ps - pa, n.pt2);
+    qb = -n.Kv * opening * orifice(pb - n.Pr, n.pt2);
+    r.supply = n.Ps * qa + n.Pr * qb;
+    r.throttling = (n.Ps - pa) * qa + (n.Pr - pb) * qb;
+  } else {
+    qa = n.Kv * opening * orifice(pa - n.Pr, n.pt2);
+    qb = -n.Kv * opening * orifice(n.Ps - pb, n.pt2);
+    r.supply = n.Pr * qa + n.Ps * qb;
+    r.throttling = (n.Pr - pa) * qa + (n.Ps - pb) * qb;
+  }
+  const double ra = pa < n.Pr ? n.G * (n.Pr - pa) : (pa > n.Ps ? n.G * (n.Ps - pa) : 0.0);
+  const double rb = pb < n.Pr ? n.G * (n.Pr - pb) : (pb > n.Ps ? n.G * (n.Ps - pb) : 0.0);
+  r.supply += n.Pr * (ra + rb);
+  r.throttling += (n.Pr - pa) * ra + (n.Pr - pb) * rb;
+  const double leak = n.Cl * (pa - pb);
+  const double va = n.V0 + n.A * stroke;
+  const double vb = n.V0 - n.A * stroke;
+  r.pad = n.beta / va * (qa + ra - n.A * stroke_rate - leak);
+  r.pbd = n.beta / vb * (qb + rb + n.A * stroke_rate + leak);
+  const double friction = n.cv * stroke_rate + n.Fc * std::tanh(stroke_rate / n.vf);
+  r.force = n.A * (pa - pb) - friction;
+  r.leakage = leak * (pa - pb);
+  r.compression = pa * va * r.pad / n.beta + pb * vb * r.pbd / n.beta;
+  r.friction = friction * stroke_rate;
+  return r;
+}
+
+// twin.servo.table_acceleration_x: the table point's world-horizontal acceleration.
+inline double table_acceleration_x(double c, double s, double px, double py, double x_dd, double w,
+                                   double w_d, double stroke_rate, double stroke_dd) {
+  return x_dd + w_d * (-s * px - c * py) - w * w * (c * px - s * py) - 2.0 * w * s * stroke_rate +
+         c * stroke_dd;
+}
+
+// twin.servo.controller_command: the valve command before saturation.
+inline double controller_command(const std::array<double, 7> &g, const double *ref, double d, double v,
+                                 double a, double dp_filtered) {
+  return g[0] * (ref[0] - d) + g[1] * (ref[1] - v) + g[2] * (ref[2] - a) + g[3] * ref[1] +
+         g[4] * ref[2] + g[5] * ref[3] - g[6] * dp_filtered;
+}
+
+// twin.servo.flow_compensation: the command over the orifice law's load factor (span 0: off).
+inline double flow_compensation(double u, double dp, double span) {
+  if (span == 0.0) return u;
+  const double ratio = u > 0.0 ? 1.0 - dp / span : 1.0 + dp / span;
+  return u / std::sqrt(ratio > 0.1 ? ratio : 0.1);
+}
+
+constexpr int N_ENERGY = 9;
 using Powers = std::array<double, N_ENERGY>;
 
 // The facility's model, built by Pinocchio's URDF parser from the very text the Python model
@@ -198,7 +270,7 @@ class Kernel {
          Mat2 dashpot_position, Vec1 dashpot_angle, Vec1 dashpot_coefficient,
          double oil_column_stiffness, double oil_column_damping, Mat2 joint_springs,
          Mat2 joint_damping, Mat2 hysteretic, Vec1 q_eq, double t0, double dt, Vec1 command, double after_end,
-         bool per_element)
+         bool per_element, Vec1 servo, Vec1 controller, double stroke_zero, Vec1 table_point, double half_stroke)
       : model_(model_of(urdf, gravity)),
         data_(model_),
         nv_(model_.nv),
@@ -211,7 +283,9 @@ class Kernel {
         t0_(t0),
         dt_(dt),
         after_end_(after_end),
-        per_element_(per_element) {
+        per_element_(per_element),
+        stroke_zero_(stroke_zero),
+        half_stroke_(half_stroke) {
     if (joint_springs.shape(1) != 4)
       throw std::invalid_argument("joint_springs: expected rows (index, stiffness, damping, rest)");
     for (size_t i = 0; i < joint_springs.shape(0); ++i)
@@ -230,7 +304,20 @@ class Kernel {
                              hysteretic(i, 2), hysteretic(i, 3), hysteretic(i, 4),
                              hysteretic(i, 5), hysteretic(i, 6)});
     ni_ = static_cast<int>(hysteretic_.size());
-    n_ = 2 * nv_ + ni_;
+    has_servo_ = servo.size() > 0;
+    if (has_servo_) {
+      expect_size(servo, 14, "servo");
+      expect_size(controller, 9, "controller");
+      expect_size(table_point, 2, "table_point");
+      const double *v = servo.data();
+      servo_ = {v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13]};
+      for (int i = 0; i < 7; ++i) gains_[i] = controller(i);
+      alpha_ = controller(7);
+      span_ = controller(8);
+      px_ = table_point(0);
+      py_ = table_point(1);
+    }
+    n_ = 2 * nv_ + ni_ + (has_servo_ ? 4 : 0);
     expect_size(q_eq, nv_, "q_eq");
     q_eq_.assign(q_eq.data(), q_eq.data() + nv_);
     if (!(dt > 0) || !std::isfinite(dt) || !std::isfinite(t0))
@@ -319,13 +406,49 @@ class Kernel {
       dz[2 * nv_ + j] = bouc_wen_rate(h, ud, z_j);
       hysteresis += (1.0 - h.alpha) * h.stiffness * z_j * ud;
     }
-    const double force = command_at(t);
+    double force;
+    if (has_servo_) {
+      const int o = 2 * nv_ + ni_;
+      const ServoRates r = servo_rates(servo_, Q_[3], Qd[3], z[o], z[o + 1], z[o + 2], z[o + 3], held_);
+      force = r.force;
+      dz[o] = r.xd;
+      dz[o + 1] = r.xdd;
+      dz[o + 2] = r.pad;
+      dz[o + 3] = r.pbd;
+      power[4] = r.supply;
+      power[5] = r.throttling;
+      power[6] = r.leakage;
+      power[7] = r.compression;
+      power[8] = r.friction;
+    } else {
+      force = command_at(t);
+      for (int c = 4; c < N_ENERGY; ++c) power[c] = 0.0;
+    }
     const double soil = accelerations(Q_.data(), Qd, force, dz.data() + nv_);
     for (int i = 0; i < nv_; ++i) dz[i] = Qd[i];
     power[0] = slide_force(force, Q_[3], Qd[3], k4_, d4_) * Qd[3];
     power[1] = soil;
     power[2] = joint_dissipation;
     power[3] = hysteresis;
+  }
+
+  // The controller at grid time t with the state y and f(t, y) in f (twin.kernels.python's
+  // `_controller`): tick k reads the stroke, its rate, the table's acceleration and the
+  // high-passed pressure difference; the command of tick `apply` reaches the spool.
+  void control(std::int64_t k, std::int64_t apply, const State &y, const State &f, const double *reference) {
+    if (k >= 0) {
+      const int o = 2 * nv_ + ni_;
+      const double th = q_eq_[2] + y[2], w = y[nv_ + 2], stroke = q_eq_[3] + y[3], stroke_rate = y[nv_ + 3];
+      const double a = table_acceleration_x(std::cos(th), std::sin(th), px_ + stroke, py_, f[nv_], w, f[nv_ + 2],
+                                            stroke_rate, f[nv_ + 3]);
+      const double dp = y[o + 2] - y[o + 3];
+      filtered_ = alpha_ * (filtered_ + dp - previous_);
+      previous_ = dp;
+      u_ = commands_[k] = flow_compensation(
+          controller_command(gains_, reference + 4 * k, stroke - stroke_zero_, stroke_rate, a, filtered_), dp,
+          span_);
+    }
+    if (apply >= 0) held_ = std::min(1.0, std::max(-1.0, commands_[apply]));
   }
 
   // Pinocchio's configuration and velocity of (Q, Q') into q_, v_ (the frames of accelerations).
@@ -392,17 +515,8 @@ class Kernel {
       // the accelerations at the samples, evaluated afresh at (t_i, y_i) as the Python kernel
       // does; not counted as the integrator's evaluations
       const std::int64_t counted = evaluations_;
-      for (size_t i = 0; i < n; ++i) {
-        std::copy(states + m * i, states + m * (i + 1), y.begin());
-        rhs(t_out(i), y, f1_, scratch_);
-        std::copy(f1_.begin() + nv_, f1_.begin() + 2 * nv_, qdd + nv_ * i);
-        command[i] = command_at(t_out(i));
-        for (int j = 0; j < nv_; ++j) Q_[j] = q_eq_[j] + y[j];
-        set_configuration(Q_.data(), y.data() + nv_);
-        pinocchio::forwardKinematics(model_, data_, q_, v_);  // once, for both energies
-        mechanical[2 * i] = pinocchio::computeKineticEnergy(model_, data_);
-        mechanical[2 * i + 1] = pinocchio::computePotentialEnergy(model_, data_);
-      }
+      for (size_t i = 0; i < n; ++i) command[i] = command_at(t_out(i));
+      sample_energies(t_out.data(), n, states, qdd, mechanical);
       evaluations_ = counted;
     }
     return nb::make_tuple(Out2(states, {n, m}, own_states), Out2(qdd, {n, size_t(nv_)}, own_qdd),
@@ -410,9 +524,107 @@ class Kernel {
                           Out2(mechanical, {n, 2}, own_mech));
   }
 
+  // The closed loop (twin.kernels.python.PythonKernel.run with the servo): Dormand-Prince from
+  // one time of the event grid to the next (twin.servo.event_grid: samples, ticks, delayed
+  // commands), the controller at each; returns what `run` does at the output samples.
+  nb::tuple run_servo(Vec1 grid, Vec1 output, Vec1 tick, Vec1 apply, Mat2 reference, Vec1 y0, double rtol,
+                      Vec1 atol, std::int64_t max_steps) {
+    if (!has_servo_) throw std::invalid_argument("run_servo: the kernel has no servo");
+    const size_t g_count = grid.shape(0);
+    const size_t m = static_cast<size_t>(n_);
+    expect_size(y0, m, "y0");
+    expect_size(atol, m, "atol");
+    expect_size(output, g_count, "output");
+    expect_size(tick, g_count, "tick");
+    expect_size(apply, g_count, "apply");
+    if (reference.shape(1) != 4) throw std::invalid_argument("reference: expected rows (d_r, v_r, a_r, j_r)");
+    size_t n = 0;
+    for (size_t g = 0; g < g_count; ++g) n += output(g) >= 0 ? 1 : 0;
+    if (g_count < 2 || n < 2) throw std::invalid_argument("grid: need >= 2 output samples");
+    State tol(atol.data(), atol.data() + m);
+    for (size_t i = 0; i < m; ++i)
+      if (!(tol[i] > 0) || !std::isfinite(tol[i]))
+        throw std::invalid_argument("atol[" + std::to_string(i) + "]: must be finite and > 0");
+    const std::vector<double> ref(reference.data(), reference.data() + reference.size());
+    commands_.assign(reference.shape(0), 0.0);
+    evaluations_ = 0;
+    steps_ = rejected_ = 0;
+    auto *states = new double[n * m];
+    auto *qdd = new double[n * nv_];
+    auto *mechanical = new double[n * 2];
+    auto *command = new double[n];
+    auto *energy = new double[n * N_ENERGY];
+    nb::capsule own_states(states, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_qdd(qdd, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_mech(mechanical, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_cmd(command, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_energy(energy, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    std::vector<double> t_samples(n);
+    State y(y0.data(), y0.data() + m);
+    double x = grid(0);
+    const int o = 2 * nv_ + ni_;
+    held_ = u_ = filtered_ = 0.0;
+    previous_ = y[o + 2] - y[o + 3];
+    energy_.fill(0.0);
+    {
+      nb::gil_scoped_release release;
+      rhs(x, y, f1_, scratch_);  // the sensors at the start: not the integrator's evaluation
+      --evaluations_;
+      control(static_cast<std::int64_t>(tick(0)), static_cast<std::int64_t>(apply(0)), y, f1_, ref.data());
+      rhs(x, y, k1_, p1_);
+      size_t out = 0;
+      for (size_t g = 0;; ++g) {
+        if (g > 0) {
+          control(static_cast<std::int64_t>(tick(g)), static_cast<std::int64_t>(apply(g)), y, k1_, ref.data());
+          if (apply(g) >= 0 && g + 1 < g_count) rhs(x, y, k1_, p1_);  // the spool's new command
+        }
+        const double stroke = q_eq_[3] + y[3];
+        if (!(std::abs(stroke) < half_stroke_))
+          throw std::runtime_error("the piston reached its end cap at t = " + std::to_string(grid(g)) +
+                                   " s (stroke " + std::to_string(stroke) + " m, half-stroke " +
+                                   std::to_string(half_stroke_) + " m)");
+        if (output(g) >= 0) {
+          std::copy(y.begin(), y.end(), states + m * out);
+          std::copy(energy_.begin(), energy_.end(), energy + N_ENERGY * out);
+          command[out] = u_;
+          t_samples[out] = grid(g);
+          ++out;
+        }
+        if (g + 1 == g_count) break;
+        dopri5_to(x, y, grid(g + 1), rtol, tol, max_steps);
+      }
+      const std::int64_t counted = evaluations_;
+      sample_energies(t_samples.data(), n, states, qdd, mechanical);
+      evaluations_ = counted;
+    }
+    return nb::make_tuple(Out2(states, {n, m}, own_states), Out2(qdd, {n, size_t(nv_)}, own_qdd),
+                          Out1(command, {n}, own_cmd), Out2(energy, {n, size_t(N_ENERGY)}, own_energy),
+                          Out2(mechanical, {n, 2}, own_mech));
+  }
+
+  // Q'' at the samples, evaluated afresh at (t_i, y_i) as the Python kernel does, and the kinetic
+  // and gravity's potential energy there (Pinocchio's).
+  void sample_energies(const double *t, size_t n, const double *states, double *qdd, double *mechanical) {
+    const size_t m = static_cast<size_t>(n_);
+    State y(m);
+    for (size_t i = 0; i < n; ++i) {
+      std::copy(states + m * i, states + m * (i + 1), y.begin());
+      rhs(t[i], y, f1_, scratch_);
+      std::copy(f1_.begin() + nv_, f1_.begin() + 2 * nv_, qdd + nv_ * i);
+      for (int j = 0; j < nv_; ++j) Q_[j] = q_eq_[j] + y[j];
+      set_configuration(Q_.data(), y.data() + nv_);
+      pinocchio::forwardKinematics(model_, data_, q_, v_);  // once, for both energies
+      mechanical[2 * i] = pinocchio::computeKineticEnergy(model_, data_);
+      mechanical[2 * i + 1] = pinocchio::computePotentialEnergy(model_, data_);
+    }
+  }
+
   std::int64_t evaluations() const { return evaluations_; }
   std::int64_t steps() const { return steps_; }
   std::int64_t rejected() const { return rejected_; }
+
+  // The held valve command [-] the servo's spool follows (for single evaluations in tests).
+  void set_valve_command(double command) { held_ = command; }
 
   // One evaluation, for tests: z' at (t, z) (the evaluation is counted).
   Out1 rhs_py(double t, Vec1 z) {
@@ -582,6 +794,13 @@ class Kernel {
   Elements springs_, dashpots_;
   double k4_, d4_, t0_, dt_, after_end_;
   bool per_element_;
+  double stroke_zero_, half_stroke_;
+  bool has_servo_ = false;
+  Servo servo_{};
+  std::array<double, 7> gains_{};
+  double alpha_ = 0.0, span_ = 0.0, px_ = 0.0, py_ = 0.0;
+  double held_ = 0.0, u_ = 0.0, filtered_ = 0.0, previous_ = 0.0;  // the controller's work data
+  std::vector<double> commands_;
   std::vector<JointSpring> joint_springs_;
   std::vector<DampingEntry> joint_damping_;
   std::vector<Hysteretic> hysteretic_;
@@ -601,16 +820,22 @@ NB_MODULE(twin_kernel, m) {
   m.attr("n_energy") = N_ENERGY;
   nb::class_<Kernel>(m, "Kernel")
       .def(nb::init<const std::string &, Vec1, Vec1, Vec1, Mat2, Vec1, Vec1, Mat2, Vec1, Vec1,
-                    double, double, Mat2, Mat2, Mat2, Vec1, double, double, Vec1, double, bool>(),
+                    double, double, Mat2, Mat2, Mat2, Vec1, double, double, Vec1, double, bool, Vec1, Vec1,
+                    double, Vec1, double>(),
            nb::arg("urdf"), nb::arg("gravity"), nb::arg("spring_sums"), nb::arg("dashpot_sums"),
            nb::arg("spring_position"), nb::arg("spring_angle"), nb::arg("spring_coefficient"),
            nb::arg("dashpot_position"), nb::arg("dashpot_angle"), nb::arg("dashpot_coefficient"),
            nb::arg("oil_column_stiffness"), nb::arg("oil_column_damping"),
            nb::arg("joint_springs"), nb::arg("joint_damping"), nb::arg("hysteretic"), nb::arg("q_eq"), nb::arg("t0"),
-           nb::arg("dt"), nb::arg("command"), nb::arg("after_end"), nb::arg("per_element"))
+           nb::arg("dt"), nb::arg("command"), nb::arg("after_end"), nb::arg("per_element"), nb::arg("servo"),
+           nb::arg("controller"), nb::arg("stroke_zero"), nb::arg("table_point"), nb::arg("half_stroke"))
       .def("run", &Kernel::run, nb::arg("t_out"), nb::arg("y0"), nb::arg("rtol"), nb::arg("atol"),
            nb::arg("max_steps"))
+      .def("run_servo", &Kernel::run_servo, nb::arg("grid"), nb::arg("output"), nb::arg("tick"),
+           nb::arg("apply"), nb::arg("reference"), nb::arg("y0"), nb::arg("rtol"), nb::arg("atol"),
+           nb::arg("max_steps"))
       .def("rhs", &Kernel::rhs_py, nb::arg("t"), nb::arg("z"))
+      .def("set_valve_command", &Kernel::set_valve_command, nb::arg("command"))
       .def("powers", &Kernel::powers_py, nb::arg("t"), nb::arg("z"))
       .def("command_at", &Kernel::command_at, nb::arg("t"))
       .def_prop_ro("size", &Kernel::size)

@@ -20,6 +20,7 @@ from .energy import EnergyAudit, energy_audit
 from .facility import Facility
 from .files import write_atomic, write_together
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
+from .servo import ServoHistory
 from .specimens import SpecimenResponse, specimen_response
 
 __all__ = ["COORDINATES", "LimitCheck", "Peak", "Result", "coordinates", "format_limit_table"]
@@ -91,6 +92,8 @@ class Result:
     energy : EnergyAudit, the run's energy balance (`twin.energy`)
     specimen : SpecimenResponse of the facility's flexible specimen (`twin.specimens`), None
         with a rigid payload
+    servo : ServoHistory of the servo drive (`twin.servo`: valve command and opening, chamber
+        pressures, flows), None with the open-loop drives
     stats : integrator figures (rhs evaluations, wall time [s], tolerances)
     """
 
@@ -112,14 +115,15 @@ class Result:
     internal: np.ndarray = field(repr=False)
     energy: EnergyAudit = field(repr=False)
     specimen: SpecimenResponse | None = field(default=None, repr=False)
+    servo: ServoHistory | None = field(default=None, repr=False)
     stats: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
     def of_run(cls, facility, record, drive, *, scale, t, q, qd, qdd, actuator_force, equilibrium,
-               internal, energy, mechanical, stats) -> "Result":
+               internal, energy, mechanical, stats, servo=None) -> "Result":
         """Assemble a Result from a run's histories, deriving the table, specimen, sensors and
         the energy audit (``energy``: the kernels' integrated powers, ``mechanical``: kinetic and
-        gravity's potential energy at the samples)."""
+        gravity's potential energy at the samples; ``servo``: the servo drive's `ServoHistory`)."""
         ref = drive.reference
         a, b = facility.table_offset
         slide = np.column_stack([q[:, SLIDE_INDEX], np.zeros_like(t)])
@@ -150,6 +154,7 @@ class Result:
             internal=np.array(internal, dtype=float),
             energy=energy_audit(facility, arrays[1], energy, np.asarray(mechanical), stats["rtol"]),
             specimen=response,
+            servo=servo,
             stats=MappingProxyType(dict(stats)),
         )
 
@@ -175,6 +180,14 @@ class Result:
             out["base_acc"] = (s.base_acceleration, "m/s^2")
             out["base_shear"] = (s.base_shear, "N")
             out["specimen_moment"] = (s.overturning_moment, "N m")
+        if self.servo is not None:
+            v = self.servo
+            out["valve_command"] = (v.command, "1")
+            out["valve_opening"] = (v.valve_opening, "1")
+            out["pressure_a"] = (v.pressure_a, "Pa")
+            out["pressure_b"] = (v.pressure_b, "Pa")
+            out["flow_a"] = (v.flow_a, "m^3/s")
+            out["flow_b"] = (v.flow_b, "m^3/s")
         out["actuator_force"] = (self.actuator_force, "N")
         out["overturning_moment"] = (self.overturning_moment, "N m")
         out["table_acc_x"] = (self.table_acceleration[:, 0], "m/s^2")
@@ -193,15 +206,25 @@ class Result:
 
     def limit_checks(self) -> list:
         """Demands against the facility's limits (those it states): stroke, velocity, table
-        acceleration, actuator force, overturning moment."""
+        acceleration, actuator force, overturning moment; with the servo drive also the valve
+        command against its saturation (|u| <= 1) and the chamber pressures' excursion from
+        mid-pressure against half the supply-return range (a chamber reaching supply or
+        return)."""
         limits = self.facility.limits
         demands = (("stroke", np.abs(self.q[:, SLIDE_INDEX]).max(), "m"),
                    ("velocity", np.abs(self.qd[:, SLIDE_INDEX]).max(), "m/s"),
                    ("acceleration", np.abs(self.table_acceleration[:, 0]).max(), "m/s^2"),
                    ("actuator_force", np.abs(self.actuator_force).max(), "N"),
                    ("overturning_moment", np.abs(self.overturning_moment).max(), "N m"))
-        return [LimitCheck(name, float(demand), getattr(limits, name), unit)
-                for name, demand, unit in demands if getattr(limits, name) is not None]
+        checks = [LimitCheck(name, float(demand), getattr(limits, name), unit)
+                  for name, demand, unit in demands if getattr(limits, name) is not None]
+        if self.servo is not None:
+            servo, history = self.facility.servo, self.servo
+            middle, half_range = servo.pressure_range()
+            excursion = max(np.abs(history.pressure_a - middle).max(), np.abs(history.pressure_b - middle).max())
+            checks += [LimitCheck("valve_command", float(np.abs(history.command).max()), 1.0, "1"),
+                       LimitCheck("chamber_pressure", float(excursion), half_range, "Pa")]
+        return checks
 
     # --- files ------------------------------------------------------------------------------
     def to_csv(self, path) -> Path:

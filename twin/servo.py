@@ -30,7 +30,9 @@ pressure, and sets
 
 with ``d_r, v_r, a_r, j_r`` the reference generator's (`reference_at`: exact integrals and slope
 of the piecewise-linear reference acceleration of `twin.reference_motion`) and HP a first-order
-high-pass (backward Euler, `highpass_step`). ``K_jf j_r`` feeds forward the flow that
+high-pass (backward Euler, `highpass_step`); the command is then divided by the orifice law's
+load factor (`flow_compensation`: the same opening passes less flow against the load, more with
+it) and saturated at +-1. ``K_jf j_r`` feeds forward the flow that
 compresses the oil column (the reference is known before the test, so its jerk is exact); the
 issue's three-variable law is the case ``K_jf = 0``. `default_tuning` derives every gain from
 the linear model of the facility.
@@ -44,8 +46,8 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-__all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "controller_command", "default_tuning",
-           "event_grid", "highpass_alpha", "highpass_step", "piston_force", "reference_at", "servo_rates",
+__all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "controller_command", "default_tuning",
+           "event_grid", "flow_compensation", "highpass_alpha", "highpass_step", "piston_force", "reference_at", "servo_rates",
            "table_acceleration_x"]
 
 # Each parameter's SI unit, as the facility file's [servo] section must give it.
@@ -55,7 +57,7 @@ SERVO_UNITS = {
     "leakage": "m^3/(s Pa)", "valve_frequency": "Hz", "valve_damping": "1", "valve_delay": "s",
     "viscous_friction": "N s/m", "coulomb_friction": "N", "friction_velocity": "m/s",
     "transition_pressure": "Pa", "relief_conductance": "m^3/(s Pa)", "controller_rate": "Hz",
-    "pressure_highpass": "Hz",
+    "pressure_highpass": "Hz", "flow_compensation": "1",
     "displacement_gain": "1/m", "velocity_gain": "s/m", "acceleration_gain": "s^2/m",
     "velocity_feedforward": "s/m", "acceleration_feedforward": "s^2/m", "jerk_feedforward": "s^3/m",
     "pressure_gain": "1/Pa",
@@ -102,7 +104,8 @@ class Servo:
     [N] of the seals, smoothed over friction_velocity [m/s]; transition_pressure p_t of the
     orifice law [Pa]; relief_conductance G of the anti-cavitation and relief valves
     [m^3/(s Pa)]; controller_rate [Hz]; pressure_highpass: the corner of the differential
-    pressure's high-pass [Hz]; gains (`ServoGains`; None: `default_tuning`'s, see `tuned`).
+    pressure's high-pass [Hz]; flow_compensation: 1 to divide the command by the load's flow
+    factor (`flow_compensation`), 0 not to; gains (`ServoGains`; None: `default_tuning`'s, see `tuned`).
     """
 
     supply_pressure: float
@@ -124,6 +127,7 @@ class Servo:
     relief_conductance: float = 0.0
     controller_rate: float = 1024.0
     pressure_highpass: float = 0.5
+    flow_compensation: float = 1.0
     gains: ServoGains | None = None
 
     def __post_init__(self):
@@ -139,6 +143,8 @@ class Servo:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"servo: {name} = {getattr(self, name)!r} must be > 0 [{SERVO_UNITS[name]}]")
+        if self.flow_compensation not in (0.0, 1.0):
+            raise ValueError(f"servo: flow_compensation = {self.flow_compensation!r} must be 1 (on) or 0 (off)")
         if not self.supply_pressure > self.return_pressure:
             raise ValueError(f"servo: supply_pressure = {self.supply_pressure!r} Pa must exceed "
                              f"return_pressure = {self.return_pressure!r} Pa")
@@ -192,10 +198,10 @@ class Servo:
         """A (P_s - P_r), the stall force [N]."""
         return self.piston_area * (self.supply_pressure - self.return_pressure)
 
-    @property
-    def flow_gain(self) -> float:
-        """dQ/dx at null with no load, `no_load_flow` [m^3/s per unit opening]."""
-        return self.no_load_flow
+    def pressure_range(self) -> tuple:
+        """``(mid-pressure (P_s + P_r)/2, half the range (P_s - P_r)/2)`` [Pa]: a chamber's
+        excursion from the first reaching the second is a chamber at supply or return."""
+        return 0.5 * (self.supply_pressure + self.return_pressure), 0.5 * (self.supply_pressure - self.return_pressure)
 
     def numbers(self) -> tuple:
         """The actuator's numbers in the order of the kernels' ``servo`` rows (`servo_rates`)."""
@@ -216,8 +222,9 @@ def servo_rates(n, stroke, stroke_rate, x, xd, pa, pb, command):
 
     n : `Servo.numbers`; stroke Q4 [m] and its rate [m/s]; spool x [-] and its rate [1/s];
     chamber pressures [Pa]; command: the held, saturated valve command [-].
-    Returns ``(force [N] on the table along the slide, x', x'', p_A', p_B', powers)`` with the
-    powers [W] ``(hydraulic supply, valve throttling, leakage, oil compression, seal friction)``.
+    Returns ``(force [N] on the table along the slide, x', x'', p_A', p_B', powers, flows)`` with
+    the powers [W] ``(hydraulic supply, valve throttling, leakage, oil compression, seal
+    friction)`` and the valve's flows into the chambers ``(Q_A, Q_B)`` [m^3/s].
     """
     Ps, Pr, A, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, G = n
     xdd = wv * wv * (command - x) - 2.0 * zv * wv * xd
@@ -246,7 +253,37 @@ def servo_rates(n, stroke, stroke_rate, x, xd, pa, pb, command):
     force = A * (pa - pb) - friction
     powers = (supply, throttling, leak * (pa - pb), pa * va * pad / beta + pb * vb * pbd / beta,
               friction * stroke_rate)
-    return force, xd, xdd, pad, pbd, powers
+    return force, xd, xdd, pad, pbd, powers, (qa, qb)
+
+
+@dataclass(frozen=True)
+class ServoHistory:
+    """The servo's channels of a run (n_times,): the controller's valve ``command`` [-] (before
+    the saturation at +-1), the spool's ``valve_opening`` [-], the chamber pressures
+    ``pressure_a``, ``pressure_b`` [Pa] and the valve's ``flow_a``, ``flow_b`` into them [m^3/s]."""
+
+    command: np.ndarray
+    valve_opening: np.ndarray
+    pressure_a: np.ndarray
+    pressure_b: np.ndarray
+    flow_a: np.ndarray
+    flow_b: np.ndarray
+
+    @property
+    def pressure_difference(self) -> np.ndarray:
+        """p_A - p_B [Pa]."""
+        return self.pressure_a - self.pressure_b
+
+    @classmethod
+    def of_run(cls, servo: Servo, stroke, stroke_rate, states, command) -> "ServoHistory":
+        """From a run's stroke [m], its rate [m/s], the servo states (n_times x 4, `twin.kernels.SERVO_STATES`)
+        and the controller's command (n_times,) [-]."""
+        n = servo.numbers()
+        flows = np.array([servo_rates(n, q, qd, x, xd, pa, pb, 0.0)[6]
+                          for q, qd, (x, xd, pa, pb) in zip(stroke.tolist(), stroke_rate.tolist(), states.tolist())])
+        flows = flows.reshape(-1, 2)
+        arrays = [np.array(v, dtype=float) for v in (command, states[:, 0], states[:, 2], states[:, 3])]
+        return cls(*arrays, flows[:, 0].copy(), flows[:, 1].copy())
 
 
 def piston_force(servo: Servo, stroke_rate, pa, pb):
@@ -270,6 +307,18 @@ def controller_command(g, d_r, v_r, a_r, j_r, d, v, a, dp_filtered):
     Kd, Kv, Ka, Kvf, Kaf, Kjf, Kdp = g
     return (Kd * (d_r - d) + Kv * (v_r - v) + Ka * (a_r - a) + Kvf * v_r + Kaf * a_r + Kjf * j_r
             - Kdp * dp_filtered)
+
+
+def flow_compensation(u, pressure_difference, span):
+    """The valve command that gives the flow ``u`` asks for under load [-]: ``u / sqrt(1 -
+    sign(u) (p_A - p_B) / span)`` with ``span = P_s - P_r`` [Pa] (the orifice law's flow at
+    opening x under the load pressure is ``x sqrt(1 - sign(x) dp / span)`` times the no-load
+    one), the root floored at a tenth; ``span = 0`` leaves u as it is. At no load it is u, so
+    the linear model does not see it."""
+    if span == 0.0:
+        return u
+    ratio = 1.0 - pressure_difference / span if u > 0.0 else 1.0 + pressure_difference / span
+    return u / math.sqrt(ratio if ratio > 0.1 else 0.1)
 
 
 def highpass_step(alpha, previous_output, value, previous_value):
@@ -365,20 +414,22 @@ class ServoDrive:
         `twin.static_equilibrium`."""
         s = self.servo
         holding = -facility.oil_column_stiffness * float(q_eq[3]) / s.piston_area
-        middle = 0.5 * (s.supply_pressure + s.return_pressure)
+        middle = s.pressure_range()[0]
         return float(q_eq[3]), [0.0, 0.0, middle + 0.5 * holding, middle - 0.5 * holding]
 
     def controller_numbers(self) -> tuple:
-        """The kernels' controller row: the seven gains, the high-pass's alpha, rate [Hz], delay [s]."""
+        """The kernels' controller row: the seven gains, the high-pass's alpha, the span of
+        `flow_compensation` [Pa] (0: off)."""
         s = self.servo
-        return (*s.gains.as_tuple(), highpass_alpha(s), s.controller_rate, s.valve_delay)
+        span = (s.supply_pressure - s.return_pressure) if s.flow_compensation else 0.0
+        return (*s.gains.as_tuple(), highpass_alpha(s), span)
 
 
 def default_tuning(facility, servo: Servo | None = None, *, damping: float = 0.5,
                    displacement_bandwidth: float = 1.0) -> ServoGains:
     """Gains for ``servo`` on ``facility`` (default its own) from the linear model of the loop:
-    rigid reaction mass, valve flow gain ``K_q`` at null (``v_nl`` = `Servo.no_load_velocity`
-    per unit command), oil column ``k_oil`` = `Servo.oil_column_stiffness` between the masses,
+    rigid reaction mass, valve flow gain at null (``v_nl`` = `Servo.no_load_velocity` per unit
+    command), oil column ``k_oil`` = `Servo.oil_column_stiffness` between the masses,
     ``w_h^2 = k_oil (1/m_table + 1/m_reaction)``. With ``a = s^2 d``, ``d / u = v_nl / (s (1 +
     s^2 / w_h^2))`` and the loop's characteristic polynomial
     ``s^3 / w_h^2 + v_nl K_A s^2 + (1 + v_nl K_v) s + v_nl K_d`` (``K_A`` the acceleration-like
@@ -388,10 +439,12 @@ def default_tuning(facility, servo: Servo | None = None, *, damping: float = 0.5
       at ``damping`` [-] (0.5 by default, against the issue's >= 0.3 once the valve's lag takes
       its share);
     - displacement gain ``K_d = 2 pi displacement_bandwidth / v_nl`` (1 Hz: the stroke's drift);
-    - feed-forwards that make the reference path the characteristic polynomial itself (a flat
-      magnitude and phase where the valve is fast): ``K_vf = 1 / v_nl``, ``K_af = K_A`` (it
-      undoes the pressure feedback's share of the table's own inertia), ``K_jf = 1 / (v_nl w_h^2)``
-      (the oil column's compression flow).
+    - feed-forwards that make the reference path the characteristic polynomial itself (flat
+      magnitude and phase): ``K_vf = 1 / v_nl``, ``K_af = K_A`` (it undoes the pressure
+      feedback's share of the table's own inertia), ``K_jf = 1 / (v_nl w_h^2)`` (the oil
+      column's compression flow); then the valve's second order and the hold's half period
+      inverted on the velocity path, ``v_r (1 + (2 zeta_v / w_v + T/2) s + s^2 / w_v^2) / v_nl``,
+      which adds ``(2 zeta_v / w_v + T/2) / v_nl`` to ``K_af`` and ``1 / (v_nl w_v^2)`` to ``K_jf``.
 
     The reaction mass's mass is its URDF link's [kg].
     """
@@ -399,11 +452,12 @@ def default_tuning(facility, servo: Servo | None = None, *, damping: float = 0.5
     if servo is None:
         raise ValueError(f"default_tuning: {facility.name} has no [servo]; pass a Servo")
     m_table = facility.table_mass
-    m_reaction = facility.model.inertias[1].mass
-    w_h = math.sqrt(servo.oil_column_stiffness * (1.0 / m_table + 1.0 / m_reaction))
+    w_h = math.sqrt(servo.oil_column_stiffness * (1.0 / m_table + 1.0 / facility.reaction_mass_mass))
+    w_v = 2.0 * math.pi * servo.valve_frequency
     v_nl = servo.no_load_velocity
     k_total = 2.0 * damping / (v_nl * w_h)
+    valve_lead = 2.0 * servo.valve_damping / w_v + 0.5 / servo.controller_rate
     return ServoGains(displacement=2.0 * math.pi * displacement_bandwidth / v_nl, velocity=0.0, acceleration=0.0,
-                      velocity_feedforward=1.0 / v_nl, acceleration_feedforward=k_total,
-                      jerk_feedforward=1.0 / (v_nl * w_h * w_h),
+                      velocity_feedforward=1.0 / v_nl, acceleration_feedforward=k_total + valve_lead / v_nl,
+                      jerk_feedforward=(1.0 / (w_h * w_h) + 1.0 / (w_v * w_v)) / v_nl,
                       pressure=k_total * servo.piston_area / m_table)

@@ -25,7 +25,7 @@ from .drive import make_drive, slide_force
 from .dynamics import SLIDE_INDEX
 from .records import Record
 from .results import Result
-from .servo import piston_force
+from .servo import ServoHistory, piston_force
 
 __all__ = ["DEFAULT_ATOL_SCALE", "simulate"]
 
@@ -115,9 +115,11 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
 
     q = run.states[:, layout.position] + q_eq
     qd = run.states[:, layout.velocity]
+    servo = None
     if layout.n_servo:
-        servo_states = run.states[:, layout.servo]
-        actuator_force = piston_force(the_drive.servo, qd[:, SLIDE_INDEX], servo_states[:, 2], servo_states[:, 3])
+        states = run.states[:, layout.servo]
+        actuator_force = piston_force(the_drive.servo, qd[:, SLIDE_INDEX], states[:, 2], states[:, 3])
+        servo = ServoHistory.of_run(the_drive.servo, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], states, run.command)
     else:
         actuator_force = slide_force(run.command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
                                      facility.oil_column_stiffness, facility.oil_column_damping)
@@ -125,7 +127,7 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
         facility, record, the_drive, scale=scale, t=t_out, q=q, qd=qd, qdd=run.qdd,
         actuator_force=actuator_force,
         equilibrium=q_eq, internal=run.states[:, layout.internal], energy=run.energy,
-        mechanical=run.mechanical,
+        mechanical=run.mechanical, servo=servo,
         stats=dict(the_kernel.stats, wall_time_s=wall_time, rtol=rtol, atol=atol.tolist(),
                    kernel=kernel, integrator=_INTEGRATORS[kernel]))
     if not result.energy.closes:

@@ -19,6 +19,7 @@ import functools
 
 import numpy as np
 
+from ..servo import event_grid, reference_at
 from .python import MAX_STEPS_PER_SAMPLE
 from .state import KernelRun, StateLayout
 
@@ -69,7 +70,18 @@ class CompiledKernel:
             raise RuntimeError(f"compiled kernel unavailable: {reason}")
         springs, dashpots = facility.springs, facility.dashpots
         joint_springs, joint_damping, hysteretic = facility.resolved_elements.arrays()
-        self.layout = StateLayout.of(facility)
+        self.layout = StateLayout.of(facility, drive.kind)
+        self.drive = drive
+        self.servo = drive.kind == "servo"
+        if self.servo:
+            servo, controller = drive.servo.numbers(), drive.controller_numbers()
+            stroke_zero, half_stroke = drive.start(facility, q_eq)[0], drive.servo.half_stroke
+            oil_column = (0.0, 0.0)  # the chambers are the oil column
+            t0, dt, command, after_end = 0.0, 1.0, np.zeros(2), 0.0
+        else:
+            servo, controller, stroke_zero, half_stroke = (), (), 0.0, 0.0
+            oil_column = (facility.oil_column_stiffness, facility.oil_column_damping)
+            t0, dt, command, after_end = float(drive.t[0]), float(drive.t[1] - drive.t[0]), drive.command, drive.after_end
         self._kernel = module.Kernel(
             urdf=facility.urdf, gravity=_c(facility.model.gravity.vector),
             spring_sums=_sums(facility.spring_sums), dashpot_sums=_sums(facility.dashpot_sums),
@@ -77,11 +89,11 @@ class CompiledKernel:
             spring_coefficient=_c(springs.coefficient),
             dashpot_position=_c(dashpots.position).reshape(-1, 2), dashpot_angle=_c(dashpots.angle),
             dashpot_coefficient=_c(dashpots.coefficient),
-            oil_column_stiffness=facility.oil_column_stiffness,
-            oil_column_damping=facility.oil_column_damping,
+            oil_column_stiffness=oil_column[0], oil_column_damping=oil_column[1],
             joint_springs=_c(joint_springs), joint_damping=_c(joint_damping), hysteretic=_c(hysteretic),
-            q_eq=_c(q_eq), t0=float(drive.t[0]), dt=float(drive.t[1] - drive.t[0]),
-            command=_c(drive.command), after_end=float(drive.after_end), per_element=per_element)
+            q_eq=_c(q_eq), t0=t0, dt=dt, command=_c(command), after_end=float(after_end), per_element=per_element,
+            servo=_c(servo), controller=_c(controller), stroke_zero=float(stroke_zero),
+            table_point=_c(drive.table_point if self.servo else (0.0, 0.0)), half_stroke=float(half_stroke))
         if self._kernel.size != self.layout.size:
             raise RuntimeError(f"twin_kernel's state has {self._kernel.size} components, "
                                f"twin.kernels.state {self.layout.size}: reinstall twin")
@@ -92,7 +104,13 @@ class CompiledKernel:
         Returns a `KernelRun`, as `PythonKernel.run`; ``progress`` is accepted for
         `PythonKernel`'s interface (a compiled run is over in a fraction of a second).
         """
-        return KernelRun(*self._kernel.run(_c(t_out), _c(z0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))
+        if not self.servo:
+            return KernelRun(*self._kernel.run(_c(t_out), _c(z0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))
+        servo = self.drive.servo
+        grid, output, tick, apply = event_grid(t_out, servo.controller_rate, servo.valve_delay)
+        reference = reference_at(self.drive.reference, grid[tick >= 0])
+        return KernelRun(*self._kernel.run_servo(_c(grid), _c(output), _c(tick), _c(apply), _c(reference), _c(z0),
+                                                 float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""
@@ -105,6 +123,10 @@ class CompiledKernel:
     def command_at(self, t: float) -> float:
         """F_cmd(t) [N], the C++ mirror of `Drive.command_at`."""
         return self._kernel.command_at(float(t))
+
+    def set_valve_command(self, command: float):
+        """The servo's held valve command [-] for `rhs` and `powers` (`PythonKernel.held`)."""
+        self._kernel.set_valve_command(float(command))
 
     @property
     def stats(self) -> dict:

@@ -16,7 +16,7 @@ import pinocchio as pin
 from scipy.integrate import ode
 
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
-from ..servo import controller_command, event_grid, highpass_step, reference_at, servo_rates, table_acceleration_x
+from ..servo import controller_command, event_grid, flow_compensation, highpass_step, reference_at, servo_rates, table_acceleration_x
 from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, KernelRun, StateLayout
 
 __all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
@@ -63,6 +63,10 @@ class PythonKernel:
         """F_cmd(t) [N] (`Drive.command_at`); the servo's held valve command [-]."""
         return self.held if self.servo else self.drive.command_at(t)
 
+    def set_valve_command(self, command: float):
+        """The servo's held valve command [-] for `rhs` and `powers`."""
+        self.held = float(command)
+
     def _rate(self, t, z) -> list:
         """z' at (t [s], z) on plain floats (the hot path); the energy powers [W] of
         `ENERGY_CHANNELS` are kept for the step callback."""
@@ -89,7 +93,7 @@ class PythonKernel:
         q = [a + b for a, b in zip(self.q_eq, z)]
         qd = z[nv:2 * nv]
         o = 2 * nv + self.layout.n_internal
-        force, dx, dxd, dpa, dpb, hydraulic = servo_rates(self._numbers, q[SLIDE_INDEX], qd[SLIDE_INDEX], z[o],
+        force, dx, dxd, dpa, dpb, hydraulic, _ = servo_rates(self._numbers, q[SLIDE_INDEX], qd[SLIDE_INDEX], z[o],
                                                           z[o + 1], z[o + 2], z[o + 3], self.held)
         if self._has_elements:
             external, internal_rates, joint_power, hysteresis = self.elements.forces(q, qd, z[2 * nv:o])
@@ -156,9 +160,15 @@ class PythonKernel:
         commands = np.zeros(t_out.size)
         commands[0] = self.command_at(float(t_out[0])) if control is None else self._u
 
+        half_stroke = self.drive.servo.half_stroke if self.servo else math.inf
+
         def sample(i, y):
             if control is not None and i > 0:
                 control(i, (y * units).tolist())
+            stroke = self.q_eq[SLIDE_INDEX] + y[SLIDE_INDEX] * unit_list[SLIDE_INDEX]
+            if not abs(stroke) < half_stroke:
+                raise RuntimeError(f"the piston reached its end cap at t = {grid[i]:.6g} s (stroke {stroke:.6g} m, "
+                                   f"half-stroke {half_stroke:g} m)")
             if output[i] > 0:
                 energies[output[i]] = energy
                 commands[output[i]] = self.command_at(float(grid[i])) if control is None else self._u
@@ -195,7 +205,7 @@ class PythonKernel:
         saturated at +-1)."""
         drive = self.drive
         gains = drive.servo.gains.as_tuple()
-        alpha = drive.controller_numbers()[7]
+        alpha, span = drive.controller_numbers()[7:]
         reference = reference_at(drive.reference, grid[tick >= 0]).tolist()
         commands = [0.0] * len(reference)
         nv, o = self._nv, 2 * self._nv + self.layout.n_internal
@@ -217,8 +227,9 @@ class PythonKernel:
                 memory["filtered"] = highpass_step(alpha, memory["filtered"], dp, memory["previous"])
                 memory["previous"] = dp
                 d_r, v_r, a_r, j_r = reference[k]
-                commands[k] = self._u = controller_command(gains, d_r, v_r, a_r, j_r, stroke - stroke_zero,
-                                                           stroke_rate, a, memory["filtered"])
+                u = controller_command(gains, d_r, v_r, a_r, j_r, stroke - stroke_zero, stroke_rate, a,
+                                       memory["filtered"])
+                commands[k] = self._u = flow_compensation(u, dp, span)
             j = int(apply[g])
             if j >= 0:
                 self.held = min(1.0, max(-1.0, commands[j]))
