@@ -43,7 +43,7 @@ def test_an_audit_missing_a_term_does_not_close(el_centro_runs):
     audit = result.energy
     # the same run with the dashpots' dissipation left out of the audit
     energy = np.column_stack([audit.actuator_work, 0 * audit.soil_dashpots, audit.joint_dashpots,
-                              audit.hysteresis])
+                              audit.hysteresis] + [np.zeros_like(audit.hysteresis)] * 5)
     mechanical = np.column_stack([audit.kinetic, -audit.gravity_work])
     broken = twin.energy.energy_audit(result.facility, result.q, energy, mechanical, 1e-6)
     assert not broken.closes and broken.max_residual > 0.5 * audit.soil_dashpots[-1]

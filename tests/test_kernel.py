@@ -241,5 +241,5 @@ def test_compiled_errors_name_the_argument(compiled):
     with pytest.raises(RuntimeError, match="integration failed at t = .*more than 1 steps"):
         kernel._kernel.run(t, np.zeros(n), 1e-10, atol * 1e-4, 1)
     with pytest.raises(ValueError, match="drive: command needs >= 2 samples"):
-        short = types.SimpleNamespace(t=drive.t, command=drive.command[:1], after_end=0.0)
+        short = types.SimpleNamespace(kind="stroke", t=drive.t, command=drive.command[:1], after_end=0.0)
         kernels.CompiledKernel(facility, short, np.zeros(4))

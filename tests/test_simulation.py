@@ -132,7 +132,7 @@ def test_initial_offsets_are_applied(eucentre):
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    (dict(drive="servo"), r"drive = 'servo': expected one of \('force', 'stroke'\)"),
+    (dict(drive="hydraulic"), r"drive = 'hydraulic': expected one of \('force', 'stroke', 'servo'\)"),
     (dict(rtol=0.0), r"rtol = 0.0: must be a number in \(0, 1\)"),
     (dict(rtol=1.5), r"rtol = 1.5: must be a number in \(0, 1\)"),
     (dict(t_end=-1.0), r"t_end = -1.0: must be a finite number > 0"),
