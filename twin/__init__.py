@@ -20,6 +20,7 @@ from .force_elements import BoucWen, HystereticSpring, JointDamping, JointSpring
 from .planning import Payload, Plan, plan
 from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
+from .servo import Servo, ServoGains, ServoHistory, default_tuning
 from .simulation import simulate
 from .specimens import Cantilever, RigidBlock, ShearFrame, SpecimenResponse
 from .tracking import Tracking, table_tracking
@@ -27,8 +28,8 @@ from .tracking import Tracking, table_tracking
 __all__ = [
     "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
-    "ReferenceMotion", "Result", "Sensitivity", "Sensor", "ShearFrame", "Cantilever", "RigidBlock", "Specimen", "SpecimenResponse", "Tracking", "calibrate",
-    "el_centro", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
+    "ReferenceMotion", "Result", "Sensitivity", "Sensor", "Servo", "ServoGains", "ServoHistory", "ShearFrame", "Cantilever", "RigidBlock", "Specimen", "SpecimenResponse", "Tracking", "calibrate",
+    "default_tuning", "el_centro", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
     "simulate", "static_equilibrium", "sweep", "table_tracking",
 ]
 __version__ = "0.1.0"

@@ -40,7 +40,9 @@ class Facility:
     """An immutable shaking-table facility (pin.Model + force elements + sensors + limits).
 
     Build one with `Facility.bundled` (or `Facility.eucentre`), `Facility.from_files` or
-    `Facility.from_parameters`.
+    `Facility.from_parameters`. ``servo`` (a `twin.Servo`, the facility file's ``[servo]``, or
+    None) is the actuator, servo-valve and controller of the closed-loop drive: its parameters,
+    ``no_load_velocity`` [m/s] and ``max_force`` [N].
     """
 
     name: str

@@ -1,7 +1,8 @@
 """Two kernels, one interface: `PythonKernel` (the readable reference) and `CompiledKernel`
 (src/twin_kernel.cpp), each built from ``(facility, drive, q_eq)`` with ``run(t_out, z0, rtol,
-atol) -> KernelRun``, ``rhs(t, z)``, ``powers(t, z)``, ``command_at(t)``, ``layout`` (`StateLayout`) and
-``stats``; `make_kernel` picks one by name.
+atol) -> KernelRun``, ``rhs(t, z)``, ``powers(t, z)``, ``command_at(t)``, ``set_valve_command(u)``
+(the servo's held command for single evaluations), ``layout`` (`StateLayout`) and ``stats``;
+`make_kernel` picks one by name.
 
 What the compiled kernel mirrors, with the Python definition it is cross-tested against
 (tests/test_kernel.py: single evaluations on random states and whole runs, to round-off):
@@ -19,6 +20,12 @@ C++ (src/twin_kernel.cpp)              Python
 ``Hysteretic``, ``bouc_wen_rate``      `twin.force_elements.HystereticSpring`, `BoucWen`
 joint powers in ``rhs``                `twin.force_elements.JointElements.forces`
 ``command_at``                         `twin.drive.Drive.command_at`
+``servo_rates``, ``orifice``           `twin.servo.servo_rates` (valve, chambers, friction)
+``table_acceleration_x``               `twin.servo.table_acceleration_x`
+``controller_command``                 `twin.servo.controller_command`
+``flow_compensation``                  `twin.servo.flow_compensation`
+``control`` (ticks, high-pass, hold)   `PythonKernel._controller`, `twin.servo.highpass_step`
+``run_servo`` (the event grid)         `PythonKernel.run`, `twin.servo.event_grid`, `reference_at`
 ``accelerations`` (frames, ABA)        `twin.dynamics.Dynamics.accelerations`, `to_body`, `to_world`
 ``rhs`` (state, energy powers)         `PythonKernel._rate`, `twin.kernels.state`
 energy quadrature in ``dopri5_to``     `PythonKernel.run`'s step callback, `DOPRI5_WEIGHTS`
@@ -29,10 +36,10 @@ from __future__ import annotations
 
 from .compiled import CompiledKernel, load
 from .python import MAX_STEPS_PER_SAMPLE, PythonKernel, integrate_on_grid
-from .state import ENERGY_CHANNELS, KernelRun, StateLayout
+from .state import ENERGY_CHANNELS, SERVO_STATES, KernelRun, StateLayout
 
 __all__ = ["CompiledKernel", "ENERGY_CHANNELS", "KERNELS", "KernelRun", "MAX_STEPS_PER_SAMPLE", "PythonKernel",
-           "StateLayout", "integrate_on_grid", "load", "make_kernel"]
+           "SERVO_STATES", "StateLayout", "integrate_on_grid", "load", "make_kernel"]
 
 KERNELS = {"compiled": CompiledKernel, "python": PythonKernel}
 
