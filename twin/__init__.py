@@ -9,6 +9,7 @@ Quick start::
 """
 from .analysis.calibration import Calibration, calibrate
 from .analysis.equilibrium import static_equilibrium
+from .analysis.closed_loop import DiscreteLinearModel
 from .analysis.linearize import LinearModel, linearize
 from .analysis.modes import FrequencyResponse, Mode, frequency_response, modes
 from .analysis.sensitivity import Sensitivity
@@ -25,7 +26,7 @@ from .specimens import Cantilever, RigidBlock, ShearFrame, SpecimenResponse
 from .tracking import Tracking, table_tracking
 
 __all__ = [
-    "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
+    "BoucWen", "Calibration", "DiscreteLinearModel", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
     "ReferenceMotion", "Result", "Sensitivity", "Sensor", "ShearFrame", "Cantilever", "RigidBlock", "Specimen", "SpecimenResponse", "Tracking", "calibrate",
     "el_centro", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",

@@ -40,12 +40,15 @@ from ..dynamics import SLIDE_INDEX, pinocchio_configuration, pinocchio_velocity
 from ..facility import state_vector
 from ..specimens import ShearFrame, plate_point
 from ..force_elements import JointElements, joint_coordinate, soil_wrench_jacobian
+from ..kernels.state import SERVO_STATES
 from .equilibrium import static_equilibrium
 
-__all__ = ["AccelerationJacobian", "INPUT_NAMES", "LinearModel", "acceleration_jacobian", "linearize",
-           "state_names"]
+__all__ = ["AccelerationJacobian", "INPUT_NAMES", "LinearModel", "SERVO_OUTPUTS", "acceleration_jacobian", "linearize",
+           "servo_plant", "state_names"]
 
 INPUT_NAMES = {"force": ("F",), "stroke": ("r", "r_dot")}
+# The servo plant's outputs beside `_output_rows`' (`servo_plant`).
+SERVO_OUTPUTS = ("valve_opening", "pressure_a", "pressure_b", "actuator_force")
 _QUARTER_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 
@@ -110,15 +113,16 @@ def state_names(facility) -> tuple:
     return tuple(names), tuple(units)
 
 
-def linearize(facility, *, drive: str = "force", q=None, qd=None,
-              actuator_force: float = 0.0) -> LinearModel:
+def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force: float = 0.0):
     """The linear model of ``facility`` about ``(q, qd)`` (default: static equilibrium, at rest),
-    internal states settled (z = A u).
+    internal states settled (z = A u): a `LinearModel`; with ``drive="servo"`` the digital
+    closed loop about the start of a run, a `twin.analysis.closed_loop.DiscreteLinearModel`
+    (`twin.analysis.closed_loop.servo_closed_loop`; ``q``, ``qd``, ``actuator_force`` not given).
 
     Parameters
     ----------
     facility : Facility
-    drive : "force" or "stroke"
+    drive : "force", "stroke" or "servo"
         Input ``u = F`` [N], or ``u = (r [m], r' [m/s])``; see the module docstring.
     q : (nv,), optional
         Operating point Q1, Q2 [m], Q3 [rad], Q4 [m], then the further joints' [m or rad];
@@ -128,39 +132,133 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None,
     actuator_force : float
         Command force at the operating point [N].
     """
+    if drive == "servo":
+        if q is not None or qd is not None or actuator_force != 0.0:
+            raise ValueError("linearize: drive = 'servo' is linearised about the start of a run "
+                             "(static equilibrium, valve closed); q, qd and actuator_force are not taken")
+        from .closed_loop import servo_closed_loop
+
+        return servo_closed_loop(facility)
     if drive not in INPUT_NAMES:
-        raise ValueError(f"drive = {drive!r}: expected one of {tuple(INPUT_NAMES)}")
+        raise ValueError(f"drive = {drive!r}: expected one of {(*INPUT_NAMES, 'servo')}")
     nv = facility.model.nv
     q = static_equilibrium(facility) if q is None else _coordinate_vector(facility, q, "q")
     qd = np.zeros(nv) if qd is None else _coordinate_vector(facility, qd, "qd")
     if not math.isfinite(actuator_force):
         raise ValueError(f"actuator_force = {actuator_force!r}: must be finite [N]")
     jac = acceleration_jacobian(facility, q, qd, actuator_force)
-    ni = jac.d_dinternal.shape[1]
-    n = 2 * nv + ni
-    A = np.zeros((n, n))
-    A[:nv, nv:2 * nv] = np.eye(nv)
-    A[nv:2 * nv, :nv] = jac.d_dq
-    A[nv:2 * nv, nv:2 * nv] = jac.d_dqd
-    A[nv:2 * nv, 2 * nv:] = jac.d_dinternal
-    A[2 * nv:, :] = _internal_rows(facility, q, qd)
+    A = _mechanical_rows(facility, jac, q, qd, 0)
     force_gain = (np.ones(1) if drive == "force"
                   else np.array([facility.oil_column_stiffness, facility.oil_column_damping]))
     dqdd_du = np.outer(jac.d_dforce, force_gain)
-    B = np.zeros((n, force_gain.size))
+    B = np.zeros((A.shape[0], force_gain.size))
     B[nv:2 * nv] = dqdd_du
-
-    names, units, rows = _output_rows(facility, q, qd, jac.qdd)
-    G = np.array(rows)  # d y / d (Q, Q', Q'') at the operating point
-    C = np.zeros((G.shape[0], n))
-    C[:, :2 * nv] = G[:, :2 * nv]
-    C += G[:, 2 * nv:] @ A[nv:2 * nv, :]
-    D = G[:, 2 * nv:] @ dqdd_du
+    names, units, C, D = _outputs(facility, q, qd, jac.qdd, A, dqdd_du)
     x_names, x_units = state_names(facility)
     return LinearModel(A=A, B=B, C=C, D=D, drive=drive, input_names=INPUT_NAMES[drive],
                        output_names=tuple(names), output_units=tuple(units),
                        operating_point=np.concatenate([q, qd]), mass_matrix=jac.mass_matrix,
                        state_names=x_names, state_units=x_units)
+
+
+def servo_plant(facility, servo=None) -> LinearModel:
+    """The servo drive's continuous plant about the start of a run (`twin.servo.ServoDrive.start`:
+    static equilibrium at rest, spool closed, chambers at mid-pressure +- half the holding
+    difference), input the held valve command ``u`` [-] (``drive = "valve"``).
+
+    State: the mechanical one (`linearize`'s, without the oil column k4, d4: the chambers are
+    the servo's) followed by `twin.kernels.state.SERVO_STATES` (spool x [-], x' [1/s], p_A, p_B
+    [Pa]), every one the deviation from the start. Outputs: `linearize`'s, then the spool
+    opening, both pressures and the piston's force on the table (``actuator_force`` [N]).
+
+    The linearised actuator (`twin.servo.servo_rates`):
+
+    - spool ``x'' = w_v^2 (u - x) - 2 zeta_v w_v x'``;
+    - flow gain of each chamber at x = 0: the critically centred valve's two lands meet there
+      with one-sided gains ``K_v phi(P_s - p_A)`` (x > 0) and ``K_v phi(p_A - P_r)`` (x < 0),
+      equal only at symmetric pressures; the model takes their mean, the gain a zero-mean
+      opening sees (the first harmonic of a small oscillation about null, and what a central
+      difference gives); at the holding pressures they differ by ~ holding / (P_s - P_r);
+    - pressure-flow coefficient: the lands pass Q = K_v x phi(dp), so dQ/dp = 0 at x = 0
+      (phi's laminar transition p_t only shapes phi itself); leakage ``C_l``; the relief and
+      anti-cavitation valves are shut (start pressures strictly between P_r and P_s, else a
+      ValueError);
+    - chambers ``p_A' = beta / V_A (Q_A - A Q4' - C_l (p_A - p_B))``, ``V_A = V_0 + A Q4``,
+      with the volume's derivative (the holding difference leaks: ``dp_A'/dQ4 = beta A C_l
+      (p_A - p_B) / V_A^2``), B mirrored;
+    - piston force ``A (p_A - p_B) - (c_v + F_c / v_f) Q4'`` (the seals' tanh at rest).
+
+    ``servo``: a `twin.Servo` (default the facility's).
+    """
+    from ..servo import ServoDrive, _orifice
+
+    servo = facility.servo if servo is None else servo
+    if servo is None:
+        raise ValueError(f"linearize: drive = 'servo': {facility.name} has no [servo] section")
+    nv = facility.model.nv
+    q, qd = static_equilibrium(facility), np.zeros(nv)
+    _, (_, _, pa, pb) = ServoDrive("servo", servo, None, tuple(facility.table_offset)).start(facility, q)
+    Ps, Pr, area, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, _ = servo.numbers()
+    for name, p in (("p_A", pa), ("p_B", pb)):
+        if not Pr < p < Ps:
+            raise ValueError(f"linearize: drive = 'servo': the start's {name} = {p:.6g} Pa lies outside the "
+                             f"return and supply pressures ({Pr:g}, {Ps:g}) Pa (the holding force exceeds the stall force)")
+    jac = acceleration_jacobian(facility, q, qd, area * (pa - pb), oil_column=False)
+    A = _mechanical_rows(facility, jac, q, qd, 4)
+    o = A.shape[0] - 4  # the servo's states
+    force = np.zeros(A.shape[0])  # d(piston force)/d(state)
+    force[nv + SLIDE_INDEX] = -(cv + Fc / vf)
+    force[o + 2], force[o + 3] = area, -area
+    A[nv:2 * nv] += np.outer(jac.d_dforce, force)
+    A[o, o + 1] = 1.0
+    A[o + 1, o:o + 2] = -wv * wv, -2.0 * zv * wv
+    stroke, leak = float(q[SLIDE_INDEX]), Cl * (pa - pb)
+    gain_a = 0.5 * Kv * (_orifice(Ps - pa, pt2) + _orifice(pa - Pr, pt2))
+    gain_b = -0.5 * Kv * (_orifice(pb - Pr, pt2) + _orifice(Ps - pb, pt2))
+    for row, volume, side, gain in ((o + 2, V0 + area * stroke, 1.0, gain_a), (o + 3, V0 - area * stroke, -1.0, gain_b)):
+        c = beta / volume  # p' = c (Q + side (-A Q4' - leak)), d(1/V)/dQ4 = -side A / V^2
+        A[row, SLIDE_INDEX] = c * area / volume * leak
+        A[row, nv + SLIDE_INDEX] = -side * c * area
+        A[row, o] = c * gain
+        A[row, o + 2:o + 4] = -side * c * Cl, side * c * Cl
+    B = np.zeros((A.shape[0], 1))
+    B[o + 1, 0] = wv * wv
+    names, units, C, D = _outputs(facility, q, qd, jac.qdd, A, np.zeros((nv, 1)))
+    servo_rows = np.zeros((4, A.shape[0]))
+    servo_rows[0, o], servo_rows[1, o + 2], servo_rows[2, o + 3] = 1.0, 1.0, 1.0
+    servo_rows[3] = force
+    x_names, x_units = state_names(facility)
+    return LinearModel(A=A, B=B, C=np.vstack([C, servo_rows]), D=np.vstack([D, np.zeros((4, 1))]), drive="valve",
+                       input_names=("u",), output_names=(*names, *SERVO_OUTPUTS),
+                       output_units=(*units, "1", "Pa", "Pa", "N"), operating_point=np.concatenate([q, qd]),
+                       mass_matrix=jac.mass_matrix, state_names=(*x_names, *SERVO_STATES),
+                       state_units=(*x_units, "1", "1/s", "Pa", "Pa"))
+
+
+def _mechanical_rows(facility, jac, q, qd, n_extra):
+    """A (n x n) with the mechanical rows filled (dQ' = Q', Q'' by ``jac``, the joint
+    elements' internal rates), ``n_extra`` further states (zero columns) after them."""
+    nv = facility.model.nv
+    ni = jac.d_dinternal.shape[1]
+    m = 2 * nv + ni
+    A = np.zeros((m + n_extra, m + n_extra))
+    A[:nv, nv:2 * nv] = np.eye(nv)
+    A[nv:2 * nv, :nv] = jac.d_dq
+    A[nv:2 * nv, nv:2 * nv] = jac.d_dqd
+    A[nv:2 * nv, 2 * nv:m] = jac.d_dinternal
+    A[2 * nv:m, :m] = _internal_rows(facility, q, qd)
+    return A
+
+
+def _outputs(facility, q, qd, qdd, A, dqdd_du):
+    """Names, units, C and D of the outputs of `_output_rows` for the state matrix ``A`` (its
+    Q'' rows) and the input's d Q'' / d u ``dqdd_du`` (nv x n_inputs)."""
+    nv = facility.model.nv
+    names, units, rows = _output_rows(facility, q, qd, qdd)
+    G = np.array(rows)  # d y / d (Q, Q', Q'') at the operating point
+    C = G[:, 2 * nv:] @ A[nv:2 * nv, :]
+    C[:, :2 * nv] += G[:, :2 * nv]
+    return names, units, C, G[:, 2 * nv:] @ dqdd_du
 
 
 def _coordinate_vector(facility, value, name: str) -> np.ndarray:
@@ -193,9 +291,11 @@ class AccelerationJacobian:
     d_dinternal: np.ndarray
 
 
-def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0) -> AccelerationJacobian:
+def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0, *,
+                          oil_column: bool = True) -> AccelerationJacobian:
     """Analytic Jacobian of Q'' w.r.t. (Q, Q', z, F) at (q (nv,) [m, rad], qd (nv,) [m/s, rad/s],
-    z = A u, F [N])."""
+    z = A u, F [N]); ``oil_column=False`` without the open-loop drives' k4, d4 (the servo
+    drive's, `twin.dynamics.Dynamics`)."""
     nv = facility.model.nv
     q, qd = state_vector(q, "q", nv), state_vector(qd, "qd", nv)
     x, y, th = (float(v) for v in q[:3])
@@ -203,7 +303,7 @@ def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0) -> Accel
     c, s = math.cos(th), math.sin(th)
     Rt = np.array([[c, s], [-s, c]])  # R^T: world -> body
     model, data = facility.model, facility.model.createData()
-    k4, d4 = facility.oil_column_stiffness, facility.oil_column_damping
+    k4, d4 = (facility.oil_column_stiffness, facility.oil_column_damping) if oil_column else (0.0, 0.0)
     elements = facility.resolved_elements
 
     q_pin = pinocchio_configuration(q)

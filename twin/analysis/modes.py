@@ -20,12 +20,16 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.linalg
 
+from ..dynamics import SLIDE_INDEX
 from .linearize import LinearModel, linearize
 
 __all__ = ["FrequencyResponse", "Mode", "OUTPUT_ALIASES", "format_modes", "free_decay", "frequency_response", "modes"]
 
 MOTION_NAMES = ("sliding", "vertical", "rocking", "oil column")
+# A `LinearModel`'s input unit by its drive ("valve": `servo_plant`'s valve command).
+INPUT_UNITS = {"force": "N", "stroke": "m", "valve": "1"}
 
 
 @dataclass(frozen=True)
@@ -57,16 +61,33 @@ class Mode:
 
 
 def modes(system, *, drive: str = "force") -> list:
-    """The modes of a `Facility` (linearised about its static equilibrium) or a `LinearModel`,
-    sorted by frequency. ``drive`` only matters for a Facility (A does not depend on it)."""
-    model = system if isinstance(system, LinearModel) else linearize(system, drive=drive)
-    eigenvalues, vectors = np.linalg.eig(model.A)
+    """The modes of a `Facility` (linearised about its static equilibrium), a `LinearModel` or a
+    `DiscreteLinearModel`, sorted by frequency. ``drive`` only matters for a Facility (A does
+    not depend on it among "force" and "stroke"; "servo" is the digital closed loop).
+
+    A discrete model's eigenvalues z map to ``lambda = ln(z) / dt`` (a pole at z = 0, a pure
+    delay of the loop with no continuous counterpart, is not listed). With the servo's states
+    (the valve's, the chambers', the controller's) a mode is named by its participation factors
+    ``|l_i r_i| / sum_j |l_j r_j|`` (left and right eigenvectors, independent of the states'
+    units), summed per group: a coordinate and its rate (`MOTION_NAMES`), the chambers' pressures
+    with Q4 ("oil column": they are its spring), the spool ("valve"), the high-pass and the
+    delayed commands ("controller"); the energy shares stay the coordinates' kinetic ones.
+    """
+    from .closed_loop import DiscreteLinearModel
+
+    model = system if isinstance(system, (LinearModel, DiscreteLinearModel)) else linearize(system, drive=drive)
+    eigenvalues, left, vectors = scipy.linalg.eig(model.A, left=True)
+    if isinstance(model, DiscreteLinearModel):
+        keep = np.abs(eigenvalues) > 1e-12
+        eigenvalues, left, vectors = np.log(eigenvalues[keep]) / model.dt, left[:, keep], vectors[:, keep]
     scale = max(np.abs(eigenvalues).max(), 1e-300)
     mass_diagonal = np.abs(np.diag(model.mass_matrix))
     nv = model.nv
     coordinates = model.coordinate_names
     units = model.state_units[:nv]
-    vectors = _internal_basis(eigenvalues, vectors, nv, scale)
+    servo = "valve_opening" in model.state_names
+    if not servo:
+        vectors = _internal_basis(eigenvalues, vectors, nv, scale)
     found = []
     for k, lam in enumerate(eigenvalues):
         if lam.imag < -1e-9 * scale:
@@ -83,7 +104,10 @@ def modes(system, *, drive: str = "force") -> list:
             shape = phi / phi[dominant]
         else:  # phi = 0: an internal state no coordinate feels (lambda = 0)
             share, shape = np.zeros(nv), np.zeros(nv, dtype=complex)
-        if rigid and internal.size and internal.max() > 1e-6 * np.abs(vectors[:, k]).max():
+        if servo:
+            totals = _participation(model.state_names, coordinates, left[:, k], vectors[:, k])
+            name = max(totals, key=totals.get)
+        elif rigid and internal.size and internal.max() > 1e-6 * np.abs(vectors[:, k]).max():
             name = model.state_names[2 * nv + int(np.argmax(internal))]  # a shift of a Bouc-Wen z
         found.append(Mode(
             name=name,
@@ -93,6 +117,34 @@ def modes(system, *, drive: str = "force") -> list:
             eigenvalue=complex(lam), shape=shape, energy_share=share, coordinates=coordinates, units=units))
     found.sort(key=lambda m: (m.frequency, m.damping_ratio))
     return _unique_names(found)
+
+
+def _participation(names, coordinates, left, right) -> dict:
+    """Group -> participation factor ``|l_i r_i|`` summed over its states (`modes` with the
+    servo): a coordinate with its rate, but Q4 ("stroke") apart from Q4' whose spring the
+    load pressure ``p_A - p_B`` is ("oil column"), the mean pressure ``(p_A + p_B) / 2``, the
+    spool ("valve"), the high-pass and delayed commands ("controller"), a Bouc-Wen variable by
+    its name. The pressures enter in the basis (load, mean): ``r' = T r``, ``l' = T^-T l``."""
+    product = left.conj() * right
+    a, b = names.index("pressure_a"), names.index("pressure_b")
+    la, lb, ra, rb = left[a].conj(), left[b].conj(), right[a], right[b]
+    totals = {"oil column": abs(0.5 * (la - lb) * (ra - rb)), "mean pressure": abs(0.5 * (la + lb) * (ra + rb))}
+    for i, state in enumerate(names):
+        coordinate = state[:-4] if state.endswith("_dot") else state
+        if i in (a, b):
+            continue
+        if coordinate in coordinates:
+            j = coordinates.index(coordinate)
+            group = ("oil column" if state.endswith("_dot") else "stroke") if j == SLIDE_INDEX else (
+                MOTION_NAMES[j] if j < len(MOTION_NAMES) else coordinate)
+        elif state.startswith("valve_opening"):
+            group = "valve"
+        elif state == "pressure_highpass" or state.startswith("valve_command"):
+            group = "controller"
+        else:  # a Bouc-Wen variable
+            group = state
+        totals[group] = totals.get(group, 0.0) + abs(product[i])
+    return totals
 
 
 def _internal_basis(eigenvalues, vectors, nv, scale):
@@ -184,6 +236,11 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
     a_ref`` for the stroke drive, so ``frequency`` > 0 there): a `FrequencyResponse`, or with
     ``output`` (a channel name, "table_acceleration" or "stroke") that one complex response
     (n_frequencies,).
+
+    ``drive="servo"`` (or a `DiscreteLinearModel`): the digital closed loop at
+    ``z = exp(i w dt)``, its reference generator driven by ``a_r = e^(i w t)`` (``v_r = a_r / (i w)``,
+    ``d_r = a_r / (i w)^2``, ``j_r = i w a_r``, `twin.analysis.closed_loop.reference_vector`),
+    the outputs sampled at the controller's ticks; 0 < ``frequency`` < half the controller's rate.
     """
     if isinstance(outputs, str):
         outputs = [outputs]
@@ -194,14 +251,21 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
             raise ValueError(f"frequency_response: outputs = {outputs!r} must be output names") from None
         if not outputs:
             raise ValueError("frequency_response: outputs = []: name at least one output")
-    if isinstance(system, LinearModel):
+    from .closed_loop import DiscreteLinearModel
+
+    if isinstance(system, (LinearModel, DiscreteLinearModel)):
         if output is not None:
             raise ValueError("frequency_response: output= is for a facility; give a LinearModel's outputs=")
+        if isinstance(system, DiscreteLinearModel):
+            return _closed_loop_response(system, frequency, outputs)
         return _model_response(system, frequency, outputs)
     if output is not None and outputs is not None:
         raise ValueError("frequency_response: give output= (one response) or outputs= (a FrequencyResponse), not both")
     names = [OUTPUT_ALIASES.get(output, output)] if output is not None else outputs
     model = linearize(system, drive=drive)
+    if drive == "servo":
+        scaled = _closed_loop_response(model, frequency, names)
+        return scaled if output is None else scaled.response[:, 0]
     response = _model_response(model, frequency, names)
     w = 2j * math.pi * response.frequency
     if drive == "force":
@@ -218,12 +282,7 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
 
 def _model_response(model: LinearModel, frequency, outputs=None) -> FrequencyResponse:
     """`frequency_response` of a `LinearModel`."""
-    try:
-        f = np.atleast_1d(np.asarray(frequency, dtype=float))
-    except (TypeError, ValueError):
-        raise ValueError(f"frequency = {frequency!r}: expected numbers [Hz]") from None
-    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f < 0):
-        raise ValueError(f"frequency: expected finite values >= 0 [Hz], got {np.asarray(frequency)!r}")
+    f = _frequencies(frequency)
     names = list(model.output_names) if outputs is None else list(outputs)
     rows = [model.output_index(n) for n in names]
     C, D = model.C[rows], model.D[rows]
@@ -233,8 +292,34 @@ def _model_response(model: LinearModel, frequency, outputs=None) -> FrequencyRes
         s = 2j * math.pi * fi
         H = C @ np.linalg.solve(s * np.eye(n) - model.A, model.B) + D
         response[i] = H[:, 0] if H.shape[1] == 1 else H[:, 0] + s * H[:, 1]
-    units = tuple(f"{model.output_units[r]}/{'N' if model.drive == 'force' else 'm'}" for r in rows)
+    units = tuple(f"{model.output_units[r]}/{INPUT_UNITS[model.drive]}" for r in rows)
     return FrequencyResponse(f, response, model.input_names[0], tuple(names), units)
+
+
+def _closed_loop_response(model, frequency, outputs=None) -> FrequencyResponse:
+    """`frequency_response` of a `DiscreteLinearModel` per unit of the reference acceleration."""
+    from .closed_loop import reference_vector
+
+    f = _frequencies(frequency)
+    nyquist = 0.5 / model.dt
+    if np.any(f <= 0) or np.any(f >= nyquist):
+        raise ValueError(f"frequency_response: the servo drive's response needs 0 < frequency < {nyquist:g} Hz "
+                         "(half the controller's rate; a static acceleration strokes without bound)")
+    names = list(model.output_names) if outputs is None else list(outputs)
+    response = np.einsum("fok,fk->fo", model.transfer(f, names), reference_vector(f))
+    units = tuple(f"{model.output_units[model.output_index(n)]}/(m/s^2)" for n in names)
+    return FrequencyResponse(f, response, "a_ref", tuple(names), units)
+
+
+def _frequencies(frequency) -> np.ndarray:
+    """``frequency`` as a 1-D array of finite values >= 0 [Hz], or a ValueError."""
+    try:
+        f = np.atleast_1d(np.asarray(frequency, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"frequency = {frequency!r}: expected numbers [Hz]") from None
+    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f < 0):
+        raise ValueError(f"frequency: expected finite values >= 0 [Hz], got {np.asarray(frequency)!r}")
+    return f
 
 
 def free_decay(t, x, *, floor: float = 1e-3):
