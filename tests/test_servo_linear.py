@@ -39,7 +39,7 @@ def test_plant_jacobian_matches_finite_differences_of_the_kernel(eucentre):
     z0[-4:] = drive.start(eucentre, q_eq)[1]
 
     def rate(v):
-        kernel.held = v[-1]
+        kernel.set_valve_command(v[-1])
         return np.array(kernel._servo_rate(0.0, list(v[:-1])))
 
     steps = np.array([1e-6, 1e-6, 1e-7, 1e-5, 1e-5, 1e-5, 1e-6, 1e-4, 1e-4, 1e-2, 1e3, 1e3, 1e-4])
@@ -54,7 +54,7 @@ def independent_closed_loop(facility, servo):
     mean of its two lands'), the valve a second-order transfer function, the zero-order hold
     by `control.sample_system` (with a half-tick fraction of the delay: sampled at T/2 and
     lifted by hand), the controller's gains, high-pass and integer delay as discrete transfer
-    functions. Returns the system from (d_r, v_r, a_r, j_r) to (table_acc_x, Q4, u)."""
+    functions, the flow compensation its slope at null. Returns the system from (d_r, v_r, a_r, j_r) to (table_acc_x, Q4, u)."""
     mech = twin.linearize(facility, drive="force")
     nv = mech.nv
     rows = np.vstack([np.eye(2 * nv)[[3, nv + 3]], mech.C[mech.output_index("table_acc_x")]])
@@ -106,7 +106,10 @@ def independent_closed_loop(facility, servo):
     alpha = 1.0 / (1.0 + 2 * math.pi * s.pressure_highpass * T)
     highpass = control.tf([alpha, -alpha], [1, -alpha], T, inputs="dp", outputs="hp")
     Kd, Kv, Ka, Kvf, Kaf, Kjf, Kdp = s.gains.as_tuple()
-    law = control.ss([], [], [], [[Kd, Kv + Kvf, Ka + Kaf, Kjf, -Kd, -Kv, -Ka, -Kdp]], T,
+    # the flow compensation's slope at null under the holding difference, its two branches' mean
+    span = s.supply_pressure - s.return_pressure
+    c = 0.5 * ((1 - (pa - pb) / span) ** -0.5 + (1 + (pa - pb) / span) ** -0.5) if s.flow_compensation else 1.0
+    law = control.ss([], [], [], [[c * g for g in (Kd, Kv + Kvf, Ka + Kaf, Kjf, -Kd, -Kv, -Ka, -Kdp)]], T,
                      inputs=["d_r", "v_r", "a_r", "j_r", "Q4", "Q4d", "acc", "hp"], outputs=["u"])
     return control.interconnect([sampled, *lines, highpass, law], inputs=["d_r", "v_r", "a_r", "j_r"],
                                 outputs=["acc", "Q4", "u"])
@@ -194,8 +197,8 @@ def test_closed_loop_model_and_errors(eucentre):
     assert model.input_names == ("d_r", "v_r", "a_r", "j_r")
     assert model.state_names[-5:] == ("valve_opening", "valve_opening_rate", "pressure_a", "pressure_b",
                                       "pressure_highpass")
-    assert {"table_acc_x", "Q4", "valve_opening", "pressure_a", "pressure_b", "actuator_force",
-            "valve_command"} <= set(model.output_names)
+    assert {"table_acc_x", "Q4", "valve_opening", "pressure_a", "pressure_b", "actuator_force", "flow_a",
+            "flow_b", "valve_command"} <= set(model.output_names)
     # at 0.5 Hz the loop follows the reference closely (the displacement loop's 1 Hz, the
     # feed-forwards): the stroke within 5 % of a_r / (i w)^2
     low = twin.frequency_response(eucentre, [0.5], drive="servo", output="stroke")[0]

@@ -8,7 +8,8 @@ state ``x_k``: stroke ``d`` (dQ4), rate ``v`` (Q4'), the table's absolute accele
 and the differential pressure ``p = p_A - p_B``. The backward-Euler high-pass
 ``y_k = alpha (y_(k-1) + p_k - p_(k-1))`` (`twin.servo.highpass_step`) is carried by one state,
 ``h_k = y_k - p_k``: ``y_k = alpha (h_(k-1) + p_k)``, ``h_k = alpha h_(k-1) + (alpha - 1) p_k``.
-The command ``u_k`` (`twin.servo.controller_command`, unsaturated) reaches the spool
+The command ``u_k`` (`twin.servo.controller_command`, then `twin.servo.flow_compensation`, a
+gain at null: `_compensation_gain`; unsaturated) reaches the spool
 ``tau = valve_delay = n T + e`` later (``0 <= e < T``) and is held to the next one's arrival,
 so over ``[t_k, t_(k+1))`` the spool sees ``u_(k-n-1)`` for ``e`` and ``u_(k-n)`` after it:
 
@@ -30,7 +31,7 @@ import numpy as np
 from scipy.linalg import expm, matrix_balance
 
 from ..dynamics import SLIDE_INDEX
-from ..servo import highpass_alpha
+from ..servo import flow_compensation, highpass_alpha
 from .linearize import LinearModel, servo_plant
 
 __all__ = ["DiscreteLinearModel", "REFERENCE_INPUTS", "reference_vector", "sampled_plant", "servo_closed_loop"]
@@ -144,6 +145,17 @@ def _state_scale(A) -> np.ndarray:
     return scale
 
 
+def _compensation_gain(servo, plant) -> float:
+    """d u / d u_law of `twin.servo.flow_compensation` at null under the start's holding
+    difference: its two branches' mean (as the lands' gains in `servo_plant`), 1 + O((dp /
+    span)^2); 1 with the compensation off."""
+    if not servo.flow_compensation:
+        return 1.0
+    span = servo.supply_pressure - servo.return_pressure
+    holding = plant.servo_start[2] - plant.servo_start[3]
+    return 0.5 * (flow_compensation(1.0, holding, span) - flow_compensation(-1.0, holding, span))
+
+
 def servo_closed_loop(facility, servo=None) -> DiscreteLinearModel:
     """The linearised digital closed loop of ``facility``'s servo drive (module docstring):
     `servo_plant` sampled at the controller's rate with its valve delay, the controller with
@@ -160,6 +172,7 @@ def servo_closed_loop(facility, servo=None) -> DiscreteLinearModel:
     nx, nv = plant.A.shape[0], plant.nv
     Kd, Kv, Ka, Kvf, Kaf, Kjf, Kdp = servo.gains.as_tuple()
     alpha = highpass_alpha(servo)
+    gain = _compensation_gain(servo, plant)
     stroke, rate = np.eye(nx)[SLIDE_INDEX], np.eye(nx)[nv + SLIDE_INDEX]
     acceleration = plant.C[plant.output_index("table_acc_x")]
     pressure = plant.C[plant.output_index("pressure_a")] - plant.C[plant.output_index("pressure_b")]
@@ -167,9 +180,9 @@ def servo_closed_loop(facility, servo=None) -> DiscreteLinearModel:
     h, delays = nx, slice(nx + 1, n)  # the high-pass's state, the past commands u_(k-1) ..
     # u_k = F X_k + K r_k
     F = np.zeros(n)
-    F[:nx] = -(Kd * stroke + Kv * rate + Ka * acceleration + Kdp * alpha * pressure)
-    F[h] = -Kdp * alpha
-    K = np.array([Kd, Kv + Kvf, Ka + Kaf, Kjf])
+    F[:nx] = -gain * (Kd * stroke + Kv * rate + Ka * acceleration + Kdp * alpha * pressure)
+    F[h] = -gain * Kdp * alpha
+    K = gain * np.array([Kd, Kv + Kvf, Ka + Kaf, Kjf])
     # X_(k+1) = A_o X_k + B_o u_k
     A_open = np.zeros((n, n))
     B_open = np.zeros(n)

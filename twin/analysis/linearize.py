@@ -48,7 +48,7 @@ __all__ = ["AccelerationJacobian", "INPUT_NAMES", "LinearModel", "SERVO_OUTPUTS"
 
 INPUT_NAMES = {"force": ("F",), "stroke": ("r", "r_dot")}
 # The servo plant's outputs beside `_output_rows`' (`servo_plant`).
-SERVO_OUTPUTS = ("valve_opening", "pressure_a", "pressure_b", "actuator_force")
+SERVO_OUTPUTS = ("valve_opening", "pressure_a", "pressure_b", "actuator_force", "flow_a", "flow_b")
 _QUARTER_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 
@@ -64,7 +64,8 @@ class LinearModel:
     ``operating_point`` (2 nv,) is (Q, Q'); the internal states are the settled ones there
     (`twin.force_elements.JointElements.settled`). ``mass_matrix``
     (nv x nv) is the generalised mass on Q at the operating point [kg, kg m, kg m^2], for
-    energy shares.
+    energy shares. ``servo_start``: `servo_plant`'s servo states there (x [-], x' [1/s], p_A,
+    p_B [Pa]), None for the other drives.
     """
 
     A: np.ndarray
@@ -79,6 +80,7 @@ class LinearModel:
     mass_matrix: np.ndarray
     state_names: tuple
     state_units: tuple
+    servo_start: tuple | None = None
 
     @property
     def nv(self) -> int:
@@ -169,7 +171,8 @@ def servo_plant(facility, servo=None) -> LinearModel:
     State: the mechanical one (`linearize`'s, without the oil column k4, d4: the chambers are
     the servo's) followed by `twin.kernels.state.SERVO_STATES` (spool x [-], x' [1/s], p_A, p_B
     [Pa]), every one the deviation from the start. Outputs: `linearize`'s, then the spool
-    opening, both pressures and the piston's force on the table (``actuator_force`` [N]).
+    opening, both pressures, the piston's force on the table (``actuator_force`` [N]) and the
+    valve's flows into the chambers (``flow_a``, ``flow_b`` [m^3/s]), as `twin.Result.channels`.
 
     The linearised actuator (`twin.servo.servo_rates`):
 
@@ -224,15 +227,16 @@ def servo_plant(facility, servo=None) -> LinearModel:
     B = np.zeros((A.shape[0], 1))
     B[o + 1, 0] = wv * wv
     names, units, C, D = _outputs(facility, q, qd, jac.qdd, A, np.zeros((nv, 1)))
-    servo_rows = np.zeros((4, A.shape[0]))
+    servo_rows = np.zeros((6, A.shape[0]))
     servo_rows[0, o], servo_rows[1, o + 2], servo_rows[2, o + 3] = 1.0, 1.0, 1.0
     servo_rows[3] = force
+    servo_rows[4, o], servo_rows[5, o] = gain_a, gain_b
     x_names, x_units = state_names(facility)
     return LinearModel(A=A, B=B, C=np.vstack([C, servo_rows]), D=np.vstack([D, np.zeros((4, 1))]), drive="valve",
                        input_names=("u",), output_names=(*names, *SERVO_OUTPUTS),
-                       output_units=(*units, "1", "Pa", "Pa", "N"), operating_point=np.concatenate([q, qd]),
+                       output_units=(*units, "1", "Pa", "Pa", "N", "m^3/s", "m^3/s"), operating_point=np.concatenate([q, qd]),
                        mass_matrix=jac.mass_matrix, state_names=(*x_names, *SERVO_STATES),
-                       state_units=(*x_units, "1", "1/s", "Pa", "Pa"))
+                       state_units=(*x_units, "1", "1/s", "Pa", "Pa"), servo_start=(0.0, 0.0, pa, pb))
 
 
 def _mechanical_rows(facility, jac, q, qd, n_extra):
