@@ -162,8 +162,8 @@ def test_frequency_response_matches_the_nonlinear_twins_h1(eucentre):
     The amplitude is small because the seals' Coulomb friction ``F_c tanh(v / v_f)`` linearises
     to ``F_c / v_f`` only for stroke rates well below v_f = 10 mm/s (here ~1 mm/s rms, the
     slope off by ~1 %); the valve's and chambers' nonlinearity is then ~1e-4. The estimate's
-    own error with 60 s of noise (29 segments) is ~1-3 %. Measured worst 1.9 % (8.5 Hz; 1.9 % at
-    five times the amplitude too, so it is the estimate's); bar 5 %."""
+    own error with 60 s of noise (57 half-overlapping segments) is ~1-2 %. Measured worst 1.8 %
+    (6.1 Hz; 1.9 % at five times the amplitude, so it is the estimate's); bar 5 %."""
     record = band_limited_noise(60.0, NOISE_RMS)
     run = twin.simulate(eucentre, record, drive="servo", baseline=None, kernel="python")
     a, y = run.reference_acceleration, run.table_acceleration[:, 0]
@@ -209,3 +209,16 @@ def test_closed_loop_model_and_errors(eucentre):
         twin.linearize(eucentre, drive="servo", actuator_force=1.0)
     with pytest.raises(ValueError, match="has no \\[servo\\] section"):
         servo_closed_loop(eucentre.modified(servo=None, note="no servo"))
+
+
+def test_cli_frf_and_servo_modes(tmp_path, capsys):
+    from twin.cli import main
+
+    assert main(["frf", "--points", "5", "--plots", "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    expected = twin.frequency_response(twin.Facility.eucentre(), [30.0], drive="servo", output="table_acceleration")[0]
+    assert f"{abs(expected):.5g}" in text.splitlines()[-2] and (tmp_path / "frf_servo_table_acc_x.png").stat().st_size > 0
+    assert main(["modes", "--drive", "servo"]) == 0
+    assert "oil column" in capsys.readouterr().out
+    assert main(["frf", "--f-min", "10", "--f-max", "1"]) == 2
+    assert "need 0 < f-min < f-max" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""The command line: a thin layer over the public API (``twin simulate | check | modes | view``).
+"""The command line: a thin layer over the public API (``twin simulate | check | modes | frf | view``).
 
 Exit codes: 0 done (every limit holds), 1 a limit is exceeded, 2 bad input, 3 the run failed
 (the integrator gave up, or the viewer's server did not start), 4 an internal error (a bug in
@@ -11,8 +11,11 @@ import sys
 import traceback
 from pathlib import Path
 
+import numpy as np
+
 from . import __version__
-from .analysis.modes import format_modes, modes
+from .analysis.modes import format_frequency_response, format_modes, frequency_response, modes
+from .drive import DRIVES
 from .facility import Facility, FacilityError, bundled_facilities
 from .planning import Payload, plan
 from .records import DEFAULT_RECORD_NOTE, RecordError, el_centro, read_record
@@ -107,7 +110,29 @@ def _payload(args):
 
 def _modes(args) -> int:
     facility = _with_specimen(load_facility(args.facility), args.specimen)
-    print(format_modes(modes(facility), title=f"{facility.name}: modes about the static equilibrium"))
+    about = ("the servo drive's digital closed loop about the start of a run" if args.drive == "servo"
+             else "the static equilibrium")
+    print(format_modes(modes(facility, drive=args.drive), title=f"{facility.name}: modes of {about}"))
+    return 0
+
+
+def _frf(args) -> int:
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
+    if not 0 < args.f_min < args.f_max or args.points < 2:
+        raise ValueError(f"--f-min {args.f_min:g} --f-max {args.f_max:g} --points {args.points}: "
+                         "need 0 < f-min < f-max [Hz] and at least 2 points")
+    f = np.geomspace(args.f_min, args.f_max, args.points)
+    response = frequency_response(facility, f, [args.output], drive=args.drive)
+    title = f"{facility.name}: {response.outputs[0]} per reference acceleration, drive {args.drive}"
+    print(format_frequency_response(response, title=title))
+    if args.plots:
+        from .viz.plots import bode_figure, save_figure  # lazy: matplotlib
+
+        found = modes(facility, drive=args.drive)
+        marks = [m.frequency for m in found if args.f_min <= m.frequency <= args.f_max]
+        fig = bode_figure({f"{response.outputs[0]} per reference acceleration, drive {args.drive}": response},
+                          mode_frequencies=marks, title=facility.name)
+        print(f"wrote {save_figure(fig, Path(args.out) / f'frf_{args.drive}_{response.outputs[0]}.png')}")
     return 0
 
 
@@ -198,7 +223,27 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
     modal.add_argument("--specimen", default=None, metavar="FILE.toml",
                        help="a specimen file ([specimen]) on the top plate: the coupled modes")
+    modal.add_argument("--drive", choices=DRIVES, default="force",
+                       help="'force' or 'stroke' (the same modes: the open-loop facility, default), "
+                            "'servo' (the closed loop: valve, chambers, digital controller)")
     modal.set_defaults(func=_modes)
+
+    frf = commands.add_parser("frf", parents=[after_command],
+                              help="frequency response per reference acceleration of the linearised drive")
+    frf.add_argument("--facility", default="eucentre",
+                     help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
+    frf.add_argument("--specimen", default=None, metavar="FILE.toml",
+                     help="a specimen file ([specimen]) on the top plate in place of the payload")
+    frf.add_argument("--drive", choices=DRIVES, default="servo", help="the drive (default servo)")
+    frf.add_argument("--output", default="table_acceleration",
+                     help="the response: table_acceleration (default), stroke, or a channel name "
+                          "(Q1, B_acc_x, valve_command ...)")
+    frf.add_argument("--f-min", type=float, default=0.5, help="lowest frequency [Hz] (default 0.5)")
+    frf.add_argument("--f-max", type=float, default=30.0, help="highest frequency [Hz] (default 30)")
+    frf.add_argument("--points", type=int, default=200, help="log-spaced frequencies (default 200)")
+    frf.add_argument("--plots", action="store_true", help="also write a Bode plot PNG to OUT")
+    frf.add_argument("--out", default="twin-results", help="output folder of --plots")
+    frf.set_defaults(func=_frf)
 
     view = commands.add_parser("view", parents=[after_command],
                                   help="the facility in meshcat: live on 127.0.0.1, or --html FILE")

@@ -25,7 +25,7 @@ import scipy.linalg
 from ..dynamics import SLIDE_INDEX
 from .linearize import LinearModel, linearize
 
-__all__ = ["FrequencyResponse", "Mode", "OUTPUT_ALIASES", "format_modes", "free_decay", "frequency_response", "modes"]
+__all__ = ["FrequencyResponse", "Mode", "OUTPUT_ALIASES", "format_frequency_response", "format_modes", "free_decay", "frequency_response", "modes"]
 
 MOTION_NAMES = ("sliding", "vertical", "rocking", "oil column")
 # A `LinearModel`'s input unit by its drive ("valve": `servo_plant`'s valve command).
@@ -294,6 +294,18 @@ def _model_response(model: LinearModel, frequency, outputs=None) -> FrequencyRes
         response[i] = H[:, 0] if H.shape[1] == 1 else H[:, 0] + s * H[:, 1]
     units = tuple(f"{model.output_units[r]}/{INPUT_UNITS[model.drive]}" for r in rows)
     return FrequencyResponse(f, response, model.input_names[0], tuple(names), units)
+
+
+def format_frequency_response(response: FrequencyResponse, *, title: str | None = None) -> str:
+    """A frequency response as aligned text, one line per frequency: magnitude and phase [deg]
+    of each output (the ``twin frf`` command)."""
+    lines = [title] if title else []
+    header = "".join(f"{'|' + n + '| [' + u + ']':>34}{'phase [deg]':>13}" for n, u in zip(response.outputs, response.units))
+    lines.append(f"{'f [Hz]':>10}{header}")
+    for i, f in enumerate(response.frequency):
+        values = "".join(f"{abs(h):>34.5g}{math.degrees(np.angle(h)):>13.2f}" for h in response.response[i])
+        lines.append(f"{f:>10.4g}{values}")
+    return "\n".join(lines)
 
 
 def _closed_loop_response(model, frequency, outputs=None) -> FrequencyResponse:
