@@ -165,7 +165,7 @@ def test_frequency_response_matches_the_nonlinear_twins_h1(eucentre):
     own error with 60 s of noise (57 half-overlapping segments) is ~1-2 %. Measured worst 1.8 %
     (6.1 Hz; 1.9 % at five times the amplitude, so it is the estimate's); bar 5 %."""
     record = band_limited_noise(60.0, NOISE_RMS)
-    run = twin.simulate(eucentre, record, drive="servo", baseline=None, kernel="python")
+    run = twin.simulate(eucentre, record, drive="servo", baseline=None)
     a, y = run.reference_acceleration, run.table_acceleration[:, 0]
     f, cross = signal.csd(a, y, fs=1 / DT, nperseg=2048)
     _, auto = signal.welch(a, fs=1 / DT, nperseg=2048)
@@ -222,3 +222,40 @@ def test_cli_frf_and_servo_modes(tmp_path, capsys):
     assert "oil column" in capsys.readouterr().out
     assert main(["frf", "--f-min", "10", "--f-max", "1"]) == 2
     assert "need 0 < f-min < f-max" in capsys.readouterr().err
+
+
+def test_friction_slope_is_the_gaussian_mean_of_the_tanh_slope(eucentre):
+    """Statistical linearisation of the seals' Coulomb term against a Monte Carlo mean of
+    ``F_c sech^2(v / v_f) / v_f`` (2e6 samples: ~1e-3 relative scatter), and its limits: the
+    slope at rest, and ``2 F_c / (sqrt(2 pi) sigma)`` once sigma >> v_f (to O((v_f / sigma)^2))."""
+    servo = eucentre.servo
+    vf, Fc, cv = servo.friction_velocity, servo.coulomb_friction, servo.viscous_friction
+    assert twin.servo.friction_slope(servo) == pytest.approx(cv + Fc / vf, rel=1e-15)
+    v = np.random.default_rng(4).normal(0.0, 0.02, 2_000_000)
+    sampled = cv + Fc / vf * np.mean(1.0 / np.cosh(v / vf) ** 2)
+    assert twin.servo.friction_slope(servo, 0.02) == pytest.approx(sampled, rel=5e-3)
+    sigma = 100 * vf
+    assert twin.servo.friction_slope(servo, sigma) - cv == pytest.approx(2 * Fc / (np.sqrt(2 * np.pi) * sigma), rel=1e-3)
+    with pytest.raises(ValueError, match="stroke_rate_rms = -1"):
+        twin.servo.friction_slope(servo, -1.0)
+
+
+def test_frequency_response_at_the_runs_level_matches_a_stronger_noise_run(eucentre):
+    """At 0.5 m/s^2 rms (0.05 g, a lab's low-level identification) the stroke rate (~3 cm/s
+    rms) is past the seals' smoothing velocity v_f = 1 cm/s, so the Coulomb friction's
+    equivalent damping is a fraction of its slope at rest: linearised at the run's measured
+    rms stroke rate (`stroke_rate_rms`) the FRF stays within 5 % of the H1 estimate
+    (measured 2.6 %; 4.4 % linearised at rest, and 14 % at rest with five times the
+    friction)."""
+    record = band_limited_noise(60.0, 0.5)
+    run = twin.simulate(eucentre, record, drive="servo")
+    a, y = run.reference_acceleration, run.table_acceleration[:, 0]
+    f, cross = signal.csd(a, y, fs=1 / DT, nperseg=2048)
+    _, auto = signal.welch(a, fs=1 / DT, nperseg=2048)
+    _, coherence = signal.coherence(a, y, fs=1 / DT, nperseg=2048)
+    band = (f >= 1) & (f <= 20) & (coherence > 0.98)
+    assert band.sum() > 60
+    level = float(run.qd[:, 3].std())
+    assert level > 2 * eucentre.servo.friction_velocity
+    H = twin.frequency_response(eucentre, f[band], drive="servo", output="table_acceleration", stroke_rate_rms=level)
+    np.testing.assert_array_less(np.abs(cross[band] / auto[band] - H) / np.abs(H), 0.05)

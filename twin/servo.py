@@ -47,7 +47,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 __all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "controller_command", "default_tuning",
-           "event_grid", "flow_compensation", "highpass_alpha", "highpass_step", "piston_force", "reference_at", "servo_rates",
+           "event_grid", "flow_compensation", "friction_slope", "highpass_alpha", "orifice", "highpass_step", "piston_force", "reference_at", "servo_rates",
            "table_acceleration_x"]
 
 # Each parameter's SI unit, as the facility file's [servo] section must give it.
@@ -212,8 +212,9 @@ class Servo:
                 self.relief_conductance)
 
 
-def _orifice(drop, transition2):
-    """phi(dp) sqrt(dp_r): ``dp / (dp^2 + p_t^2)^(1/4)`` [Pa^(1/2)], signed."""
+def orifice(drop, transition2):
+    """The orifice law per unit opening and rated flow, phi(dp) sqrt(dp_r) = ``dp / (dp^2 +
+    p_t^2)^(1/4)`` [Pa^(1/2)], signed; ``transition2`` is p_t^2 [Pa^2]."""
     return drop / math.sqrt(math.sqrt(drop * drop + transition2))
 
 
@@ -230,13 +231,13 @@ def servo_rates(n, stroke, stroke_rate, x, xd, pa, pb, command):
     xdd = wv * wv * (command - x) - 2.0 * zv * wv * xd
     opening = x if -1.0 <= x <= 1.0 else (1.0 if x > 1.0 else -1.0)
     if opening >= 0.0:  # supply -> A, B -> return
-        qa = Kv * opening * _orifice(Ps - pa, pt2)
-        qb = -Kv * opening * _orifice(pb - Pr, pt2)
+        qa = Kv * opening * orifice(Ps - pa, pt2)
+        qb = -Kv * opening * orifice(pb - Pr, pt2)
         supply = Ps * qa + Pr * qb
         throttling = (Ps - pa) * qa + (Pr - pb) * qb
     else:  # A -> return, supply -> B
-        qa = Kv * opening * _orifice(pa - Pr, pt2)
-        qb = -Kv * opening * _orifice(Ps - pb, pt2)
+        qa = Kv * opening * orifice(pa - Pr, pt2)
+        qb = -Kv * opening * orifice(Ps - pb, pt2)
         supply = Pr * qa + Ps * qb
         throttling = (Pr - pa) * qa + (Ps - pb) * qb
     # anti-cavitation (from return) and relief (to return) valves
@@ -292,6 +293,28 @@ def piston_force(servo: Servo, stroke_rate, pa, pb):
     friction = servo.viscous_friction * stroke_rate + servo.coulomb_friction * np.tanh(
         stroke_rate / servo.friction_velocity)
     return servo.piston_area * (pa - pb) - friction
+
+
+def friction_slope(servo: Servo, stroke_rate_rms: float = 0.0) -> float:
+    """The seals' friction linearised [N s/m]: ``c_f + F_c E[d tanh(v / v_f) / dv]`` over a
+    Gaussian stroke rate of standard deviation ``stroke_rate_rms`` [m/s] (statistical
+    linearisation; 0: the slope at rest, ``c_f + F_c / v_f``). The Coulomb term's equivalent
+    damping falls as ``2 F_c / (sqrt(2 pi) stroke_rate_rms)`` once the rate passes v_f, so a
+    linear model of a run at a given level needs that level."""
+    if not (math.isfinite(stroke_rate_rms) and stroke_rate_rms >= 0):
+        raise ValueError(f"stroke_rate_rms = {stroke_rate_rms!r}: must be a finite number >= 0 [m/s]")
+    vf = servo.friction_velocity
+    if stroke_rate_rms == 0.0:
+        return servo.viscous_friction + servo.coulomb_friction / vf
+    ratio = stroke_rate_rms / vf
+    if ratio <= 1.0:  # over the Gaussian: sech^2 is smooth on its scale
+        nodes, weights = np.polynomial.hermite_e.hermegauss(80)
+        mean = float(weights @ (1.0 / np.cosh(ratio * nodes) ** 2)) / math.sqrt(2.0 * math.pi)
+    else:  # over u = v / v_f, where sech^2 lives (|u| < 40 holds it to 1e-34)
+        nodes, weights = np.polynomial.legendre.leggauss(400)
+        u = 40.0 * nodes
+        mean = float(40.0 * weights @ (np.exp(-0.5 * (u / ratio) ** 2) / np.cosh(u) ** 2)) / (ratio * math.sqrt(2.0 * math.pi))
+    return servo.viscous_friction + servo.coulomb_friction / vf * mean
 
 
 def table_acceleration_x(c, s, px, py, x_dd, w, w_d, stroke_rate, stroke_dd):

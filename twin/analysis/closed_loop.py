@@ -156,16 +156,16 @@ def _compensation_gain(servo, plant) -> float:
     return 0.5 * (flow_compensation(1.0, holding, span) - flow_compensation(-1.0, holding, span))
 
 
-def servo_closed_loop(facility, servo=None) -> DiscreteLinearModel:
+def servo_closed_loop(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> DiscreteLinearModel:
     """The linearised digital closed loop of ``facility``'s servo drive (module docstring):
     `servo_plant` sampled at the controller's rate with its valve delay, the controller with
     ``servo``'s gains (default the facility's `twin.Servo`, `twin.servo.default_tuning`'s when it
-    gives none)."""
+    gives none); the seals' friction linearised at ``stroke_rate_rms`` [m/s] (`servo_plant`)."""
     servo = facility.servo if servo is None else servo
     if servo is None:
         raise ValueError(f"linearize: drive = 'servo': {facility.name} has no [servo] section")
     servo = servo.tuned(facility)
-    plant = servo_plant(facility, servo)
+    plant = servo_plant(facility, servo, stroke_rate_rms=stroke_rate_rms)
     dt = 1.0 / servo.controller_rate
     phi, gamma0, gamma1, n_whole = sampled_plant(plant, dt, servo.valve_delay)
     n_delay = n_whole + (1 if np.any(gamma1) else 0)

@@ -115,7 +115,8 @@ def state_names(facility) -> tuple:
     return tuple(names), tuple(units)
 
 
-def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force: float = 0.0):
+def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force: float = 0.0,
+              stroke_rate_rms: float = 0.0):
     """The linear model of ``facility`` about ``(q, qd)`` (default: static equilibrium, at rest),
     internal states settled (z = A u): a `LinearModel`; with ``drive="servo"`` the digital
     closed loop about the start of a run, a `twin.analysis.closed_loop.DiscreteLinearModel`
@@ -133,6 +134,9 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force
         Operating rates [m/s, m/s, rad/s, m/s, ...]; default 0.
     actuator_force : float
         Command force at the operating point [N].
+    stroke_rate_rms : float
+        ``drive="servo"``: the stroke rate's standard deviation [m/s] at which the seals'
+        Coulomb friction is linearised (`twin.servo.friction_slope`; 0: at rest).
     """
     if drive == "servo":
         if q is not None or qd is not None or actuator_force != 0.0:
@@ -140,7 +144,9 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force
                              "(static equilibrium, valve closed); q, qd and actuator_force are not taken")
         from .closed_loop import servo_closed_loop
 
-        return servo_closed_loop(facility)
+        return servo_closed_loop(facility, stroke_rate_rms=stroke_rate_rms)
+    if stroke_rate_rms != 0.0:
+        raise ValueError(f"linearize: stroke_rate_rms is for drive = 'servo' (its seals' friction), not {drive!r}")
     if drive not in INPUT_NAMES:
         raise ValueError(f"drive = {drive!r}: expected one of {(*INPUT_NAMES, 'servo')}")
     nv = facility.model.nv
@@ -163,7 +169,7 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force
                        state_names=x_names, state_units=x_units)
 
 
-def servo_plant(facility, servo=None) -> LinearModel:
+def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> LinearModel:
     """The servo drive's continuous plant about the start of a run (`twin.servo.ServoDrive.start`:
     static equilibrium at rest, spool closed, chambers at mid-pressure +- half the holding
     difference), input the held valve command ``u`` [-] (``drive = "valve"``).
@@ -189,11 +195,13 @@ def servo_plant(facility, servo=None) -> LinearModel:
     - chambers ``p_A' = beta / V_A (Q_A - A Q4' - C_l (p_A - p_B))``, ``V_A = V_0 + A Q4``,
       with the volume's derivative (the holding difference leaks: ``dp_A'/dQ4 = beta A C_l
       (p_A - p_B) / V_A^2``), B mirrored;
-    - piston force ``A (p_A - p_B) - (c_v + F_c / v_f) Q4'`` (the seals' tanh at rest).
+    - piston force ``A (p_A - p_B) - c_eq Q4'``, ``c_eq`` = `twin.servo.friction_slope`: the
+      seals' tanh at rest (``c_v + F_c / v_f``), or its statistical linearisation at a stroke
+      rate of standard deviation ``stroke_rate_rms`` [m/s].
 
     ``servo``: a `twin.Servo` (default the facility's).
     """
-    from ..servo import ServoDrive, _orifice
+    from ..servo import ServoDrive, friction_slope, orifice
 
     servo = facility.servo if servo is None else servo
     if servo is None:
@@ -210,14 +218,14 @@ def servo_plant(facility, servo=None) -> LinearModel:
     A = _mechanical_rows(facility, jac, q, qd, 4)
     o = A.shape[0] - 4  # the servo's states
     force = np.zeros(A.shape[0])  # d(piston force)/d(state)
-    force[nv + SLIDE_INDEX] = -(cv + Fc / vf)
+    force[nv + SLIDE_INDEX] = -friction_slope(servo, stroke_rate_rms)
     force[o + 2], force[o + 3] = area, -area
     A[nv:2 * nv] += np.outer(jac.d_dforce, force)
     A[o, o + 1] = 1.0
     A[o + 1, o:o + 2] = -wv * wv, -2.0 * zv * wv
     stroke, leak = float(q[SLIDE_INDEX]), Cl * (pa - pb)
-    gain_a = 0.5 * Kv * (_orifice(Ps - pa, pt2) + _orifice(pa - Pr, pt2))
-    gain_b = -0.5 * Kv * (_orifice(pb - Pr, pt2) + _orifice(Ps - pb, pt2))
+    gain_a = 0.5 * Kv * (orifice(Ps - pa, pt2) + orifice(pa - Pr, pt2))
+    gain_b = -0.5 * Kv * (orifice(pb - Pr, pt2) + orifice(Ps - pb, pt2))
     for row, volume, side, gain in ((o + 2, V0 + area * stroke, 1.0, gain_a), (o + 3, V0 - area * stroke, -1.0, gain_b)):
         c = beta / volume  # p' = c (Q + side (-A Q4' - leak)), d(1/V)/dQ4 = -side A / V^2
         A[row, SLIDE_INDEX] = c * area / volume * leak

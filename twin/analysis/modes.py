@@ -224,7 +224,8 @@ class FrequencyResponse:
 OUTPUT_ALIASES = {"table_acceleration": "table_acc_x", "stroke": "Q4"}
 
 
-def frequency_response(system, frequency, outputs=None, *, drive: str = "force", output: str | None = None):
+def frequency_response(system, frequency, outputs=None, *, drive: str = "force", output: str | None = None,
+                       stroke_rate_rms: float = 0.0):
     """The frequency response of a `LinearModel`, or of a `Facility` about its equilibrium.
 
     A `LinearModel`: ``H(i w) = C (i w I - A)^-1 B + D`` at ``frequency`` [Hz] for ``outputs``
@@ -240,7 +241,10 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
     ``drive="servo"`` (or a `DiscreteLinearModel`): the digital closed loop at
     ``z = exp(i w dt)``, its reference generator driven by ``a_r = e^(i w t)`` (``v_r = a_r / (i w)``,
     ``d_r = a_r / (i w)^2``, ``j_r = i w a_r``, `twin.analysis.closed_loop.reference_vector`),
-    the outputs sampled at the controller's ticks; 0 < ``frequency`` < half the controller's rate.
+    the outputs sampled at the controller's ticks; 0 < ``frequency`` < half the controller's rate;
+    ``stroke_rate_rms`` [m/s]: the level at which the seals' Coulomb friction is linearised
+    (`twin.servo.friction_slope`; 0, the default: at rest, for motions slower than its
+    smoothing velocity).
     """
     if isinstance(outputs, str):
         outputs = [outputs]
@@ -262,7 +266,7 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
     if output is not None and outputs is not None:
         raise ValueError("frequency_response: give output= (one response) or outputs= (a FrequencyResponse), not both")
     names = [OUTPUT_ALIASES.get(output, output)] if output is not None else outputs
-    model = linearize(system, drive=drive)
+    model = linearize(system, drive=drive, stroke_rate_rms=stroke_rate_rms)
     if drive == "servo":
         scaled = _closed_loop_response(model, frequency, names)
         return scaled if output is None else scaled.response[:, 0]
