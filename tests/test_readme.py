@@ -21,6 +21,7 @@ Left out, and why:
   the period bands, the viewer's 1000x, the 0.01 s of the record's samples.
 """
 import math
+from dataclasses import replace
 import re
 from pathlib import Path
 
@@ -361,3 +362,75 @@ def test_bench_readme_reports_drift(monkeypatch):
         f"stroke / compiled: rhs evaluations {evaluations} in the README, measured 1"]
     with pytest.raises(ValueError, match="no speed table between the markers"):
         readme.parse_table(README.replace(readme.END, ""))
+
+
+# --------------------------------------------------------------------------- the servo drive
+
+@pytest.fixture(scope="module")
+def servo_run(eucentre, record):
+    return twin.simulate(eucentre, record, drive="servo")
+
+
+def test_servo_actuator_figures(eucentre):
+    servo = eucentre.servo
+    k_oil, ratio = quoted(r"`4 β A² / V_t` at mid-stroke is ([\d.e]+) N/m for EUCENTRE's `\[servo\]` .*?, ([\d.]+) of the "
+                          r"open-loop drives' k4")
+    assert f"{servo.oil_column_stiffness:.2e}".replace("e+0", "e") == k_oil
+    assert_printed(servo.oil_column_stiffness / eucentre.oil_column_stiffness, ratio, "oil column over k4")
+    velocity, force = quoted(r"`no_load_velocity` \(([\d.]+) m/s: .*?`max_force` \(([\d.]+) MN\)")
+    assert_printed(servo.no_load_velocity, velocity, "no-load velocity [m/s]")
+    assert_printed(servo.max_force / 1e6, force, "stall force [MN]")
+
+
+def test_servo_modes_and_frequency_response(eucentre):
+    open_f, open_z, closed_f, closed_z, valve = quoted(
+        r"the oil column moves from ([\d.]+) Hz at ([\d.]+) % \(stroke drive\) to ([\d.]+) Hz at ([\d.]+) %; the "
+        r"valve pair sits at ([\d.]+) Hz")
+    stroke = next(m for m in twin.modes(eucentre, drive="stroke") if m.name == "oil column")
+    closed = {m.name: m for m in twin.modes(eucentre, drive="servo")}
+    assert_printed(stroke.frequency, open_f, "open-loop oil column [Hz]")
+    assert_printed(100 * stroke.damping_ratio, open_z, "open-loop oil column damping [%]")
+    assert_printed(closed["oil column"].frequency, closed_f, "closed-loop oil column [Hz]")
+    assert_printed(100 * closed["oil column"].damping_ratio, closed_z, "closed-loop oil column damping [%]")
+    assert_printed(closed["valve"].frequency, valve, "valve pair [Hz]")
+    low, high, stroke_low, stroke_high = quoted(r"in 1–10 Hz its magnitude stays within ([\d.]+)–([\d.]+) \(the stroke "
+                                                r"drive's ([\d.]+)–([\d.]+)\)")
+    f = np.geomspace(1.0, 10.0, 200)
+    servo = np.abs(twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration"))
+    open_loop = np.abs(twin.frequency_response(eucentre, f, drive="stroke", output="table_acceleration"))
+    assert_range(servo, low, high, "servo |H| over 1-10 Hz")
+    assert_range(open_loop, stroke_low, stroke_high, "stroke drive |H| over 1-10 Hz")
+
+
+def test_servo_tracking(eucentre, record, stroke_run, servo_run):
+    row = quoted(r"\| El Centro 1940 \(bundled\) +\| ([\d.]+) / ([\d.]+) +\| ([\d.]+) / ([\d.]+) +\|")
+    stroke, servo = twin.table_tracking(stroke_run), twin.table_tracking(servo_run)
+    for value, printed in zip((stroke.peak_ratio, stroke.nrmse, servo.peak_ratio, servo.nrmse), row):
+        assert_printed(value, printed, "El Centro tracking, stroke drive and servo")
+    peak, nrmse, peak_with, nrmse_with = quoted(r"Without the jerk feed-forward El Centro's peak ratio is ([\d.]+) and "
+                                                r"its NRMSE ([\d.]+) \(([\d.]+) and ([\d.]+) with\)")
+    gains = twin.default_tuning(eucentre)
+    plain = eucentre.modified(servo=eucentre.servo.with_gains(replace(gains, jerk_feedforward=0.0)), note="no jerk")
+    without = twin.table_tracking(twin.simulate(plain, record, drive="servo"))
+    assert_printed(without.peak_ratio, peak, "peak ratio without jerk feed-forward")
+    assert_printed(without.nrmse, nrmse, "NRMSE without jerk feed-forward")
+    assert_printed(servo.peak_ratio, peak_with, "servo peak ratio")
+    assert_printed(servo.nrmse, nrmse_with, "servo NRMSE")
+    (duration,) = quoted(r"The compiled servo run takes [\d.]+ s for El Centro's ([\d.]+) s")
+    assert_printed(record.t[-1], duration, "El Centro's duration [s]")
+
+
+def test_servo_saturation(eucentre):
+    rate, share = quoted(r"the achieved stroke rate stays at ([\d.]+) m/s \(([\d.]+) of the no-load velocity\)")
+    servo = eucentre.servo
+    dt, w = 0.002, 1.5 * servo.no_load_velocity / 0.3  # the notebook's tapered sine (notebooks/06)
+    t = np.arange(0.0, 14.0, dt)
+    ramp = np.clip(np.minimum(t / 3.0, (t[-1] - t) / 3.0), 0.0, 1.0)
+    stroke = 0.3 * ramp ** 2 * (3 - 2 * ramp) * np.sin(w * t)
+    sine = twin.Record(dt=dt, acc=np.gradient(np.gradient(stroke, dt), dt), name="tapered sine")
+    run = twin.simulate(eucentre, sine, drive="servo", baseline=None)
+    achieved = np.abs(run.qd[:, 3]).max()
+    assert_printed(achieved, rate, "saturated stroke rate [m/s]")
+    assert_printed(achieved / servo.no_load_velocity, share, "saturated stroke rate over the no-load velocity")
+    failed = {c.name for c in run.limit_checks() if not c.passed}
+    assert {"valve_command", "velocity", "chamber_pressure"} <= failed
