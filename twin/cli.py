@@ -235,7 +235,11 @@ def _facility_and_record(command):
     command.add_argument("--facility", default="eucentre",
                          help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
     command.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
-    command.add_argument("--drive", choices=("stroke", "force"), default="stroke")
+    command.add_argument("--drive", choices=("stroke", "force", "servo"), default="stroke",
+                         help="'stroke': the piston follows the reference stroke through the oil column "
+                              "(default); 'force': the table's mass times the reference acceleration; "
+                              "'servo': the closed servo-hydraulic loop of the facility's [servo] (valve, "
+                              "chambers, controller)")
     command.add_argument("--scale", type=float, default=1.0, help="factor on the record's acceleration")
 
 

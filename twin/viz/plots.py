@@ -26,7 +26,7 @@ __all__ = [
     "SPECTRUM_DAMPING", "SPECTRUM_PERIODS", "bode_figure", "comparison_figure",
     "convergence_figure", "coordinates_figure", "design_model_figure", "histories_figure",
     "hysteresis_figure", "impedance_figure", "imposed_computed_figure", "new_figure", "psa_figure",
-    "save_figure", "save_run_plots", "specimen_figure", "spectra_figure", "table_motion_figure",
+    "save_figure", "save_run_plots", "servo_figure", "specimen_figure", "spectra_figure", "table_motion_figure",
     "tracking_figure",
 ]
 
@@ -430,6 +430,38 @@ def impedance_figure(frequency, stiffness, damping, *, reference_stiffness, refe
     return _caption(fig, title)
 
 
+def servo_figure(result) -> Figure:
+    """The servo drive's valve and chambers against time: the controller's valve command
+    (before its saturation at +-1) and the spool's opening, the chamber pressures with the
+    supply and return lines, and the valve's flows into the chambers."""
+    if result.servo is None:
+        raise ValueError(f"servo_figure: the run of {result.facility.name} has no servo history "
+                         f"(drive {result.drive!r}; result.servo is None, see drive='servo')")
+    history, servo = result.servo, result.facility.servo
+    fig, axes = new_figure(3, row_height=2.6)
+    valve, pressure, flow = axes[:, 0]
+    valve.plot(result.t, history.command, lw=0.8, label="command")
+    valve.plot(result.t, history.valve_opening, lw=0.8, ls="--", label="spool opening")
+    for sign in (1, -1):
+        valve.axhline(sign, color="tab:red", ls=":", lw=0.8, label="saturation" if sign > 0 else None)
+    valve.set_ylabel("valve [-]")
+    pressure.plot(result.t, 1e-6 * history.pressure_a, lw=0.8, label="chamber A")
+    pressure.plot(result.t, 1e-6 * history.pressure_b, lw=0.8, ls="--", label="chamber B")
+    for level, label, color in ((servo.supply_pressure, "supply", "tab:red"),
+                                (servo.return_pressure, "return", "tab:purple")):
+        pressure.axhline(1e-6 * level, color=color, ls=":", lw=0.8, label=label)
+    pressure.set_ylabel("pressure [MPa]")
+    flow.plot(result.t, 1e3 * history.flow_a, lw=0.8, label="into A")
+    flow.plot(result.t, 1e3 * history.flow_b, lw=0.8, ls="--", label="into B")
+    flow.set_ylabel("valve flow [l/s]")
+    flow.set_xlabel("t [s]")
+    for ax in (valve, pressure, flow):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    _title(fig, result, "servo-valve and chambers (servo drive)")
+    return fig
+
+
 def save_figure(fig: Figure, path, *, dpi: int = 110) -> Path:
     """Write ``fig`` as a PNG at ``path`` (atomically), ``dpi`` pixels per inch."""
     return write_atomic(path, lambda f: fig.savefig(f.buffer, format="png", dpi=dpi))
@@ -437,7 +469,8 @@ def save_figure(fig: Figure, path, *, dpi: int = 110) -> Path:
 
 def save_run_plots(result, out_dir, *, dpi: int = 110) -> list[Path]:
     """Write a run's figures as PNGs into ``out_dir`` (created): coordinates, actuator,
-    sensors, table_motion, spectra; with a flexible specimen also specimen and hysteresis."""
+    sensors, table_motion, spectra; with a flexible specimen also specimen and hysteresis; with
+    the servo drive also servo (`servo_figure`)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = {"coordinates": coordinates_figure(result), "actuator": actuator_figure(result),
@@ -445,6 +478,8 @@ def save_run_plots(result, out_dir, *, dpi: int = 110) -> list[Path]:
                "spectra": spectra_figure(result)}
     if result.specimen is not None:
         figures.update(specimen=specimen_figure(result), hysteresis=hysteresis_figure(result))
+    if result.servo is not None:
+        figures["servo"] = servo_figure(result)
     return [save_figure(fig, out_dir / f"{name}.png", dpi=dpi) for name, fig in figures.items()]
 
 
