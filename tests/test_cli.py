@@ -268,3 +268,56 @@ def test_viewer_server_failure_exits_3(capsys, monkeypatch):
     assert main(["view", "--duration", "1"]) == 3
     assert capsys.readouterr().err == ("twin: viewer failed: meshcat server did not start within 20 s "
                                        "(port in use)\n")
+
+
+# --------------------------------------------------------------------------- the servo drive
+
+
+def limit_table(printed):
+    """The printed limit table's lines by limit name."""
+    lines = printed.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("limit "))
+    end = next(i for i in range(start, len(lines)) if not lines[i].strip())
+    return {line.split()[0]: line for line in lines[start + 1:end]}
+
+
+def test_servo_drive_on_el_centro(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", "--drive", "servo", "--t-end", "4", "--out", str(out), "--quiet", "--plots"])
+    printed = capsys.readouterr().out
+    assert code == 0  # 4 s of El Centro at scale 1: every limit holds, the valve's and chambers' too
+    table = limit_table(printed)
+    assert set(table) == {"stroke", "velocity", "acceleration", "actuator_force", "overturning_moment",
+                          "valve_command", "chamber_pressure"}
+    assert all(line.endswith("pass") for line in table.values())
+    assert "| drive servo |" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["drive"] == "servo"
+    assert {c["name"] for c in summary["limits"]} >= {"valve_command", "chamber_pressure"}
+    header = (out / "response.csv").read_text().splitlines()[0].split(",")
+    for column in ("valve_command [1]", "valve_opening [1]", "pressure_a [Pa]", "pressure_b [Pa]",
+                   "flow_a [m^3/s]", "flow_b [m^3/s]"):
+        assert column in header
+    assert sorted(p.name for p in (out / "plots").glob("*.png")) == [
+        "actuator.png", "coordinates.png", "sensors.png", "servo.png", "spectra.png", "table_motion.png"]
+
+
+def test_servo_end_cap_exits_3_and_writes_nothing(tmp_path, capsys):
+    # a reference whose mean stroke (0.71 m) passes the 0.5 m end caps: the run fails, no files
+    record_file = tmp_path / "mean_stroke.txt"
+    t = np.arange(151) * 0.01
+    np.savetxt(record_file, np.column_stack([t, np.where(t < 0.6, 2.0, -2.0) * (t < 1.2)]))
+    out = tmp_path / "out"
+    code = main(["simulate", "--drive", "servo", "--record", str(record_file), "--baseline", "none",
+                 "--out", str(out), "--quiet"])
+    assert code == 3
+    assert "run failed: the piston reached its end cap at t = 0.73" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_check_with_the_servo_drive(tmp_path, capsys):
+    assert main(["check", "--record", str(short_record_file(tmp_path)), "--no-search", "--drive", "servo"]) == 0
+    printed = capsys.readouterr().out
+    assert "| drive servo |" in printed and "overall: pass" in printed
+    for name in ("valve_command", "chamber_pressure"):
+        assert next(line for line in printed.splitlines() if line.startswith(name + " ")).endswith("pass")
