@@ -1,8 +1,8 @@
 """The command line: a thin layer over the public API (``twin simulate | check | modes | view``).
 
 Exit codes: 0 done (every limit holds), 1 a limit is exceeded, 2 bad input, 3 the run failed
-(the integrator gave up, or the viewer's server did not start), 4 an internal error (a bug in
-twin: a one-line message, the traceback with ``--debug``).
+(the integrator gave up, the servo's piston reached an end cap, or the viewer's server did not
+start), 4 an internal error (a bug in twin: a one-line message, the traceback with ``--debug``).
 """
 from __future__ import annotations
 
@@ -23,8 +23,10 @@ from .specimens import read_specimen
 __all__ = ["build_parser", "format_peak_table", "load_facility", "load_record", "main"]
 
 # How both kernels (twin.simulation.integrate_on_grid, src/twin_kernel.cpp) report an
-# integrator that gave up; any other RuntimeError is a bug.
+# integrator that gave up, and a servo run whose piston reached an end cap (the stroke passed
+# the servo's half_stroke); any other RuntimeError is a bug.
 INTEGRATION_FAILED = "integration failed"
+END_CAP = "the piston reached its end cap"
 # The default payload geometry of `twin check --mass` [m].
 DEFAULT_PAYLOAD_HEIGHT = 1.2
 DEFAULT_PAYLOAD_FOOTPRINT = (2.4, 2.4)
@@ -252,7 +254,7 @@ def main(argv=None) -> int:
         print(f"twin: error: {err}", file=sys.stderr)
         return 2
     except Exception as err:
-        if isinstance(err, RuntimeError) and str(err).startswith(INTEGRATION_FAILED):
+        if isinstance(err, RuntimeError) and str(err).startswith((INTEGRATION_FAILED, END_CAP)):
             print(f"twin: run failed: {err}", file=sys.stderr)  # nothing was written
             return 3
         if args.debug:
