@@ -160,7 +160,10 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, specimen
         Their capacities: "drift" [m] (a pier's: the top's sway), "floor_acceleration" [m/s^2].
     scale : float
         Factor on the record's acceleration for the reported demands [-], > 0.
-    drive : "stroke" or "force"
+    drive : "stroke", "force" or "servo"
+        See `twin.simulate`; with "servo" the facility's ``[servo]`` (its gains, when not given,
+        tuned for the payload's table mass) and two more demands: the valve command and the
+        chamber pressures (`Result.limit_checks`).
     find_max_scale : bool
         Search the largest admissible scale (a few more runs).
     tolerance : float
