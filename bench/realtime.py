@@ -2,7 +2,8 @@
 
     python bench/realtime.py [--repeat 5]
 
-Pinned to one core. Reports, per drive and kernel, measured side by side in one run: the
+Pinned to one core. Reports, per drive (stroke, force, and the closed servo loop with its
+controller at 1024 Hz) and kernel, measured side by side in one run: the
 median wall time over the repeats, the real-time factor (simulated seconds per wall second),
 the right-hand-side evaluations, the wall time per evaluation, and the compiled kernel's
 speed-up over the Python one. `bench/readme.py` puts the same measurement in the README.
@@ -14,7 +15,7 @@ import time
 
 import twin
 
-DRIVES = ("stroke", "force")
+DRIVES = ("stroke", "force", "servo")
 KERNELS = ("python", "compiled")
 
 
