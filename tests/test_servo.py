@@ -483,7 +483,8 @@ SERVO_FILE_ERRORS = {
     "zero valve frequency": (r"(\[servo.valve_frequency\]\nvalue = )50.0", r"\g<1>0.0",
                              r"\[servo\]: servo: valve_frequency = 0.0 must be > 0 \[Hz\]"),
     "return above supply": (r"(\[servo.return_pressure\]\nvalue = )0.3e6", r"\g<1>30e6",
-                            r"\[servo\]: servo: supply_pressure = 21000000.0 Pa must exceed return_pressure = 30000000.0 Pa"),
+                            r"\[servo\]: servo: supply_pressure = 21000000.0 Pa must exceed "
+                            r"return_pressure = 30000000.0 Pa"),
     "misspelt field": (r"\[servo.valve_damping\]", "[servo.valve_dampng]", r"unknown field\(s\) 'servo.valve_dampng'"),
     "value not a number": (r"(\[servo.valve_delay\]\nvalue = )0.0", r'\g<1>"none"',
                            r"field 'servo.valve_delay.value' = 'none' must be a finite number"),
