@@ -176,8 +176,14 @@ inline double bouc_wen_rate(const Hysteretic &h, double ud, double z) {
 // throttling, leakage, oil compression, seal friction (twin.kernels.state.ENERGY_CHANNELS)
 // The servo's numbers in the order of twin.servo.Servo.numbers.
 struct Servo {
-  double Ps, Pr, A, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, G;
+  double Ps, Pr, A, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, G, pc;
 };
+
+// twin.servo.cavitation_factor: the bulk modulus's share below the cavitation pressure.
+inline double cavitation_factor(double pressure, double pc) {
+  if (pressure >= pc) return 1.0;
+  return pressure > 0.0 ? pressure / pc : 0.0;
+}
 
 // The servo's rates at one state (twin.servo.servo_rates, same terms, same order).
 struct ServoRates {
@@ -213,12 +219,14 @@ ServoRates servo_rates(const Servo &n, double stroke, double stroke_rate, double
   const double leak = n.Cl * (pa - pb);
   const double va = n.V0 + n.A * stroke;
   const double vb = n.V0 - n.A * stroke;
-  r.pad = n.beta / va * (qa + ra - n.A * stroke_rate - leak);
-  r.pbd = n.beta / vb * (qb + rb + n.A * stroke_rate + leak);
+  const double na = qa + ra - n.A * stroke_rate - leak;
+  const double nb = qb + rb + n.A * stroke_rate + leak;
+  r.pad = n.beta * cavitation_factor(pa, n.pc) / va * na;
+  r.pbd = n.beta * cavitation_factor(pb, n.pc) / vb * nb;
   const double friction = n.cv * stroke_rate + n.Fc * std::tanh(stroke_rate / n.vf);
   r.force = n.A * (pa - pb) - friction;
   r.leakage = leak * (pa - pb);
-  r.compression = pa * va * r.pad / n.beta + pb * vb * r.pbd / n.beta;
+  r.compression = pa * na + pb * nb;
   r.friction = friction * stroke_rate;
   return r;
 }
@@ -306,11 +314,11 @@ class Kernel {
     ni_ = static_cast<int>(hysteretic_.size());
     has_servo_ = servo.size() > 0;
     if (has_servo_) {
-      expect_size(servo, 14, "servo");
+      expect_size(servo, 15, "servo");
       expect_size(controller, 9, "controller");
       expect_size(table_point, 2, "table_point");
       const double *v = servo.data();
-      servo_ = {v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13]};
+      servo_ = {v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13], v[14]};
       for (int i = 0; i < 7; ++i) gains_[i] = controller(i);
       alpha_ = controller(7);
       span_ = controller(8);

@@ -85,7 +85,7 @@ def test_every_number_in_the_toml_carries_a_source():
     # the walk must see every kind of table: quantities, soil groups, sensors
     paths = [p for p, _ in found]
     assert "actuator.oil_column_stiffness" in paths and "soil.springs[1]" in paths and "sensors.C" in paths
-    assert len(found) == 1 + 2 + 4 + 4 + 5 + 20  # gravity, actuator, soil groups, sensors, limits, servo
+    assert len(found) == 1 + 2 + 4 + 4 + 5 + 21  # gravity, actuator, soil groups, sensors, limits, servo
     for path, table in found:
         source = table.get("source")
         assert isinstance(source, str), f"{path}: no source"

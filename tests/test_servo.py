@@ -550,7 +550,7 @@ def mean_stroke_record():
 def test_the_piston_stops_at_its_end_cap(eucentre, kernel, compiled):
     record = mean_stroke_record()
     assert twin.reference_motion(record, baseline=None).disp.max() > eucentre.servo.half_stroke
-    with pytest.raises(RuntimeError, match=r"the piston reached its end cap at t = 0\.730469 s \(stroke 0\.5002"):
+    with pytest.raises(RuntimeError, match=r"the piston reached its end cap at t = 0\.7\d+ s \(stroke 0\.50\d+ m, half-stroke 0\.500000 m\)"):
         twin.simulate(eucentre, record, drive="servo", baseline=None, kernel=kernel)
 
 

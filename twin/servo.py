@@ -13,7 +13,8 @@ The actuator (internal states of both kernels, after the joint elements'):
   leakage across the piston ``C_l (p_A - p_B)``; anti-cavitation and relief valves (laminar,
   conductance ``G``) hold the pressures between return and supply;
 - **chambers** whose volumes follow the stroke, ``V_A = V_0 + A Q4``, ``V_B = V_0 - A Q4``
-  (``V_0 = A s_half + V_dead``), ``p_A' = beta / V_A (Q_A - A Q4' - C_l (p_A - p_B))``;
+  (``V_0 = A s_half + V_dead``), ``p_A' = beta / V_A (Q_A - A Q4' - C_l (p_A - p_B))``, the
+  bulk modulus falling in proportion below the cavitation pressure (`cavitation_factor`);
 - **piston force** ``A (p_A - p_B)`` on the table along the slide (minus on the reaction mass),
   less the seal friction ``c_f Q4' + F_c tanh(Q4' / v_f)``.
 
@@ -47,7 +48,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 __all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "controller_command", "default_tuning",
-           "event_grid", "flow_compensation", "friction_slope", "highpass_alpha", "orifice", "highpass_step", "piston_force", "reference_at", "servo_rates",
+           "cavitation_factor", "event_grid", "flow_compensation", "friction_slope", "highpass_alpha", "orifice", "highpass_step", "piston_force", "reference_at", "servo_rates",
            "table_acceleration_x"]
 
 # Each parameter's SI unit, as the facility file's [servo] section must give it.
@@ -56,7 +57,8 @@ SERVO_UNITS = {
     "dead_volume": "m^3", "bulk_modulus": "Pa", "rated_flow": "m^3/s", "rated_pressure_drop": "Pa",
     "leakage": "m^3/(s Pa)", "valve_frequency": "Hz", "valve_damping": "1", "valve_delay": "s",
     "viscous_friction": "N s/m", "coulomb_friction": "N", "friction_velocity": "m/s",
-    "transition_pressure": "Pa", "relief_conductance": "m^3/(s Pa)", "controller_rate": "Hz",
+    "transition_pressure": "Pa", "relief_conductance": "m^3/(s Pa)", "cavitation_pressure": "Pa",
+    "controller_rate": "Hz",
     "pressure_highpass": "Hz", "flow_compensation": "1",
     "displacement_gain": "1/m", "velocity_gain": "s/m", "acceleration_gain": "s^2/m",
     "velocity_feedforward": "s/m", "acceleration_feedforward": "s^2/m", "jerk_feedforward": "s^3/m",
@@ -103,7 +105,8 @@ class Servo:
     valve_damping [-], valve_delay [s] of the spool; viscous_friction [N s/m], coulomb_friction
     [N] of the seals, smoothed over friction_velocity [m/s]; transition_pressure p_t of the
     orifice law [Pa]; relief_conductance G of the anti-cavitation and relief valves
-    [m^3/(s Pa)]; controller_rate [Hz]; pressure_highpass: the corner of the differential
+    [m^3/(s Pa)]; cavitation_pressure: the absolute pressure below which the oil's effective
+    bulk modulus falls in proportion (`cavitation_factor`) [Pa]; controller_rate [Hz]; pressure_highpass: the corner of the differential
     pressure's high-pass [Hz]; flow_compensation: 1 to divide the command by the load's flow
     factor (`flow_compensation`), 0 not to; gains (`ServoGains`; None: `default_tuning`'s, see `tuned`).
     """
@@ -125,6 +128,7 @@ class Servo:
     friction_velocity: float = 0.01
     transition_pressure: float = 1e5
     relief_conductance: float = 0.0
+    cavitation_pressure: float = 1e5
     controller_rate: float = 1024.0
     pressure_highpass: float = 0.5
     flow_compensation: float = 1.0
@@ -139,7 +143,7 @@ class Servo:
                 raise ValueError(f"servo: {f.name} = {value!r} must be a finite number >= 0 [{SERVO_UNITS[f.name]}]")
         positive = ("supply_pressure", "piston_area", "half_stroke", "bulk_modulus", "rated_flow",
                     "rated_pressure_drop", "valve_frequency", "valve_damping", "friction_velocity",
-                    "transition_pressure", "controller_rate")
+                    "transition_pressure", "cavitation_pressure", "controller_rate")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"servo: {name} = {getattr(self, name)!r} must be > 0 [{SERVO_UNITS[name]}]")
@@ -209,13 +213,23 @@ class Servo:
                 self.bulk_modulus, self.rated_flow / math.sqrt(self.rated_pressure_drop), self.leakage,
                 2.0 * math.pi * self.valve_frequency, self.valve_damping, self.viscous_friction,
                 self.coulomb_friction, self.friction_velocity, self.transition_pressure * self.transition_pressure,
-                self.relief_conductance)
+                self.relief_conductance, self.cavitation_pressure)
 
 
 def orifice(drop, transition2):
     """The orifice law per unit opening and rated flow, phi(dp) sqrt(dp_r) = ``dp / (dp^2 +
     p_t^2)^(1/4)`` [Pa^(1/2)], signed; ``transition2`` is p_t^2 [Pa^2]."""
     return drop / math.sqrt(math.sqrt(drop * drop + transition2))
+
+
+def cavitation_factor(pressure, cavitation_pressure):
+    """The effective bulk modulus's share [-] at an absolute ``pressure`` [Pa]: 1 above the
+    ``cavitation_pressure``, ``pressure / cavitation_pressure`` below it (the air the oil
+    releases takes the stiffness with it, so no chamber's pressure reaches zero), 0 at or below
+    zero."""
+    if pressure >= cavitation_pressure:
+        return 1.0
+    return pressure / cavitation_pressure if pressure > 0.0 else 0.0
 
 
 def servo_rates(n, stroke, stroke_rate, x, xd, pa, pb, command):
@@ -227,7 +241,7 @@ def servo_rates(n, stroke, stroke_rate, x, xd, pa, pb, command):
     the powers [W] ``(hydraulic supply, valve throttling, leakage, oil compression, seal
     friction)`` and the valve's flows into the chambers ``(Q_A, Q_B)`` [m^3/s].
     """
-    Ps, Pr, A, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, G = n
+    Ps, Pr, A, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, G, pc = n
     xdd = wv * wv * (command - x) - 2.0 * zv * wv * xd
     opening = x if -1.0 <= x <= 1.0 else (1.0 if x > 1.0 else -1.0)
     if opening >= 0.0:  # supply -> A, B -> return
@@ -248,12 +262,13 @@ def servo_rates(n, stroke, stroke_rate, x, xd, pa, pb, command):
     leak = Cl * (pa - pb)
     va = V0 + A * stroke
     vb = V0 - A * stroke
-    pad = beta / va * (qa + ra - A * stroke_rate - leak)
-    pbd = beta / vb * (qb + rb + A * stroke_rate + leak)
+    na = qa + ra - A * stroke_rate - leak  # net flows into the chambers
+    nb = qb + rb + A * stroke_rate + leak
+    pad = beta * cavitation_factor(pa, pc) / va * na
+    pbd = beta * cavitation_factor(pb, pc) / vb * nb
     friction = cv * stroke_rate + Fc * math.tanh(stroke_rate / vf)
     force = A * (pa - pb) - friction
-    powers = (supply, throttling, leak * (pa - pb), pa * va * pad / beta + pb * vb * pbd / beta,
-              friction * stroke_rate)
+    powers = (supply, throttling, leak * (pa - pb), pa * na + pb * nb, friction * stroke_rate)
     return force, xd, xdd, pad, pbd, powers, (qa, qb)
 
 

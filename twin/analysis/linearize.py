@@ -209,7 +209,7 @@ def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> Linear
     nv = facility.model.nv
     q, qd = static_equilibrium(facility), np.zeros(nv)
     _, (_, _, pa, pb) = ServoDrive("servo", servo, None, tuple(facility.table_offset)).start(facility, q)
-    Ps, Pr, area, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, _ = servo.numbers()
+    Ps, Pr, area, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, _, _ = servo.numbers()
     for name, p in (("p_A", pa), ("p_B", pb)):
         if not Pr < p < Ps:
             raise ValueError(f"linearize: drive = 'servo': the start's {name} = {p:.6g} Pa lies outside the "

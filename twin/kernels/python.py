@@ -167,8 +167,8 @@ class PythonKernel:
                 control(i, (y * units).tolist())
             stroke = self.q_eq[SLIDE_INDEX] + y[SLIDE_INDEX] * unit_list[SLIDE_INDEX]
             if not abs(stroke) < half_stroke:
-                raise RuntimeError(f"the piston reached its end cap at t = {grid[i]:.6g} s (stroke {stroke:.6g} m, "
-                                   f"half-stroke {half_stroke:g} m)")
+                raise RuntimeError(f"the piston reached its end cap at t = {grid[i]:.6f} s (stroke {stroke:.6f} m, "
+                                   f"half-stroke {half_stroke:.6f} m)")
             if output[i] > 0:
                 energies[output[i]] = energy
                 commands[output[i]] = self.command_at(float(grid[i])) if control is None else self._u
