@@ -638,7 +638,96 @@ class Kernel {
     return numpy_copy(scratch_.data(), N_ENERGY);
   }
 
+  // ==== twin.estimation: batch propagation (a separate block; nothing above depends on it) ====
+  // A sigma-point filter moves many states, each with its own soil, over one sample interval.
+  // These two methods do that without rebuilding the model: each row of `states` is a state of
+  // twin/kernels/state.py, with its own ten spring and ten dashpot sums (LinearSoil's order);
+  // the kernel's own sums are put back afterwards. Closed-form soil only (not per_element).
+
+  // Every row of `states` (N x size) from t0 to t1 with its own sums (N x 10 each), by the same
+  // Dormand-Prince call as `run` makes for one sample interval. Returns (states at t1 (N x
+  // size), their rates f(t1, z) (N x size), the first-same-as-last stage).
+  nb::tuple propagate_batch(double t0, double t1, Mat2 states, Mat2 spring_sums, Mat2 dashpot_sums,
+                            double rtol, Vec1 atol, std::int64_t max_steps) {
+    const size_t n = check_batch(states, spring_sums, dashpot_sums);
+    const size_t m = static_cast<size_t>(n_);
+    expect_size(atol, m, "atol");
+    if (!(t1 > t0)) throw std::invalid_argument("propagate_batch: need t1 > t0");
+    if (!(rtol > 0 && rtol < 1)) throw std::invalid_argument("rtol: must be in (0, 1)");
+    State tol(atol.data(), atol.data() + m);
+    auto *out = new double[n * m];
+    auto *rate = new double[n * m];
+    nb::capsule own_out(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    nb::capsule own_rate(rate, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    const LinearSoil K = K_, C = C_;
+    const Powers energy = energy_;
+    {
+      nb::gil_scoped_release release;
+      State y(m);
+      try {
+        for (size_t r = 0; r < n; ++r) {
+          K_ = soil_row(spring_sums, r);
+          C_ = soil_row(dashpot_sums, r);
+          for (size_t i = 0; i < m; ++i) y[i] = states(r, i);
+          double x = t0;
+          rhs(x, y, k1_, p1_);
+          dopri5_to(x, y, t1, rtol, tol, max_steps);
+          std::copy(y.begin(), y.end(), out + m * r);
+          std::copy(k1_.begin(), k1_.end(), rate + m * r);
+        }
+      } catch (...) {
+        K_ = K;
+        C_ = C;
+        energy_ = energy;
+        throw;
+      }
+    }
+    K_ = K;
+    C_ = C;
+    energy_ = energy;
+    return nb::make_tuple(Out2(out, {n, m}, own_out), Out2(rate, {n, m}, own_rate));
+  }
+
+  // f(t, z) of every row of `states` (N x size) with its own sums (N x 10 each): (N x size).
+  Out2 rhs_batch(double t, Mat2 states, Mat2 spring_sums, Mat2 dashpot_sums) {
+    const size_t n = check_batch(states, spring_sums, dashpot_sums);
+    const size_t m = static_cast<size_t>(n_);
+    auto *rate = new double[n * m];
+    nb::capsule own_rate(rate, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    const LinearSoil K = K_, C = C_;
+    State y(m);
+    for (size_t r = 0; r < n; ++r) {
+      K_ = soil_row(spring_sums, r);
+      C_ = soil_row(dashpot_sums, r);
+      for (size_t i = 0; i < m; ++i) y[i] = states(r, i);
+      rhs(t, y, f1_, scratch_);
+      std::copy(f1_.begin(), f1_.end(), rate + m * r);
+    }
+    K_ = K;
+    C_ = C;
+    return Out2(rate, {n, m}, own_rate);
+  }
+
  private:
+  size_t check_batch(const Mat2 &states, const Mat2 &spring_sums, const Mat2 &dashpot_sums) const {
+    if (per_element_) throw std::invalid_argument("batch propagation needs the closed-form soil (per_element=False)");
+    if (has_servo_) throw std::invalid_argument("batch propagation: not with the servo drive");
+    const size_t n = states.shape(0);
+    if (states.shape(1) != static_cast<size_t>(n_))
+      throw std::invalid_argument("states: expected " + std::to_string(n_) + " columns, got " +
+                                  std::to_string(states.shape(1)));
+    if (spring_sums.shape(0) != n || spring_sums.shape(1) != 10 || dashpot_sums.shape(0) != n ||
+        dashpot_sums.shape(1) != 10)
+      throw std::invalid_argument("spring_sums, dashpot_sums: expected (" + std::to_string(n) + ", 10) each");
+    return n;
+  }
+
+  static LinearSoil soil_row(const Mat2 &sums, size_t r) {
+    return {sums(r, 0), sums(r, 1), sums(r, 2), sums(r, 3), sums(r, 4),
+            sums(r, 5), sums(r, 6), sums(r, 7), sums(r, 8), sums(r, 9)};
+  }
+  // ==== end of the batch propagation block ====
+
   // rhs at (t, z) into f1_ and scratch_.
   void evaluate(double t, Vec1 z) {
     expect_size(z, n_, "z");
@@ -838,6 +927,11 @@ NB_MODULE(twin_kernel, m) {
       .def("set_valve_command", &Kernel::set_valve_command, nb::arg("command"))
       .def("powers", &Kernel::powers_py, nb::arg("t"), nb::arg("z"))
       .def("command_at", &Kernel::command_at, nb::arg("t"))
+      // twin.estimation's batch propagation (the separate block of Kernel)
+      .def("propagate_batch", &Kernel::propagate_batch, nb::arg("t0"), nb::arg("t1"), nb::arg("states"),
+           nb::arg("spring_sums"), nb::arg("dashpot_sums"), nb::arg("rtol"), nb::arg("atol"), nb::arg("max_steps"))
+      .def("rhs_batch", &Kernel::rhs_batch, nb::arg("t"), nb::arg("states"), nb::arg("spring_sums"),
+           nb::arg("dashpot_sums"))
       .def_prop_ro("size", &Kernel::size)
       .def_prop_ro("nv", &Kernel::nv)
       .def_prop_ro("evaluations", &Kernel::evaluations)
