@@ -1,0 +1,253 @@
+"""Measurements: what the real facility's sensors recorded, read into the twin's channels.
+
+A CSV whose header names the twin's channels as its own ``response.csv`` does
+(``t [s], A_acc_x [m/s^2], Q4 [m], ...``), or any header with a mapping from the file's
+column names to the twin's channels; units are converted to SI on reading (``mm``, ``cm``,
+``g``, ``cm/s^2``, ``mm/s``, ``kN``, ``deg`` ...) or refused with the column named. Gaps (NaN,
+empty fields) stay NaN (the estimator skips them, nothing is interpolated); uneven sampling
+is refused with the row named.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from .files import write_atomic
+
+__all__ = ["Measurements", "MeasurementError", "UNITS", "channel_dimension", "read_measurements"]
+
+G = 9.80665
+
+# unit -> (dimension, factor to SI)
+UNITS = {
+    "s": ("time", 1.0), "ms": ("time", 1e-3),
+    "m": ("length", 1.0), "mm": ("length", 1e-3), "cm": ("length", 1e-2), "um": ("length", 1e-6),
+    "m/s": ("velocity", 1.0), "mm/s": ("velocity", 1e-3), "cm/s": ("velocity", 1e-2),
+    "m/s^2": ("acceleration", 1.0), "mm/s^2": ("acceleration", 1e-3), "cm/s^2": ("acceleration", 1e-2),
+    "gal": ("acceleration", 1e-2), "g": ("acceleration", G),
+    "rad": ("angle", 1.0), "mrad": ("angle", 1e-3), "urad": ("angle", 1e-6), "deg": ("angle", math.pi / 180),
+    "rad/s": ("angular velocity", 1.0), "mrad/s": ("angular velocity", 1e-3), "deg/s": ("angular velocity", math.pi / 180),
+    "rad/s^2": ("angular acceleration", 1.0), "mrad/s^2": ("angular acceleration", 1e-3),
+    "deg/s^2": ("angular acceleration", math.pi / 180),
+    "N": ("force", 1.0), "kN": ("force", 1e3), "MN": ("force", 1e6),
+    "N m": ("moment", 1.0), "kN m": ("moment", 1e3), "MN m": ("moment", 1e6),
+    "Pa": ("pressure", 1.0), "kPa": ("pressure", 1e3), "MPa": ("pressure", 1e6), "bar": ("pressure", 1e5),
+    "1": ("dimensionless", 1.0), "-": ("dimensionless", 1.0),
+    "m^3/s": ("flow", 1.0), "l/min": ("flow", 1e-3 / 60),
+}
+_SI = {"time": "s", "length": "m", "velocity": "m/s", "acceleration": "m/s^2", "angle": "rad",
+       "angular velocity": "rad/s", "angular acceleration": "rad/s^2", "force": "N", "moment": "N m",
+       "pressure": "Pa", "dimensionless": "1", "flow": "m^3/s"}
+_ALIASES = {"m/s2": "m/s^2", "cm/s2": "cm/s^2", "mm/s2": "mm/s^2", "Nm": "N m", "kNm": "kN m", "MNm": "MN m",
+            "rad/s2": "rad/s^2", "µm": "um", "μm": "um"}
+_HEADER = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
+
+
+class MeasurementError(ValueError):
+    """A measurement file the twin cannot read as it stands (the message names the column or row)."""
+
+
+def channel_dimension(name: str) -> str | None:
+    """The dimension a twin channel ``name`` has (None: not a channel the twin knows by pattern)."""
+    if re.fullmatch(r"Q[124]", name):
+        return "length"
+    if name == "Q3":
+        return "angle"
+    if re.fullmatch(r"Q[124]_dot", name):
+        return "velocity"
+    if name == "Q3_dot":
+        return "angular velocity"
+    if re.fullmatch(r"Q[124]_ddot", name):
+        return "acceleration"
+    if name == "Q3_ddot":
+        return "angular acceleration"
+    if re.fullmatch(r".+_acc_[xy]", name) or name in ("reference_acc", "base_acc") or re.fullmatch(r"floor_\d+_acc", name):
+        return "acceleration"
+    if re.fullmatch(r".+_vel_[xy]", name):
+        return "velocity"
+    if name in ("actuator_force", "base_shear") or re.fullmatch(r"storey_\d+_force", name):
+        return "force"
+    if name in ("reference_stroke",) or re.fullmatch(r"floor_\d+_disp", name):
+        return "length"
+    if name in ("overturning_moment", "specimen_moment"):
+        return "moment"
+    if name in ("t", "time"):
+        return "time"
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class Measurements:
+    """Sampled channels of a facility, in SI units.
+
+    t : (n,) [s], evenly spaced; channels : name -> (n,) values (NaN where a sample is missing);
+    units : name -> SI unit; source : where they came from.
+    """
+
+    t: np.ndarray
+    channels: Mapping[str, np.ndarray]
+    units: Mapping[str, str]
+    source: str = ""
+    notes: tuple = field(default=())
+
+    def __post_init__(self):
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size < 2:
+            raise MeasurementError(f"measurements: need >= 2 times, got shape {t.shape}")
+        for name, values in self.channels.items():
+            if np.shape(values) != t.shape:
+                raise MeasurementError(f"measurements: column {name!r} has {np.size(values)} values for {t.size} times")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "channels", {k: np.asarray(v, dtype=float) for k, v in self.channels.items()})
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def names(self) -> tuple:
+        return tuple(self.channels)
+
+    def to_csv(self, path) -> Path:
+        """Write as the twin's own CSV (``t [s]``, then ``name [unit]``; NaN for a gap)."""
+        def write(f):
+            names = list(self.channels)
+            f.write(",".join(["t [s]"] + [f"{n} [{self.units[n]}]" for n in names]) + "\n")
+            np.savetxt(f, np.column_stack([self.t] + [self.channels[n] for n in names]), delimiter=",", fmt="%.10g")
+        return write_atomic(path, write)
+
+    def select(self, names) -> "Measurements":
+        """Only the channels ``names``."""
+        missing = [n for n in names if n not in self.channels]
+        if missing:
+            raise MeasurementError(f"measurements: no channel(s) {missing}; have {list(self.channels)}")
+        return Measurements(self.t, {n: self.channels[n] for n in names}, {n: self.units[n] for n in names},
+                            self.source, self.notes)
+
+    @classmethod
+    def from_result(cls, result, names, *, relative_noise: float = 0.0, seed=None, t_end: float | None = None):
+        """The channels ``names`` of a `twin.Result` (a synthetic campaign), with Gaussian noise of
+        standard deviation ``relative_noise`` x the channel's RMS, up to ``t_end`` [s]."""
+        channels = result.channels()
+        rng = np.random.default_rng(seed)
+        keep = slice(None) if t_end is None else result.t <= t_end + 1e-9
+        out, units = {}, {}
+        for name in names:
+            if name not in channels:
+                raise MeasurementError(f"from_result: no channel {name!r}")
+            v, unit = channels[name]
+            v = v[keep]
+            out[name] = v + relative_noise * float(np.sqrt(np.mean(v ** 2))) * rng.standard_normal(v.size)
+            units[name] = unit
+        return cls(result.t[keep], out, units, source=f"twin run {result.facility.name}, {result.record_name}")
+
+
+def read_measurements(path, channels=None, units: Mapping[str, str] | None = None) -> Measurements:
+    """Read a measurement CSV.
+
+    Parameters
+    ----------
+    path : file with a header row; one column is time (``t [s]``, ``t``, ``time``, any time unit).
+    channels : None, a list of column names to keep, or a mapping file column -> twin channel
+        (only the mapped columns are kept).
+    units : mapping file column -> unit, for columns whose header gives none (or to override it).
+
+    Returns a `Measurements` in SI units. Raises `MeasurementError` naming the column (unknown
+    unit, a unit of the wrong dimension for the channel, a column without a unit) or the row
+    (uneven or non-increasing sampling, a missing time).
+    """
+    path = Path(path)
+    units = dict(units or {})
+    with open(path, encoding="utf-8-sig") as f:
+        header_line = f.readline()
+        if not header_line.strip():
+            raise MeasurementError(f"{path}: empty file (expected a header row)")
+        delimiter = "," if "," in header_line else ("\t" if "\t" in header_line else ";" if ";" in header_line else None)
+        header = [h.strip() for h in header_line.strip().split(delimiter)]
+        try:
+            data = np.genfromtxt(f, delimiter=delimiter, dtype=float, missing_values=("", "nan", "NaN", "NA"),
+                                 filling_values=np.nan, ndmin=2, invalid_raise=True)
+        except ValueError as err:
+            raise MeasurementError(f"{path}: {err}") from None
+    parsed = []
+    for h in header:
+        m = _HEADER.match(h)
+        parsed.append((m.group("name"), m.group("unit")) if m else (h, None))
+    if data.size == 0:
+        raise MeasurementError(f"{path}: no data rows")
+    if data.shape[1] != len(header):
+        raise MeasurementError(f"{path}: {data.shape[1]} values per row, {len(header)} columns in the header")
+    names = [n for n, _ in parsed]
+    time_index = next((i for i, n in enumerate(names) if n.lower() in ("t", "time")), None)
+    if time_index is None:
+        raise MeasurementError(f"{path}: no time column (a header 't [s]', 't' or 'time'); columns are {names}")
+    mapping = _mapping(channels, names, time_index, path)
+    out, out_units = {}, {}
+    for i, (name, unit) in enumerate(parsed):
+        if i != time_index and name not in mapping:
+            continue
+        unit = units.get(name, unit)
+        if unit is None:
+            raise MeasurementError(f"{path}: column {name!r} gives no unit (write it as '{name} [unit]' or pass "
+                                   f"units={{{name!r}: ...}})")
+        unit = _ALIASES.get(unit.strip(), unit.strip())
+        if unit not in UNITS:
+            raise MeasurementError(f"{path}: column {name!r}: unknown unit {unit!r}; known units are {sorted(UNITS)}")
+        dimension, factor = UNITS[unit]
+        target = "t" if i == time_index else mapping[name]
+        expected = channel_dimension(target)
+        if expected is not None and expected != dimension:
+            raise MeasurementError(f"{path}: column {name!r} ({target}) is in {unit!r} ({dimension}); the channel "
+                                   f"is a {expected} ({_SI[expected]})")
+        values = data[:, i] * factor
+        if i == time_index:
+            t = values
+        else:
+            if target in out:
+                raise MeasurementError(f"{path}: column {name!r}: channel {target!r} given twice")
+            out[target] = values
+            out_units[target] = _SI[dimension]
+    _check_times(t, path)
+    return Measurements(t, out, out_units, source=str(path))
+
+
+def _mapping(channels, names, time_index, path) -> dict:
+    others = [n for i, n in enumerate(names) if i != time_index]
+    if channels is None:
+        return {n: n for n in others}
+    if isinstance(channels, Mapping):
+        mapping = dict(channels)
+    else:
+        mapping = {n: n for n in channels}
+    missing = [n for n in mapping if n not in others]
+    if missing:
+        raise MeasurementError(f"{path}: no column(s) {missing}; columns are {others}")
+    return mapping
+
+
+def _check_times(t, path):
+    """Finite, increasing and evenly spaced; the row is named (1 = the first data row, the file's line 2)."""
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise MeasurementError(f"{path}: row {bad[0] + 1} (line {bad[0] + 2}): time is missing")
+    if t.size < 2:
+        raise MeasurementError(f"{path}: need >= 2 rows, got {t.size}")
+    steps = np.diff(t)
+    if not np.all(steps > 0):
+        k = int(np.flatnonzero(~(steps > 0))[0] + 1)
+        raise MeasurementError(f"{path}: row {k + 1} (line {k + 2}): t = {t[k]!r} s does not follow "
+                               f"{t[k - 1]!r} s; times must increase")
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    # a thousandth of a step: far above the rounding of a file printed to 10 digits, far below a
+    # dropped or doubled sample
+    uneven = np.flatnonzero(np.abs(steps - dt) > 1e-3 * dt)
+    if uneven.size:
+        k = int(uneven[0] + 1)
+        raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {t[k]!r} s after "
+                               f"{t[k - 1]!r} s, a step of {t[k] - t[k - 1]!r} s against {dt!r} s; resample "
+                               "the file on an even grid")
