@@ -15,8 +15,10 @@ from .analysis.sensitivity import Sensitivity
 from .analysis.sweep import sweep
 from .drive import Drive, make_drive
 from .energy import EnergyAudit
+from .estimation import Estimate, Estimator, estimate
 from .facility import Facility, FacilityError, Limits, Sensor, Specimen
 from .force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot
+from .measurements import Measurements, MeasurementError, read_measurements
 from .planning import Payload, Plan, plan
 from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
@@ -25,10 +27,10 @@ from .specimens import Cantilever, RigidBlock, ShearFrame, SpecimenResponse
 from .tracking import Tracking, table_tracking
 
 __all__ = [
-    "BoucWen", "Calibration", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
+    "BoucWen", "Calibration", "Estimate", "Estimator", "Measurements", "MeasurementError", "Drive", "EnergyAudit", "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "Mode", "Payload", "Peak", "Plan", "Record", "RecordError",
     "ReferenceMotion", "Result", "Sensitivity", "Sensor", "ShearFrame", "Cantilever", "RigidBlock", "Specimen", "SpecimenResponse", "Tracking", "calibrate",
-    "el_centro", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_record", "reference_motion",
+    "el_centro", "estimate", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_measurements", "read_record", "reference_motion",
     "simulate", "static_equilibrium", "sweep", "table_tracking",
 ]
 __version__ = "0.1.0"

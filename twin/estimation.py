@@ -47,7 +47,7 @@ from .measurements import Measurements
 from .results import COORDINATES, Result, coordinates
 
 __all__ = ["ESTIMATED_PARAMETERS", "Estimate", "Estimator", "EquilibriumMap", "SoilMap", "estimate",
-           "measurement_noise"]
+           "measurement_noise", "tune_disturbance"]
 
 ESTIMATED_PARAMETERS = tuple(n for n in SOIL_PARAMETERS if not n.startswith("oil_column"))
 _SOIL = ("horizontal_stiffness", "vertical_stiffness", "horizontal_damping", "vertical_damping",
@@ -197,7 +197,8 @@ class Estimator:
     """
 
     def __init__(self, facility, parameters, *, drive: str = "stroke", record=None, noise=None,
-                 process_noise=None, rtol: float = 1e-6, scale: float = 1.0, t0: float | None = None):
+                 process_noise=None, disturbance=None, rtol: float = 1e-6, scale: float = 1.0,
+                 t0: float | None = None):
         if record is None:
             raise ValueError("Estimator: record is needed (the drive's input is the record's stroke or force)")
         if drive not in ("stroke", "force"):
@@ -240,22 +241,36 @@ class Estimator:
         t_start = float(self.drive.t[0] if t0 is None else t0)
         self.equilibrium_map = EquilibriumMap(self._k, self.soil, nv, self.layout.size, t_start)
         self.p = len(self.names)
-        self.n = 2 * nv + self.p
+        # disturbance states: an unknown generalised acceleration on a coordinate (model error
+        # as a force the model lacks), random walks of the intensities given [unit/s^2/sqrt(s)]
+        coordinate_names = [n for n, _ in coordinates(facility)]
+        disturbance = dict(disturbance or {})
+        bad = [k for k in disturbance if k not in coordinate_names]
+        if bad:
+            raise ValueError(f"Estimator: disturbance on {bad}: expected coordinates {coordinate_names}")
+        self.disturbed = [coordinate_names.index(k) for k in disturbance]
+        self.d_names = tuple(disturbance)
+        self.nd = len(self.disturbed)
+        self.n = 2 * nv + self.p + self.nd
+        self._th = slice(2 * nv, 2 * nv + self.p)
+        self._d = slice(2 * nv + self.p, self.n)
         # scaling of the filter's coordinates (conditioning only): reaction mass ~0.1 mm, 10 urad,
         # the slide the reference stroke's RMS, rates x 2 pi 5 Hz, parameters 1
         stroke = max(float(np.sqrt(np.mean(self.drive.reference.disp ** 2))), 1e-3)
         position = np.full(nv, 1e-4)
         position[2] = 1e-5
         position[SLIDE_INDEX] = stroke
-        self.D = np.concatenate([position, 2 * math.pi * 5 * position, np.ones(self.p)])
+        acc_scale = np.where(np.arange(nv) == 2, 1e-4, 1e-3)[self.disturbed]
+        self.D = np.concatenate([position, 2 * math.pi * 5 * position, np.ones(self.p), acc_scale])
         self.t = t_start
         self.mean = np.zeros(self.n)
-        self.mean[2 * nv:] = start
+        self.mean[self._th] = start
         self.start = np.array(start)
-        sigma0 = np.concatenate([1e-3 * position, 1e-3 * 2 * math.pi * 5 * position, np.array(prior)])
+        sigma0 = np.concatenate([1e-3 * position, 1e-3 * 2 * math.pi * 5 * position, np.array(prior), 1e-2 * acc_scale])
         self.cov = np.diag((sigma0 / self.D) ** 2)
         self.noise = dict(noise or {})
         self._process = self._process_density(process_noise or {})
+        self._process[self._d] = np.array([float(v) for v in disturbance.values()]) ** 2
         self._q_cache = {}
         self._plans = {}
         self.sensors = {name: np.asarray(s.position, dtype=float) for name, s in facility.sensors.items()}
@@ -301,7 +316,7 @@ class Estimator:
     def _split(self, X):
         """Filter points (N x n, unscaled) -> (kernel states, spring and dashpot sums, equilibrium offsets)."""
         nv = self.nv
-        theta = np.maximum(X[:, 2 * nv:], self._clip)
+        theta = np.maximum(X[:, self._th], self._clip)
         values = np.tile(self._base, (X.shape[0], 1))
         values[:, self._index] = theta
         K, C = self.soil.sums(values)
@@ -329,6 +344,11 @@ class Estimator:
         Y[:, :2 * self.nv] = z[:, :2 * self.nv]
         Y[:, :self.nv] -= offsets
         Y[:, 2 * self.nv:] = Xi[:, 2 * self.nv:] * self.D[2 * self.nv:]
+        if self.nd:  # a constant disturbing acceleration over the interval
+            h = t - self.t
+            d = Y[:, self._d]
+            Y[:, self.disturbed] += 0.5 * h * h * d
+            Y[:, [self.nv + i for i in self.disturbed]] += h * d
         Y /= self.D
         mean = Y.mean(axis=0)
         dy = Y - mean
@@ -355,6 +375,8 @@ class Estimator:
         q = self.q_eq + z[:, :nv]
         qd = z[:, nv:2 * nv]
         qdd = rate[:, nv:2 * nv]
+        if self.nd:
+            qdd[:, self.disturbed] += X[:, self._d]
         return self._channels(t, q, qd, qdd, X, names)
 
     def channel_plan(self, names) -> list:
@@ -455,18 +477,16 @@ class Estimator:
         nis = float(white @ white)
         normalised = nu / np.sqrt(np.diag(S))
         self.records.append((t, tuple(names), normalised, nis))
-        if self.keep_history and self.history:
-            self.history[-1].append((self.mean, self.cov))
         return dict(zip(names, normalised.tolist()))
 
     # --- what it says -------------------------------------------------------------------------
     @property
     def parameters(self) -> dict:
-        return dict(zip(self.names, (self.mean[2 * self.nv:] * self.D[2 * self.nv:]).tolist()))
+        return dict(zip(self.names, (self.mean[self._th] * self.D[self._th]).tolist()))
 
     @property
     def standard_errors(self) -> dict:
-        j = slice(2 * self.nv, self.n)
+        j = self._th
         return dict(zip(self.names, (np.sqrt(np.diag(self.cov)[j]) * self.D[j]).tolist()))
 
     def state(self) -> np.ndarray:
@@ -481,3 +501,246 @@ def _cholesky(A):
         w, V = np.linalg.eigh(0.5 * (A + A.T))
         w = np.maximum(w, 1e-15 * max(w.max(), 1e-300))
         return np.linalg.cholesky((V * w) @ V.T)
+
+
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """What `estimate` found.
+
+    parameters, standard_errors : name -> value (the names of `twin.calibrate`); at the end of
+    the file (the smoother's are those of its start, equal for random walks this slow).
+    t : (n,) [s]; q, qd : (n x nv) estimated Q (absolute, from the unloaded reference, as
+    `twin.Result.q`) and Q'; sigma_q, sigma_qd : their standard deviations; theta, sigma_theta :
+    (n x p) the parameters' trajectories and standard deviations; innovations : channel -> (n,)
+    normalised innovations (NaN where a sample was missing); nis : (n,) normalised innovation
+    squared; nis_dof : (n,) its degrees of freedom; noise : the measurement noise used; facility :
+    `soil_variant` of the nominal facility with the estimated parameters; result : a `twin.Result`
+    of the estimated states; smoothed : whether the states are the smoother's; stats : timings.
+    """
+
+    names: tuple
+    parameters: dict
+    standard_errors: dict
+    t: np.ndarray = field(repr=False)
+    q: np.ndarray = field(repr=False)
+    qd: np.ndarray = field(repr=False)
+    sigma_q: np.ndarray = field(repr=False)
+    sigma_qd: np.ndarray = field(repr=False)
+    theta: np.ndarray = field(repr=False)
+    sigma_theta: np.ndarray = field(repr=False)
+    innovations: dict = field(repr=False)
+    nis: np.ndarray = field(repr=False)
+    nis_dof: np.ndarray = field(repr=False)
+    noise: dict = field(repr=False)
+    process_noise: dict = field(repr=False)
+    facility: object = field(repr=False)
+    result: Result = field(repr=False)
+    smoothed: bool = True
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def nis_mean(self) -> float:
+        """Mean NIS per degree of freedom (1 for a consistent filter)."""
+        ok = self.nis_dof > 0
+        return float(self.nis[ok].sum() / self.nis_dof[ok].sum())
+
+    def innovation_whiteness(self, lags: int = 5) -> dict:
+        """channel -> (variance, autocorrelations at lags 1..lags) of its normalised innovations
+        (1 and zeros when white with unit variance)."""
+        out = {}
+        for name, v in self.innovations.items():
+            v = v[np.isfinite(v)]
+            v0 = v - v.mean()
+            var = float(v0 @ v0 / v0.size)
+            out[name] = (float(np.mean(v * v)), [float(v0[:-k] @ v0[k:] / (v0.size * var)) for k in range(1, lags + 1)])
+        return out
+
+    def nees(self, truth: Result, *, coordinates=(0, 1, 2, 3)) -> float:
+        """Mean normalised estimation error squared per degree of freedom of the coordinates
+        ``coordinates`` (dynamic Q and Q' about the equilibria) against a ``truth`` run (1 for a
+        consistent filter; diagonal: the states' own variances)."""
+        idx = list(coordinates)
+        dq_true = np.column_stack([np.interp(self.t, truth.t, (truth.q - truth.equilibrium)[:, i]) for i in idx])
+        dqd_true = np.column_stack([np.interp(self.t, truth.t, truth.qd[:, i]) for i in idx])
+        dq = (self.q - self.result.equilibrium)[:, idx]
+        e = np.concatenate([(dq - dq_true) / self.sigma_q[:, idx], (self.qd[:, idx] - dqd_true) / self.sigma_qd[:, idx]], axis=1)
+        return float(np.mean(e * e))
+
+    def format(self) -> str:
+        lines = [f"{'parameter':<24}{'estimate':>12}{'std error':>12}"]
+        for n in self.names:
+            lines.append(f"{n:<24}{self.parameters[n]:>12.5g}{self.standard_errors[n]:>12.3g}")
+        lines.append(f"NIS per degree of freedom {self.nis_mean:.3f} ({int(self.nis_dof.sum())} dof); "
+                     f"{'smoothed' if self.smoothed else 'filtered'} states; {self.stats.get('wall_time_s', 0):.2f} s")
+        for name, (var, acf) in self.innovation_whiteness(3).items():
+            lines.append(f"  {name:<18} innovation variance {var:.3f}, autocorrelation {', '.join(f'{a:+.3f}' for a in acf)}")
+        return "\n".join(lines)
+
+
+def estimate(facility, record, measurements: Measurements, parameters=("horizontal_stiffness", "vertical_stiffness",
+             "horizontal_damping", "vertical_damping"), drive: str = "stroke", *, noise=None, process_noise=None,
+             channels=None, smoother: bool = True, rtol: float = 1e-6, scale: float = 1.0,
+             tune: bool = True, disturbance=None) -> Estimate:
+    """Run the `Estimator` over ``measurements`` and (``smoother``) the Rauch-Tung-Striebel
+    smoother back over it.
+
+    Parameters
+    ----------
+    facility : the nominal Facility; record : the Record the facility was driven with (its
+    samples start with the measurements'); measurements : `twin.Measurements` (`read_measurements`).
+    parameters : names (or a mapping name -> start, or (start, prior sigma)), `ESTIMATED_PARAMETERS`.
+    drive : "stroke" or "force" (the record's drive, the filter's input).
+    noise : channel -> standard deviation (SI); missing channels: `measurement_noise` of the data.
+    process_noise : as `Estimator` (coordinates: white acceleration noise, default 0; parameters:
+        random walks, default `PARAMETER_RANDOM_WALK`).
+    disturbance : as `Estimator`; default (``tune``): `tune_disturbance` adds disturbance states
+        when the innovations show model error, with the intensity that brings the normalised
+        innovations' variance to 1.
+    channels : the measurement channels to use (default: all the filter can predict).
+    """
+    started = time.perf_counter()
+    noise = dict(noise or {})
+    probe = Estimator(facility, parameters, drive=drive, record=record, rtol=rtol, scale=scale,
+                      t0=float(measurements.t[0]))
+    usable = []
+    for name in (channels or measurements.names):
+        try:
+            probe.channel_plan([name])
+            usable.append(name)
+        except ValueError:
+            if channels is not None:
+                raise
+    if not usable:
+        raise ValueError(f"estimate: none of the channels {list(measurements.names)} is one the filter predicts")
+    data = measurements.select(usable)
+    estimated = measurement_noise(data)
+    noise = {n: float(noise.get(n, estimated[n])) for n in usable}
+    process = dict(process_noise or {})
+    tuning = {}
+    if tune and disturbance is None:
+        disturbance, tuning = tune_disturbance(facility, record, data, parameters, drive=drive, noise=noise,
+                                               process_noise=process, rtol=rtol, scale=scale)
+    est = Estimator(facility, parameters, drive=drive, record=record, noise=noise, process_noise=process,
+                    disturbance=disturbance, rtol=rtol, scale=scale, t0=float(data.t[0]))
+    _run(est, data, usable)
+    filtered_at = time.perf_counter()
+    X, P = _smooth(est) if smoother else _filtered(est)
+    out = _assemble(est, data, usable, X, P, facility, record, smoother, noise, process)
+    out.stats.update(wall_time_s=time.perf_counter() - started, filter_s=filtered_at - started,
+                     samples=int(data.t.size), tuning=tuning)
+    return out
+
+
+def _run(est: Estimator, data: Measurements, names):
+    columns = np.column_stack([data.channels[n] for n in names])
+    est.update(float(data.t[0]), dict(zip(names, columns[0].tolist())))
+    for k in range(1, data.t.size):
+        est.update(float(data.t[k]), dict(zip(names, columns[k].tolist())))
+
+
+def tune_disturbance(facility, record, data: Measurements, parameters, *, drive, noise, process_noise,
+                     rtol, scale, window: float = 5.0, adequate: float = 1.3, levels=(3.0, 10.0, 30.0, 100.0)):
+    """Model error, seen in the innovations: over the first ``window`` seconds the filter runs
+    without disturbance states; if the mean NIS per degree of freedom stays below ``adequate``
+    the model is taken as adequate (None). Otherwise disturbance states (`Estimator`) go on Q1..Q3
+    with intensities ``level`` x (the accelerometers' noise, over the sensors' arm for Q3) per
+    sqrt(s), the level searched among ``levels`` for a NIS per degree of freedom closest to 1
+    (in log). Returns (disturbance or None, figures)."""
+    names = list(data.names)
+    keep = data.t <= data.t[0] + window + 1e-9
+    short = Measurements(data.t[keep], {n: v[keep] for n, v in data.channels.items()}, data.units)
+    acc = [noise[n] for n in names if "_acc_" in n] or [1e-3]
+    arm = max([float(np.hypot(*facility.sensors[n.split("_")[0]].position)) for n in names if "_acc_" in n] or [1.0])
+    base = {"Q1": float(np.median(acc)), "Q2": float(np.median(acc)), "Q3": float(np.median(acc)) / arm}
+
+    def ratio(disturbance):
+        est = Estimator(facility, parameters, drive=drive, record=record, noise=noise, process_noise=process_noise,
+                        disturbance=disturbance, rtol=rtol, scale=scale, t0=float(short.t[0]))
+        est.keep_history = False
+        _run(est, short, names)
+        nis = np.array([r[3] for r in est.records])
+        dof = np.array([len(r[1]) for r in est.records])
+        return float(np.nansum(nis) / max(dof.sum(), 1))
+
+    figures = {"none": ratio(None)}
+    if figures["none"] <= adequate:
+        return None, {"nis_per_dof": figures, "chosen": None, "base": base}
+    # a short search: the middle level, then the side it points to
+    order = sorted(levels)
+    i = len(order) // 2
+    tried = {}
+    while 0 <= i < len(order) and order[i] not in tried:
+        tried[order[i]] = ratio({k: order[i] * v for k, v in base.items()})
+        i += 1 if tried[order[i]] > 1.0 else -1
+    chosen = min(tried, key=lambda level: abs(math.log(tried[level])))
+    figures.update({f"level {k:g}": v for k, v in tried.items()})
+    return {k: chosen * v for k, v in base.items()}, {"nis_per_dof": figures, "chosen": chosen, "base": base}
+
+
+def _filtered(est: Estimator):
+    # history[i] holds the filtered state at t_i (before the prediction to t_{i+1})
+    means = [h[1] for h in est.history] + [est.mean]
+    covs = [h[2] for h in est.history] + [est.cov]
+    return np.array(means), np.array(covs)
+
+
+def _smooth(est: Estimator):
+    """Rauch-Tung-Striebel backwards over the filter's history (the sigma-point form: the gain
+    from the prediction's cross-covariance)."""
+    n = len(est.history)
+    X = np.empty((n + 1, est.n))
+    P = np.empty((n + 1, est.n, est.n))
+    X[n], P[n] = est.mean, est.cov
+    for i in range(n - 1, -1, -1):
+        _, m, Pf, mp, Pp, cross = est.history[i][:6]
+        G = np.linalg.solve(Pp, cross.T).T
+        X[i] = m + G @ (X[i + 1] - mp)
+        Pi = Pf + G @ (P[i + 1] - Pp) @ G.T
+        P[i] = 0.5 * (Pi + Pi.T)
+    return X, P
+
+
+def _assemble(est, data, names, Xs, Ps, facility, record, smoothed, noise, process) -> Estimate:
+    nv, D = est.nv, est.D
+    X = Xs * D
+    sd = np.sqrt(np.clip(np.einsum("kii->ki", Ps), 0.0, None)) * D
+    z, K, C, offsets = est._split(X)
+    t = data.t
+    qdd = np.empty((t.size, nv))
+    for k in range(t.size):
+        qdd[k] = est._k.rhs_batch(float(t[k]), z[k:k + 1], K[k:k + 1], C[k:k + 1])[0, nv:2 * nv]
+    theta = X[:, est._th]
+    for j, i in enumerate(est.disturbed):
+        qdd[:, i] += X[:, est._d][:, j]
+    final = dict(zip(est.names, theta[-1].tolist()))
+    errors = dict(zip(est.names, sd[-1, est._th].tolist()))
+    if smoothed:
+        final = dict(zip(est.names, theta[0].tolist()))
+        errors = dict(zip(est.names, sd[0, est._th].tolist()))
+    values = np.tile(est._base, (1, 1))
+    values[0, est._index] = np.maximum(np.array([final[n] for n in est.names]), est._clip)
+    equilibrium = est.q_eq + est.equilibrium_map.offsets(values, est._base)[0]
+    # absolute Q: the dynamic part (the filter's deviation from each point's own equilibrium) on
+    # the equilibrium of the estimated parameters, so that Result.channels' Q1..Q4 are the
+    # filter's own dynamic estimates
+    q = equilibrium + X[:, :nv]
+    qd = z[:, nv:2 * nv]
+    variant = soil_variant(facility, {n: v for n, v in zip(est.names, values[0, est._index].tolist())})
+    f = facility
+    command = np.array([est.drive.command_at(float(tk)) for tk in t])
+    force = slide_force(command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], f.oil_column_stiffness, f.oil_column_damping)
+    result = Result.of_run(variant, record, est.drive, scale=1.0, t=t, q=q, qd=qd, qdd=qdd, actuator_force=force,
+                           equilibrium=equilibrium, internal=np.zeros((t.size, 0)), energy=np.zeros((t.size, 9)),
+                           mechanical=np.zeros((t.size, 2)),
+                           stats={"rtol": est.rtol, "kernel": "compiled", "estimated": True})
+    innovations = {n: np.full(t.size, np.nan) for n in names}
+    nis = np.full(t.size, np.nan)
+    dof = np.zeros(t.size, dtype=int)
+    for k, (_, used, normalised, value) in enumerate(est.records):
+        for n, v in zip(used, normalised):
+            innovations[n][k] = v
+        nis[k], dof[k] = value, len(used)
+    return Estimate(names=est.names, parameters=final, standard_errors=errors, t=t.copy(), q=q, qd=qd,
+                    sigma_q=sd[:, :nv], sigma_qd=sd[:, nv:2 * nv], theta=theta, sigma_theta=sd[:, est._th],
+                    innovations=innovations, nis=np.nan_to_num(nis), nis_dof=dof, noise=dict(noise),
+                    process_noise=dict(process), facility=variant, result=result, smoothed=smoothed, stats={})
