@@ -133,6 +133,33 @@ def _view(args) -> int:
     return 0
 
 
+def _estimate(args) -> int:
+    import json
+
+    from .estimation import estimate
+    from .measurements import read_measurements
+
+    facility = load_facility(args.facility)
+    record = load_record(args.record)
+    measurements = read_measurements(args.measurements)
+    names = [p.strip() for p in args.parameters.split(",") if p.strip()]
+    found = estimate(facility, record, measurements, parameters=names, drive=args.drive, scale=args.scale,
+                     smoother=not args.no_smoother)
+    out = Path(args.out)
+    found.result.save(out)
+    summary = {"parameters": found.parameters, "standard_errors": found.standard_errors,
+               "nis_per_dof": found.nis_mean, "noise": found.noise, "stats": found.stats}
+    (out / "estimate.json").write_text(json.dumps(summary, indent=2, default=str))
+    print(found.format())
+    if args.plots:
+        from .viz.plots import save_estimate_plots  # lazy: matplotlib
+
+        for path in save_estimate_plots(found, measurements, out / "plots"):
+            print(f"wrote {path}")
+    print(f"wrote {out / 'response.csv'}, {out / 'summary.json'}, {out / 'estimate.json'}")
+    return 0
+
+
 def format_peak_table(result) -> str:
     """Positive and negative peaks of the main channels, one line each."""
     peaks = result.peaks()
@@ -214,6 +241,17 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--drift-exaggeration", type=float, default=10.0,
                       help="factor on a specimen's drifts in the drawing [-] (default 10)")
     view.set_defaults(func=_view)
+
+    est = commands.add_parser("estimate", parents=[after_command],
+                              help="estimate the soil and the states from measured channels (Kalman filter + smoother)")
+    est.add_argument("measurements", help="CSV of measured channels ('t [s]', 'A_acc_x [m/s^2]', 'Q4 [mm]', ...)")
+    _facility_and_record(est)
+    est.add_argument("--parameters", default="horizontal_stiffness,vertical_stiffness,horizontal_damping,vertical_damping",
+                     help="comma-separated soil parameters (twin.analysis.calibration.soil_variant's names)")
+    est.add_argument("--no-smoother", action="store_true", help="filtered states only (no RTS smoother)")
+    est.add_argument("--out", default="twin-estimate", help="output folder")
+    est.add_argument("--plots", action="store_true", help="also write PNG plots to OUT/plots")
+    est.set_defaults(func=_estimate)
     return parser
 
 

@@ -453,7 +453,7 @@ class Estimator:
             self.predict(t)
         names = [k for k, v in values.items() if v is not None and math.isfinite(v)]
         if not names:
-            self.records.append((t, (), np.zeros(0), math.nan))
+            self.records.append((t, (), np.zeros(0), math.nan, np.zeros(0), np.zeros(0)))
             return {}
         missing = [k for k in names if k not in self.noise]
         if missing:
@@ -476,7 +476,7 @@ class Estimator:
         white = np.linalg.solve(L, nu)
         nis = float(white @ white)
         normalised = nu / np.sqrt(np.diag(S))
-        self.records.append((t, tuple(names), normalised, nis))
+        self.records.append((t, tuple(names), normalised, nis, nu, np.diag(S) - r))
         return dict(zip(names, normalised.tolist()))
 
     # --- what it says -------------------------------------------------------------------------
@@ -580,7 +580,7 @@ class Estimate:
 def estimate(facility, record, measurements: Measurements, parameters=("horizontal_stiffness", "vertical_stiffness",
              "horizontal_damping", "vertical_damping"), drive: str = "stroke", *, noise=None, process_noise=None,
              channels=None, smoother: bool = True, rtol: float = 1e-6, scale: float = 1.0,
-             tune: bool = True, disturbance=None) -> Estimate:
+             tune: bool = True, disturbance=None, rematch_noise: bool = False) -> Estimate:
     """Run the `Estimator` over ``measurements`` and (``smoother``) the Rauch-Tung-Striebel
     smoother back over it.
 
@@ -596,6 +596,9 @@ def estimate(facility, record, measurements: Measurements, parameters=("horizont
     disturbance : as `Estimator`; default (``tune``): `tune_disturbance` adds disturbance states
         when the innovations show model error, with the intensity that brings the normalised
         innovations' variance to 1.
+    rematch_noise : re-estimate the noise not given from the innovations (covariance matching)
+        before the tuning; off by default: under model error it takes the model's misfit for
+        noise (measured: the dynamic Q3 error 1.7 % -> 8 % on the non-uniform soil).
     channels : the measurement channels to use (default: all the filter can predict).
     """
     started = time.perf_counter()
@@ -614,12 +617,14 @@ def estimate(facility, record, measurements: Measurements, parameters=("horizont
         raise ValueError(f"estimate: none of the channels {list(measurements.names)} is one the filter predicts")
     data = measurements.select(usable)
     estimated = measurement_noise(data)
+    given = set(noise)
     noise = {n: float(noise.get(n, estimated[n])) for n in usable}
     process = dict(process_noise or {})
     tuning = {}
     if tune and disturbance is None:
         disturbance, tuning = tune_disturbance(facility, record, data, parameters, drive=drive, noise=noise,
-                                               process_noise=process, rtol=rtol, scale=scale)
+                                               process_noise=process, rtol=rtol, scale=scale,
+                                               rematch=[n for n in usable if n not in given] if rematch_noise else ())
     est = Estimator(facility, parameters, drive=drive, record=record, noise=noise, process_noise=process,
                     disturbance=disturbance, rtol=rtol, scale=scale, t0=float(data.t[0]))
     _run(est, data, usable)
@@ -639,13 +644,15 @@ def _run(est: Estimator, data: Measurements, names):
 
 
 def tune_disturbance(facility, record, data: Measurements, parameters, *, drive, noise, process_noise,
-                     rtol, scale, window: float = 5.0, adequate: float = 1.3, levels=(3.0, 10.0, 30.0, 100.0)):
+                     rtol, scale, window: float = 5.0, adequate: float = 1.3, levels=(3.0, 10.0, 30.0, 100.0),
+                     rematch=()):
     """Model error, seen in the innovations: over the first ``window`` seconds the filter runs
     without disturbance states; if the mean NIS per degree of freedom stays below ``adequate``
     the model is taken as adequate (None). Otherwise disturbance states (`Estimator`) go on Q1..Q3
     with intensities ``level`` x (the accelerometers' noise, over the sensors' arm for Q3) per
     sqrt(s), the level searched among ``levels`` for a NIS per degree of freedom closest to 1
-    (in log). Returns (disturbance or None, figures)."""
+    (in log). ``rematch``: channels whose noise (in ``noise``, updated in place) is re-estimated
+    from the innovations first. Returns (disturbance or None, figures)."""
     names = list(data.names)
     keep = data.t <= data.t[0] + window + 1e-9
     short = Measurements(data.t[keep], {n: v[keep] for n, v in data.channels.items()}, data.units)
@@ -653,16 +660,33 @@ def tune_disturbance(facility, record, data: Measurements, parameters, *, drive,
     arm = max([float(np.hypot(*facility.sensors[n.split("_")[0]].position)) for n in names if "_acc_" in n] or [1.0])
     base = {"Q1": float(np.median(acc)), "Q2": float(np.median(acc)), "Q3": float(np.median(acc)) / arm}
 
-    def ratio(disturbance):
+    def run(disturbance):
         est = Estimator(facility, parameters, drive=drive, record=record, noise=noise, process_noise=process_noise,
                         disturbance=disturbance, rtol=rtol, scale=scale, t0=float(short.t[0]))
         est.keep_history = False
         _run(est, short, names)
+        return est
+
+    def ratio(disturbance):
+        est = run(disturbance)
         nis = np.array([r[3] for r in est.records])
         dof = np.array([len(r[1]) for r in est.records])
         return float(np.nansum(nis) / max(dof.sum(), 1))
 
-    figures = {"none": ratio(None)}
+    figures = {}
+    if rematch:
+        # covariance matching (Mehra): a channel's innovation variance is its predicted part plus
+        # its noise; the difference-based first guess includes what of the signal is left at the
+        # highest frequencies, the innovations do not
+        est = run(None)
+        matched = {}
+        for name in rematch:
+            rows = [(r[4][r[1].index(name)], r[5][r[1].index(name)]) for r in est.records if name in r[1]]
+            nu, predicted = np.array(rows).T
+            matched[name] = math.sqrt(max(float(np.mean(nu * nu) - np.mean(predicted)), 0.01 * noise[name] ** 2))
+        figures["noise matched"] = {k: matched[k] / noise[k] for k in matched}
+        noise.update(matched)
+    figures["none"] = ratio(None)
     if figures["none"] <= adequate:
         return None, {"nis_per_dof": figures, "chosen": None, "base": base}
     # a short search: the middle level, then the side it points to
@@ -736,7 +760,7 @@ def _assemble(est, data, names, Xs, Ps, facility, record, smoothed, noise, proce
     innovations = {n: np.full(t.size, np.nan) for n in names}
     nis = np.full(t.size, np.nan)
     dof = np.zeros(t.size, dtype=int)
-    for k, (_, used, normalised, value) in enumerate(est.records):
+    for k, (_, used, normalised, value, *_) in enumerate(est.records):
         for n, v in zip(used, normalised):
             innovations[n][k] = v
         nis[k], dof[k] = value, len(used)

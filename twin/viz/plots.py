@@ -515,3 +515,42 @@ def _draw_spectra(ax, periods, spectra: Mapping[str, object], *, unit: str, damp
 def _unit_text(unit: str) -> str:
     """A unit as axis text: squares as superscripts (``m/s^2`` -> ``m/s$^2$``)."""
     return unit.replace("^2", "$^2$")
+
+
+def save_estimate_plots(found, measurements, folder) -> list:
+    """PNGs of an estimate (`twin.estimate`): each measured channel against the estimated one
+    (``measured_vs_estimated.png``) and each parameter's trajectory with its +-2 sigma band
+    (``parameters.png``). Returns the paths written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    channels = found.result.channels()
+    names = [n for n in measurements.names if n in channels]
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 1.8 * len(names) + 0.5), sharex=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        ax.plot(measurements.t, measurements.channels[name], lw=0.5, color="0.6", label="measured")
+        ax.plot(found.t, channels[name][0], lw=0.8, color="C0", label="estimated")
+        ax.set_ylabel(f"{name}\n[{channels[name][1]}]", fontsize=8)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    paths = [folder / "measured_vs_estimated.png"]
+    fig.savefig(paths[0], dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(len(found.names), 1, figsize=(8, 1.8 * len(found.names) + 0.5), sharex=True, squeeze=False)
+    for j, (ax, name) in enumerate(zip(axes[:, 0], found.names)):
+        m, s = found.theta[:, j], found.sigma_theta[:, j]
+        ax.fill_between(found.t, m - 2 * s, m + 2 * s, color="C1", alpha=0.3, lw=0, label="+-2 sigma")
+        ax.plot(found.t, m, color="C1", lw=1.0, label=name)
+        ax.set_ylabel(name.replace("_", "\n"), fontsize=8)
+        ax.set_ylim(m[-1] - 0.2, m[-1] + 0.2)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    paths.append(folder / "parameters.png")
+    fig.savefig(paths[1], dpi=110)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,157 @@
+"""twin.measurements and twin.estimation: the reader's refusals name the column or row, the
+soil and equilibrium maps against soil_variant and static_equilibrium, the filter on a
+synthetic campaign (parameters within 3 standard errors, innovations with unit variance, the
+smoother better than the filter) and the CLI."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import twin
+from twin.analysis.calibration import soil_variant
+from twin.estimation import _SOIL, Estimator, SoilMap, estimate, measurement_noise
+from twin.kernels import load
+from twin.measurements import MeasurementError, Measurements, read_measurements
+
+needs_kernel = pytest.mark.skipif(load()[0] is None or not hasattr(load()[0].Kernel, "propagate_batch"),
+                                  reason="the compiled kernel with batch propagation is needed")
+CHANNELS = [f"{s}_acc_{a}" for s in "ABC" for a in "xy"] + ["Q4"]
+TRUTH = {"horizontal_stiffness": 1.1, "vertical_stiffness": 0.9, "horizontal_damping": 1.2, "vertical_damping": 0.85}
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_reader_converts_units_and_keeps_gaps(tmp_path):
+    p = _write(tmp_path / "m.csv", "t [s],Q4 [mm],A_acc_x [g],B_acc_y [cm/s^2]\n0,1,0.1,5\n0.01,2,nan,6\n0.02,3,0.3,\n")
+    m = read_measurements(p)
+    assert m.units == {"Q4": "m", "A_acc_x": "m/s^2", "B_acc_y": "m/s^2"}
+    np.testing.assert_allclose(m.channels["Q4"], [1e-3, 2e-3, 3e-3])
+    np.testing.assert_allclose(m.channels["A_acc_x"][[0, 2]], [0.980665, 2.941995])
+    assert np.isnan(m.channels["A_acc_x"][1]) and np.isnan(m.channels["B_acc_y"][2])
+    assert m.dt == pytest.approx(0.01)
+
+
+def test_reader_mapping_and_round_trip(tmp_path):
+    p = _write(tmp_path / "m.csv", "time,stroke,acc\n0,1,2\n0.5,3,4\n")
+    m = read_measurements(p, channels={"stroke": "Q4", "acc": "A_acc_y"}, units={"time": "s", "stroke": "cm", "acc": "m/s^2"})
+    np.testing.assert_allclose(m.channels["Q4"], [0.01, 0.03])
+    back = read_measurements(m.to_csv(tmp_path / "back.csv"))
+    np.testing.assert_allclose(back.channels["A_acc_y"], m.channels["A_acc_y"])
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("t [s],Q4 [furlong]\n0,1\n1,2\n", "column 'Q4': unknown unit 'furlong'"),
+    ("t [s],Q4 [m/s^2]\n0,1\n1,2\n", "column 'Q4' (Q4) is in 'm/s^2'"),
+    ("t [s],Q4\n0,1\n1,2\n", "column 'Q4' gives no unit"),
+    ("t [s],Q4 [m]\n0,1\n0.01,2\n0.02,3\n0.035,4\n0.04,5\n", "uneven sampling at row 4"),
+    ("t [s],Q4 [m]\n0,1\n0.01,2\n0.01,3\n", "row 3"),
+])
+def test_reader_refusals_name_the_column_or_row(tmp_path, text, needle):
+    with pytest.raises(MeasurementError, match=None) as err:
+        read_measurements(_write(tmp_path / "bad.csv", text))
+    assert needle in str(err.value)
+
+
+def test_noise_estimate_from_the_data():
+    rng = np.random.default_rng(0)
+    t = np.arange(4000) * 0.005
+    signal = np.sin(2 * np.pi * 3 * t) + 0.5 * np.sin(2 * np.pi * 11 * t)
+    m = Measurements(t, {"A_acc_x": signal + 0.02 * rng.standard_normal(t.size)}, {"A_acc_x": "m/s^2"})
+    assert measurement_noise(m)["A_acc_x"] == pytest.approx(0.02, rel=0.06)
+
+
+def test_soil_map_is_soil_variants():
+    f = twin.Facility.bundled("eucentre_rocking")
+    values = {"horizontal_stiffness": 1.1, "vertical_stiffness": 0.8, "horizontal_damping": 1.3,
+              "vertical_damping": 0.7, "stiffness_tilt": 0.4, "damping_tilt": -0.3}
+    K, C = SoilMap(f).sums(np.array([[values[n] for n in _SOIL]]))
+    g = soil_variant(f, values)
+    np.testing.assert_allclose(K[0], dataclasses.astuple(g.spring_sums), rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(C[0], dataclasses.astuple(g.dashpot_sums), rtol=1e-12, atol=1e-8)
+
+
+@needs_kernel
+def test_equilibrium_map_is_static_equilibrium():
+    f = twin.Facility.eucentre()
+    e = Estimator(f, ["vertical_stiffness", "stiffness_tilt"], record=twin.el_centro())
+    values = {"vertical_stiffness": 0.8, "stiffness_tilt": 0.4}
+    row = e._base.copy()
+    row[[_SOIL.index(n) for n in values]] = list(values.values())
+    offsets = e.equilibrium_map.offsets(row[None], e._base)[0]
+    exact = twin.static_equilibrium(soil_variant(f, values)) - e.q_eq
+    np.testing.assert_allclose(offsets, exact, atol=1e-10)
+    assert np.abs(exact).max() > 1e-4  # the settlement does change
+
+
+@pytest.fixture(scope="module")
+def campaign():
+    f = twin.Facility.eucentre()
+    record = twin.el_centro()
+    truth = twin.simulate(soil_variant(f, TRUTH), record, t_end=12.0)
+    m = Measurements.from_result(truth, CHANNELS, relative_noise=0.02, seed=3)
+    return f, record, truth, m
+
+
+@needs_kernel
+def test_estimate_recovers_the_soil_consistently(campaign, tmp_path):
+    f, record, truth, m = campaign
+    m = read_measurements(m.to_csv(tmp_path / "measured.csv"))
+    # the noise the campaign added (the estimate from the data is checked below)
+    sigma = {n: 0.02 * float(np.sqrt(np.mean(truth.channels()[n][0] ** 2))) for n in CHANNELS}
+    found = estimate(f, record, m, parameters=list(TRUTH), drive="stroke", noise=sigma)
+    for name, value in TRUTH.items():
+        assert abs(found.parameters[name] / value - 1) < 0.01, (name, found.parameters[name])
+        assert abs(found.parameters[name] - value) < 3 * found.standard_errors[name], name
+    assert found.stats["tuning"]["chosen"] is None  # no model error: no disturbance states
+    assert 0.9 < found.nis_mean < 1.1
+    for name, (variance, acf) in found.innovation_whiteness(3).items():
+        assert 0.85 < variance < 1.15 and max(abs(a) for a in acf) < 0.08, name
+    truth_q = truth.channels()
+    mine = found.result.channels()
+    for c in ("Q1", "Q3"):
+        error = np.sqrt(np.mean((mine[c][0] - truth_q[c][0]) ** 2)) / np.sqrt(np.mean(truth_q[c][0] ** 2))
+        assert error < 0.01, (c, error)
+    assert found.nees(truth) < 3.0
+    assert found.result.peaks()["Q4"].abs > 0 and found.result.limit_checks()
+    # from the data alone: El Centro's 100 Hz samples leave some signal in the 4th differences
+    # (measured: 1.0-1.33 x the true noise, C_acc_x the worst; at 200 Hz, RSN753: 0.96-1.01)
+    estimated = measurement_noise(m)
+    for n in CHANNELS:
+        assert 0.9 < estimated[n] / sigma[n] < 1.4, (n, estimated[n] / sigma[n])
+
+
+@needs_kernel
+def test_smoother_beats_the_filter(campaign):
+    f, record, truth, m = campaign
+    errors = {}
+    for smoother in (False, True):
+        found = estimate(f, record, m, parameters=list(TRUTH), smoother=smoother, tune=False)
+        a, b = truth.channels()["Q3"][0], found.result.channels()["Q3"][0]
+        errors[smoother] = np.sqrt(np.mean((a - b) ** 2))
+    assert errors[True] < errors[False]
+
+
+@needs_kernel
+def test_update_names_a_channel_it_cannot_predict():
+    e = Estimator(twin.Facility.eucentre(), ["horizontal_stiffness"], record=twin.el_centro(), noise={"pressure_a": 1.0})
+    with pytest.raises(ValueError, match="pressure_a"):
+        e.update(0.02, {"pressure_a": 1.0})
+    with pytest.raises(ValueError, match="oil_column_stiffness"):
+        Estimator(twin.Facility.eucentre(), ["oil_column_stiffness"], record=twin.el_centro())
+
+
+@needs_kernel
+def test_cli_estimate(campaign, tmp_path):
+    from twin.cli import main
+
+    f, record, truth, m = campaign
+    short = Measurements(m.t[:801], {k: v[:801] for k, v in m.channels.items()}, m.units)
+    path = short.to_csv(tmp_path / "measured.csv")
+    code = main(["estimate", str(path), "--parameters", "horizontal_stiffness,vertical_stiffness",
+                 "--out", str(tmp_path / "out"), "--plots"])
+    assert code == 0
+    assert (tmp_path / "out" / "response.csv").exists() and (tmp_path / "out" / "estimate.json").exists()
+    assert (tmp_path / "out" / "plots" / "parameters.png").exists()
