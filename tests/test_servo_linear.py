@@ -13,7 +13,7 @@ from scipy.linalg import matrix_balance
 
 import twin
 from conftest import central_difference, column_error
-from twin.analysis.closed_loop import reference_vector, servo_closed_loop
+from twin.analysis.linearize import reference_vector, servo_closed_loop
 from twin.analysis.linearize import servo_plant
 from twin.drive import make_drive
 from twin.kernels.python import PythonKernel

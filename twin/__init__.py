@@ -9,7 +9,7 @@ Quick start::
 """
 from .analysis.calibration import Calibration, calibrate
 from .analysis.equilibrium import static_equilibrium
-from .analysis.closed_loop import DiscreteLinearModel
+from .analysis.linearize import DiscreteLinearModel
 from .analysis.linearize import LinearModel, linearize
 from .analysis.modes import FrequencyResponse, Mode, frequency_response, modes
 from .analysis.sensitivity import Sensitivity

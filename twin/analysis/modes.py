@@ -23,7 +23,7 @@ import numpy as np
 import scipy.linalg
 
 from ..dynamics import SLIDE_INDEX
-from .linearize import LinearModel, linearize
+from .linearize import DiscreteLinearModel, LinearModel, linearize, reference_vector
 
 __all__ = ["FrequencyResponse", "Mode", "OUTPUT_ALIASES", "format_frequency_response", "format_modes", "free_decay", "frequency_response", "modes"]
 
@@ -73,8 +73,6 @@ def modes(system, *, drive: str = "force") -> list:
     with Q4 ("oil column": they are its spring), the spool ("valve"), the high-pass and the
     delayed commands ("controller"); the energy shares stay the coordinates' kinetic ones.
     """
-    from .closed_loop import DiscreteLinearModel
-
     model = system if isinstance(system, (LinearModel, DiscreteLinearModel)) else linearize(system, drive=drive)
     eigenvalues, left, vectors = scipy.linalg.eig(model.A, left=True)
     if isinstance(model, DiscreteLinearModel):
@@ -240,7 +238,7 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
 
     ``drive="servo"`` (or a `DiscreteLinearModel`): the digital closed loop at
     ``z = exp(i w dt)``, its reference generator driven by ``a_r = e^(i w t)`` (``v_r = a_r / (i w)``,
-    ``d_r = a_r / (i w)^2``, ``j_r = i w a_r``, `twin.analysis.closed_loop.reference_vector`),
+    ``d_r = a_r / (i w)^2``, ``j_r = i w a_r``, `twin.analysis.linearize.reference_vector`),
     the outputs sampled at the controller's ticks; 0 < ``frequency`` < half the controller's rate;
     ``stroke_rate_rms`` [m/s]: the level at which the seals' Coulomb friction is linearised
     (`twin.servo.friction_slope`; 0, the default: at rest, for motions slower than its
@@ -255,8 +253,6 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
             raise ValueError(f"frequency_response: outputs = {outputs!r} must be output names") from None
         if not outputs:
             raise ValueError("frequency_response: outputs = []: name at least one output")
-    from .closed_loop import DiscreteLinearModel
-
     if isinstance(system, (LinearModel, DiscreteLinearModel)):
         if output is not None:
             raise ValueError("frequency_response: output= is for a facility; give a LinearModel's outputs=")
@@ -314,8 +310,6 @@ def format_frequency_response(response: FrequencyResponse, *, title: str | None 
 
 def _closed_loop_response(model, frequency, outputs=None) -> FrequencyResponse:
     """`frequency_response` of a `DiscreteLinearModel` per unit of the reference acceleration."""
-    from .closed_loop import reference_vector
-
     f = _frequencies(frequency)
     nyquist = 0.5 / model.dt
     if np.any(f <= 0) or np.any(f >= nyquist):
