@@ -271,6 +271,42 @@ pinocchio::Model model_of(const std::string &urdf, Vec1 gravity) {
   return model;
 }
 
+// Per-component absolute tolerances, each finite and > 0.
+State tolerances(const Vec1 &atol) {
+  State tol(atol.data(), atol.data() + atol.size());
+  for (size_t i = 0; i < tol.size(); ++i)
+    if (!(tol[i] > 0) || !std::isfinite(tol[i]))
+      throw std::invalid_argument("atol[" + std::to_string(i) + "] = " + std::to_string(tol[i]) +
+                                  ": must be finite and > 0");
+  return tol;
+}
+
+// What a run returns (twin.kernels.KernelRun) at n samples of a state of m components and nv
+// coordinates: owned here until `release` hands the arrays to NumPy.
+struct RunOutput {
+  size_t n, m, nv;
+  double *states, *qdd, *mechanical, *command, *energy;
+  bool released = false;
+  RunOutput(size_t n_, size_t m_, size_t nv_)
+      : n(n_), m(m_), nv(nv_), states(new double[n * m]), qdd(new double[n * nv]),
+        mechanical(new double[n * 2]), command(new double[n]), energy(new double[n * N_ENERGY]) {}
+  RunOutput(const RunOutput &) = delete;
+  RunOutput &operator=(const RunOutput &) = delete;
+  ~RunOutput() {
+    if (released) return;
+    for (double *p : {states, qdd, mechanical, command, energy}) delete[] p;
+  }
+  static nb::capsule owner(double *p) {
+    return nb::capsule(p, [](void *q) noexcept { delete[] static_cast<double *>(q); });
+  }
+  nb::tuple release() {
+    released = true;
+    return nb::make_tuple(Out2(states, {n, m}, owner(states)), Out2(qdd, {n, nv}, owner(qdd)),
+                          Out1(command, {n}, owner(command)), Out2(energy, {n, size_t(N_ENERGY)}, owner(energy)),
+                          Out2(mechanical, {n, 2}, owner(mechanical)));
+  }
+};
+
 class Kernel {
  public:
   Kernel(const std::string &urdf, Vec1 gravity, Vec1 spring_sums, Vec1 dashpot_sums,
@@ -487,25 +523,12 @@ class Kernel {
         throw std::invalid_argument("t_out[" + std::to_string(i) + "] = " +
                                     std::to_string(t_out(i)) + ": times must increase");
     if (!(rtol > 0 && rtol < 1)) throw std::invalid_argument("rtol: must be in (0, 1)");
-    State tol(m);
-    for (size_t i = 0; i < m; ++i) {
-      tol[i] = atol(i);
-      if (!(tol[i] > 0) || !std::isfinite(tol[i]))
-        throw std::invalid_argument("atol[" + std::to_string(i) + "] = " +
-                                    std::to_string(tol[i]) + ": must be finite and > 0");
-    }
+    const State tol = tolerances(atol);
     evaluations_ = 0;
     steps_ = rejected_ = 0;
-    auto *states = new double[n * m];
-    auto *qdd = new double[n * nv_];
-    auto *mechanical = new double[n * 2];
-    auto *command = new double[n];
-    auto *energy = new double[n * N_ENERGY];
-    nb::capsule own_states(states, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_qdd(qdd, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_mech(mechanical, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_cmd(command, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_energy(energy, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    RunOutput out(n, m, static_cast<size_t>(nv_));
+    double *states = out.states, *qdd = out.qdd, *mechanical = out.mechanical, *command = out.command,
+           *energy = out.energy;
 
     State y(y0.data(), y0.data() + m);
     double x = t_out(0);
@@ -527,9 +550,7 @@ class Kernel {
       sample_energies(t_out.data(), n, states, qdd, mechanical);
       evaluations_ = counted;
     }
-    return nb::make_tuple(Out2(states, {n, m}, own_states), Out2(qdd, {n, size_t(nv_)}, own_qdd),
-                          Out1(command, {n}, own_cmd), Out2(energy, {n, size_t(N_ENERGY)}, own_energy),
-                          Out2(mechanical, {n, 2}, own_mech));
+    return out.release();
   }
 
   // The closed loop (twin.kernels.python.PythonKernel.run with the servo): Dormand-Prince from
@@ -549,24 +570,14 @@ class Kernel {
     size_t n = 0;
     for (size_t g = 0; g < g_count; ++g) n += output(g) >= 0 ? 1 : 0;
     if (g_count < 2 || n < 2) throw std::invalid_argument("grid: need >= 2 output samples");
-    State tol(atol.data(), atol.data() + m);
-    for (size_t i = 0; i < m; ++i)
-      if (!(tol[i] > 0) || !std::isfinite(tol[i]))
-        throw std::invalid_argument("atol[" + std::to_string(i) + "]: must be finite and > 0");
+    const State tol = tolerances(atol);
     const std::vector<double> ref(reference.data(), reference.data() + reference.size());
     commands_.assign(reference.shape(0), 0.0);
     evaluations_ = 0;
     steps_ = rejected_ = 0;
-    auto *states = new double[n * m];
-    auto *qdd = new double[n * nv_];
-    auto *mechanical = new double[n * 2];
-    auto *command = new double[n];
-    auto *energy = new double[n * N_ENERGY];
-    nb::capsule own_states(states, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_qdd(qdd, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_mech(mechanical, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_cmd(command, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-    nb::capsule own_energy(energy, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    RunOutput out(n, m, static_cast<size_t>(nv_));
+    double *states = out.states, *qdd = out.qdd, *mechanical = out.mechanical, *command = out.command,
+           *energy = out.energy;
     std::vector<double> t_samples(n);
     State y(y0.data(), y0.data() + m);
     double x = grid(0);
@@ -580,7 +591,7 @@ class Kernel {
       --evaluations_;
       control(static_cast<std::int64_t>(tick(0)), static_cast<std::int64_t>(apply(0)), y, f1_, ref.data());
       rhs(x, y, k1_, p1_);
-      size_t out = 0;
+      size_t sample = 0;
       for (size_t g = 0;; ++g) {
         if (g > 0) {
           control(static_cast<std::int64_t>(tick(g)), static_cast<std::int64_t>(apply(g)), y, k1_, ref.data());
@@ -592,11 +603,11 @@ class Kernel {
                                    " s (stroke " + std::to_string(stroke) + " m, half-stroke " +
                                    std::to_string(half_stroke_) + " m)");
         if (output(g) >= 0) {
-          std::copy(y.begin(), y.end(), states + m * out);
-          std::copy(energy_.begin(), energy_.end(), energy + N_ENERGY * out);
-          command[out] = u_;
-          t_samples[out] = grid(g);
-          ++out;
+          std::copy(y.begin(), y.end(), states + m * sample);
+          std::copy(energy_.begin(), energy_.end(), energy + N_ENERGY * sample);
+          command[sample] = u_;
+          t_samples[sample] = grid(g);
+          ++sample;
         }
         if (g + 1 == g_count) break;
         dopri5_to(x, y, grid(g + 1), rtol, tol, max_steps);
@@ -605,9 +616,7 @@ class Kernel {
       sample_energies(t_samples.data(), n, states, qdd, mechanical);
       evaluations_ = counted;
     }
-    return nb::make_tuple(Out2(states, {n, m}, own_states), Out2(qdd, {n, size_t(nv_)}, own_qdd),
-                          Out1(command, {n}, own_cmd), Out2(energy, {n, size_t(N_ENERGY)}, own_energy),
-                          Out2(mechanical, {n, 2}, own_mech));
+    return out.release();
   }
 
   // Q'' at the samples, evaluated afresh at (t_i, y_i) as the Python kernel does, and the kinetic

@@ -207,3 +207,17 @@ def column_error(analytic, numeric):
     """Largest error of each column relative to that column's largest entry."""
     scale = np.maximum(np.abs(analytic).max(axis=0), 1e-300)
     return np.abs(analytic - numeric).max(axis=0) / scale
+
+
+def h1_estimate(reference, response, dt, *, nperseg=2048, band=(1.0, 20.0), coherence_above=0.98):
+    """``(f, H1)`` of ``response`` per ``reference`` (Welch cross over auto spectrum, ``nperseg``
+    samples a segment, sample interval ``dt`` [s]) at the frequencies of ``band`` [Hz] where the
+    coherence passes ``coherence_above``."""
+    from scipy import signal
+
+    f, cross = signal.csd(reference, response, fs=1 / dt, nperseg=nperseg)
+    _, auto = signal.welch(reference, fs=1 / dt, nperseg=nperseg)
+    _, coherence = signal.coherence(reference, response, fs=1 / dt, nperseg=nperseg)
+    keep = (f >= band[0]) & (f <= band[1]) & (coherence > coherence_above)
+    return f[keep], cross[keep] / auto[keep]
+

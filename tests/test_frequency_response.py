@@ -13,6 +13,7 @@ import pytest
 from scipy import signal
 
 import twin
+from conftest import h1_estimate
 
 DT = 0.002
 
@@ -28,14 +29,10 @@ def white_noise():
 @pytest.mark.parametrize("drive", ["stroke", "force"])
 def test_frequency_response_matches_the_nonlinear_twins_h1(eucentre, white_noise, drive):
     run = twin.simulate(eucentre, white_noise, drive=drive, baseline=None)
-    a, y = run.reference_acceleration, run.table_acceleration[:, 0]
-    f, cross = signal.csd(a, y, fs=1 / DT, nperseg=2048)
-    _, auto = signal.welch(a, fs=1 / DT, nperseg=2048)
-    _, coherence = signal.coherence(a, y, fs=1 / DT, nperseg=2048)
-    band = (f >= 1) & (f <= 20) & (coherence > 0.98)
-    assert band.sum() > 50
-    H = twin.frequency_response(eucentre, f[band], drive=drive, output="table_acceleration")
-    np.testing.assert_array_less(np.abs(cross[band] / auto[band] - H) / np.abs(H), 0.05)
+    f, h1 = h1_estimate(run.reference_acceleration, run.table_acceleration[:, 0], DT)
+    assert f.size > 50
+    H = twin.frequency_response(eucentre, f, drive=drive, output="table_acceleration")
+    np.testing.assert_array_less(np.abs(h1 - H) / np.abs(H), 0.05)
 
 
 def test_frequency_response_of_a_facility_by_drive(eucentre):

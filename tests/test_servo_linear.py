@@ -12,7 +12,7 @@ from scipy import signal
 from scipy.linalg import matrix_balance
 
 import twin
-from conftest import central_difference, column_error
+from conftest import central_difference, column_error, h1_estimate
 from twin.analysis.linearize import reference_vector, servo_closed_loop
 from twin.analysis.linearize import servo_plant
 from twin.drive import make_drive
@@ -166,14 +166,10 @@ def test_frequency_response_matches_the_nonlinear_twins_h1(eucentre):
     (6.1 Hz; 1.9 % at five times the amplitude, so it is the estimate's); bar 5 %."""
     record = band_limited_noise(60.0, NOISE_RMS)
     run = twin.simulate(eucentre, record, drive="servo", baseline=None)
-    a, y = run.reference_acceleration, run.table_acceleration[:, 0]
-    f, cross = signal.csd(a, y, fs=1 / DT, nperseg=2048)
-    _, auto = signal.welch(a, fs=1 / DT, nperseg=2048)
-    _, coherence = signal.coherence(a, y, fs=1 / DT, nperseg=2048)
-    band = (f >= 1) & (f <= 20) & (coherence > 0.98)
-    assert band.sum() > 60
-    H = twin.frequency_response(eucentre, f[band], drive="servo", output="table_acceleration")
-    np.testing.assert_array_less(np.abs(cross[band] / auto[band] - H) / np.abs(H), 0.05)
+    f, h1 = h1_estimate(run.reference_acceleration, run.table_acceleration[:, 0], DT)
+    assert f.size > 60
+    H = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration")
+    np.testing.assert_array_less(np.abs(h1 - H) / np.abs(H), 0.05)
 
 
 
@@ -249,13 +245,9 @@ def test_frequency_response_at_the_runs_level_matches_a_stronger_noise_run(eucen
     friction)."""
     record = band_limited_noise(60.0, 0.5)
     run = twin.simulate(eucentre, record, drive="servo")
-    a, y = run.reference_acceleration, run.table_acceleration[:, 0]
-    f, cross = signal.csd(a, y, fs=1 / DT, nperseg=2048)
-    _, auto = signal.welch(a, fs=1 / DT, nperseg=2048)
-    _, coherence = signal.coherence(a, y, fs=1 / DT, nperseg=2048)
-    band = (f >= 1) & (f <= 20) & (coherence > 0.98)
-    assert band.sum() > 60
+    f, h1 = h1_estimate(run.reference_acceleration, run.table_acceleration[:, 0], DT)
+    assert f.size > 60
     level = float(run.qd[:, 3].std())
     assert level > 2 * eucentre.servo.friction_velocity
-    H = twin.frequency_response(eucentre, f[band], drive="servo", output="table_acceleration", stroke_rate_rms=level)
-    np.testing.assert_array_less(np.abs(cross[band] / auto[band] - H) / np.abs(H), 0.05)
+    H = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration", stroke_rate_rms=level)
+    np.testing.assert_array_less(np.abs(h1 - H) / np.abs(H), 0.05)

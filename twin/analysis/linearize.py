@@ -121,11 +121,15 @@ class LinearModel:
 
     def output_index(self, name: str) -> int:
         """Row of output ``name`` in C and D; a clear error for an unknown one."""
-        try:
-            return self.output_names.index(name)
-        except ValueError:
-            raise ValueError(f"output {name!r}: not an output of this model; expected one of "
-                             f"{list(self.output_names)}") from None
+        return output_index(self.output_names, name)
+
+
+def output_index(names, name: str) -> int:
+    """Index of output ``name`` in ``names``; a ValueError listing them for an unknown one."""
+    try:
+        return names.index(name)
+    except ValueError:
+        raise ValueError(f"output {name!r}: not an output of this model; expected one of {list(names)}") from None
 
 
 def state_names(facility) -> tuple:
@@ -552,11 +556,7 @@ class DiscreteLinearModel:
 
     def output_index(self, name: str) -> int:
         """Row of output ``name`` in C and D; a clear error for an unknown one."""
-        try:
-            return self.output_names.index(name)
-        except ValueError:
-            raise ValueError(f"output {name!r}: not an output of this model; expected one of "
-                             f"{list(self.output_names)}") from None
+        return output_index(self.output_names, name)
 
     def transfer(self, frequency, outputs) -> np.ndarray:
         """``C (z I - A)^-1 B + D`` at ``z = exp(i w dt)``, ``frequency`` (n_f,) [Hz]: (n_f x
