@@ -8,6 +8,7 @@ Quick start::
     result.peaks()["Q1"], result.limit_checks()
 """
 from .analysis.calibration import Calibration, calibrate
+from .analysis.compensation import Compensation, compensate
 from .analysis.equilibrium import static_equilibrium
 from .analysis.closed_loop import DiscreteLinearModel
 from .analysis.linearize import LinearModel, linearize
@@ -29,11 +30,11 @@ from .specimens import Cantilever, RigidBlock, ShearFrame, SpecimenResponse
 from .tracking import Tracking, table_tracking
 
 __all__ = [
-    "BoucWen", "Calibration", "Cantilever", "DiscreteLinearModel", "Drive", "EnergyAudit", "Estimate", "Estimator",
+    "BoucWen", "Calibration", "Cantilever", "Compensation", "DiscreteLinearModel", "Drive", "EnergyAudit", "Estimate", "Estimator",
     "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "MeasurementError", "Measurements", "Mode", "Payload", "Peak", "Plan",
     "Record", "RecordError", "ReferenceMotion", "Result", "RigidBlock", "Sensitivity", "Sensor", "Servo", "ServoGains",
-    "ServoHistory", "ShearFrame", "Specimen", "SpecimenResponse", "Tracking", "calibrate", "default_tuning",
+    "ServoHistory", "ShearFrame", "Specimen", "SpecimenResponse", "Tracking", "calibrate", "compensate", "default_tuning",
     "el_centro", "estimate", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_measurements",
     "read_record", "reference_motion",
     "simulate", "static_equilibrium", "sweep", "table_tracking",
