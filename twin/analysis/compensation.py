@@ -30,8 +30,10 @@ reference motion: ``twin.simulate(facility, comp.drive, drive=...)`` with the de
 run through that very call.
 
 The target is ``twin.reference_motion(record).acc`` (the record baseline-corrected, what the
-uncompensated run is asked for). The table's stroke is checked against the facility's stroke
-limit before each run: the drive's reference stroke, and the stroke the run reached.
+uncompensated run is asked for). The stroke is checked against the facility's stroke limit: the
+target's displacement before anything runs, each drive's reference stroke before it runs (servo
+and stroke drives; the force drive's reference is a force per unit mass) and the stroke Q4 each
+run reached. Beyond it, `CompensationError` says how much the target needs.
 """
 from __future__ import annotations
 
@@ -293,7 +295,7 @@ def inverse_filter(frf: IdentifiedFRF, frequency, *, band: tuple, regularisation
 def compensate(facility, record: Record, *, drive: str = "servo", iterations: int = 8, tol: float = 0.01,
                gain: float = 0.8, regularisation: float = 0.05, band: tuple | None = None,
                identification="noise", min_coherence: float = 0.8, reidentify: bool = False,
-               noise_level: float = 0.1, noise_duration: float = 120.0, resolution: float = 0.1,
+               noise_level: float = 0.1, noise_duration: float = 240.0, resolution: float = 0.05,
                start: str = "record", seed: int = 0) -> Compensation:
     """Iterate the drive signal of ``record`` on ``facility`` until the table reproduces it.
 
@@ -329,7 +331,9 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
     noise_duration : float
         Length of the noise run [s].
     resolution : float
-        Frequency resolution of the identification [Hz].
+        Frequency resolution of the identification [Hz] (0.05 by default: a specimen's
+        antiresonance is a few tenths of a hertz wide, and a coarser estimate smears it and
+        loses coherence there).
     start : "record" or "inverse"
         The first correction: ``"record"`` (default) corrects the uncompensated run like every
         other, ``D_1 = A_target + alpha H+ (A_target - A_0)``, so its error is ``(1 - alpha H /
@@ -360,7 +364,7 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
     dt, n = record.dt, record.n
     target = np.array(reference_motion(record).acc)
     limit = getattr(facility.limits, "stroke", None)
-    _check_stroke(reference_motion(record).disp, limit, "the target (the record itself)")
+    _check_stroke(reference_motion(record).disp, limit, "the target (the record itself)")  # the table's motion
 
     if isinstance(identification, IdentifiedFRF):
         frf = identification
@@ -377,7 +381,8 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
         name = record.name or "record"
         label = "uncompensated" if k == 0 else f"compensated drive, iteration {k}"
         d = Record(dt, acc, name=f"{name} [{label}]", source=f"twin.compensate({record.source or name!r})")
-        _check_stroke(reference_motion(d).disp, limit, f"the drive of iteration {k}")
+        if drive != "force":  # the force drive's reference is a force per mass, not a stroke
+            _check_stroke(reference_motion(d).disp, limit, f"the drive of iteration {k}")
         result = simulate(facility, d, drive=drive)
         _check_stroke(result.q[:, _SLIDE], limit, f"the run of iteration {k}", reached=True)
         achieved = np.array(result.table_acceleration[:, 0])

@@ -1,6 +1,6 @@
 """Ground-motion records: reading them (`twin.records.readers`) and processing them into the
-reference motion the drives follow (`twin.records.processing`). Every public name of both is
-importable from here.
+reference motion the drives follow (`twin.records.processing`), and writing them
+(`twin.records.writers`). Every public name of the three is importable from here.
 """
 from .processing import (
     BASELINES,
@@ -23,9 +23,11 @@ from .readers import (
     el_centro,
     read_record,
 )
+from .writers import write_at2, write_csv
 
 __all__ = [
     "BASELINES", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
     "RecordError", "ReferenceMotion", "bandpass", "baseline_correct", "el_centro", "integrate",
     "read_record", "reference_motion", "resample", "response_spectrum", "scaled_to_pga",
+    "write_at2", "write_csv",
 ]
