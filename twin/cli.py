@@ -1,4 +1,5 @@
-"""The command line: a thin layer over the public API (``twin simulate | check | modes | frf | view``).
+"""The command line: a thin layer over the public API (``twin simulate | check | modes | frf | view |
+compensate``).
 
 Exit codes: 0 done (every limit holds), 1 a limit is exceeded, 2 bad input, 3 the run failed
 (the integrator gave up, the servo's piston reached an end cap, or the viewer's server did not
@@ -187,6 +188,49 @@ def _estimate(args) -> int:
     return 0
 
 
+def _compensate(args) -> int:
+    from .analysis.compensation import compensate
+    from .records import write_at2, write_csv
+
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
+    record = load_record(args.record)
+    if args.record is None:
+        print(f"record: {DEFAULT_RECORD_NOTE}")
+    if args.scale != 1.0:
+        record = record.scaled(args.scale)
+    try:
+        comp = compensate(facility, record, drive=args.drive, iterations=args.iterations, tol=args.tol,
+                          gain=args.gain, identification=args.identification)
+    except NotImplementedError as err:
+        print(f"twin: error: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    written = [write_at2(comp.drive, out / "drive.AT2"), write_csv(comp.drive, out / "drive.csv")]
+    from .files import write_atomic
+
+    written.append(write_atomic(out / "history.csv", lambda f: f.write(comp.history_csv())))
+    if not args.no_plots:
+        from .viz import plots  # lazy: matplotlib
+
+        first, final = comp.trackings[0], comp.final
+        figures = {
+            "tracking": plots.compensation_tracking_figure(comp, title=f"{facility.name}: {record.name}"),
+            "spectra": plots.psa_figure(first.periods, {"uncompensated": first.achieved_spectrum,
+                                                        f"compensated, iteration {comp.best}": final.achieved_spectrum,
+                                                        "target": first.reference_spectrum},
+                                        damping=first.damping, title="table acceleration: response spectra"),
+            "history": plots.compensation_history_figure({args.drive: comp}, tol=args.tol),
+            "frf": plots.identified_frf_figure({comp.frf.method: comp.frf}, band=comp.band),
+        }
+        written += [plots.save_figure(fig, out / "plots" / f"{name}.png") for name, fig in figures.items()]
+    print(f"{facility.name} | {record.name} | drive {args.drive}")
+    print(comp.format())
+    print()
+    for path in written:
+        print(f"wrote {path}")
+    return 0 if comp.converged else 1
+
+
 def format_peak_table(result) -> str:
     """Positive and negative peaks of the main channels, one line each."""
     peaks = result.peaks()
@@ -299,6 +343,25 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--out", default="twin-estimate", help="output folder")
     est.add_argument("--plots", action="store_true", help="also write PNG plots to OUT/plots")
     est.set_defaults(func=_estimate)
+
+    iterate = commands.add_parser("compensate", parents=[after_command],
+                                  help="drive-signal iteration: the drive that makes the table reproduce the record")
+    iterate.add_argument("--facility", default="eucentre",
+                         help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
+    iterate.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
+    iterate.add_argument("--scale", type=float, default=1.0, help="factor on the record's acceleration")
+    iterate.add_argument("--drive", choices=("servo", "stroke", "force"), default="servo")
+    iterate.add_argument("--specimen", default=None, metavar="FILE.toml",
+                         help="a specimen file ([specimen]) on the top plate in place of the payload")
+    iterate.add_argument("--iterations", type=int, default=8, help="compensated runs at most (default 8)")
+    iterate.add_argument("--tol", type=float, default=0.01, help="stop at this normalised RMS error (default 0.01)")
+    iterate.add_argument("--gain", type=float, default=0.8, help="alpha of the update (default 0.8)")
+    iterate.add_argument("--identification", choices=("noise", "linear"), default="noise",
+                         help="the FRF from a low-level noise run of the twin (default) or from its linear model")
+    iterate.add_argument("--out", default="twin-compensation",
+                         help="output folder: drive.AT2, drive.csv, history.csv, plots/")
+    iterate.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
+    iterate.set_defaults(func=_compensate)
     return parser
 
 
