@@ -99,24 +99,27 @@ class IdentifiedFRF:
         c = np.interp(f, self.frequency, self.coherence)
         return np.where(inside, h, 0.0), np.where(inside, c, 0.0)
 
-    def perturbed(self, *, gain: float = 1.0, phase: float = 0.0) -> "IdentifiedFRF":
-        """A copy with its response times ``gain`` [-] and ``exp(i phase)`` (``phase`` in degrees):
-        a model with a known error, for studying the iteration's convergence law."""
+    def perturbed(self, *, gain: float = 1.0, phase: float = 0.0, delay: float = 0.0) -> "IdentifiedFRF":
+        """A copy with its response times ``gain exp(i phase) exp(-i 2 pi f delay)`` (``phase`` in
+        degrees, ``delay`` [s]): a model with a known error, for studying the iteration's
+        convergence law (a delay makes the phase error grow with frequency, 90 degrees at
+        ``1 / (4 delay)``)."""
         if not (math.isfinite(gain) and gain > 0):
             raise ValueError(f"IdentifiedFRF.perturbed: gain = {gain!r} must be a finite number > 0")
-        if not math.isfinite(phase):
-            raise ValueError(f"IdentifiedFRF.perturbed: phase = {phase!r} must be finite [deg]")
-        factor = gain * np.exp(1j * math.radians(phase))
-        return replace(self, response=self.response * factor,
-                       method=f"{self.method}, perturbed x{gain:g} at {phase:+g} deg")
+        if not (math.isfinite(phase) and math.isfinite(delay)):
+            raise ValueError(f"IdentifiedFRF.perturbed: phase = {phase!r} [deg] and delay = {delay!r} [s] must be finite")
+        factor = gain * np.exp(1j * math.radians(phase)) * np.exp(-2j * math.pi * self.frequency * delay)
+        what = f"x{gain:g} at {phase:+g} deg" + (f", delay {delay:g} s" if delay else "")
+        return replace(self, response=self.response * factor, method=f"{self.method}, perturbed {what}")
 
 
 @dataclass(frozen=True, eq=False)
 class Compensation:
     """The outcome of `compensate`.
 
-    drive : `twin.Record`, the signal to give in place of the record (that of the best iteration,
-    the last one when the error fell throughout; invariant under the default processing of
+    drive : `twin.Record`, the signal to give in place of the record (that of the run with the
+    least error: the last one when the error fell throughout, the record itself when no iteration
+    beat it; invariant under the default processing of
     `twin.simulate`); target : (n,) the table acceleration aimed at, ``reference_motion(record).acc``
     [m/s^2]; history : (k + 1,) NRMSE of the table acceleration against the target, the first the
     uncompensated run, then one per iteration [-]; peak_ratios : (k + 1,) max|achieved| / max|target|
@@ -463,7 +466,7 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
         current = baseline_correct(proposal, dt)
 
     history = np.array([t.nrmse for t in trackings])
-    best = int(np.argmin(history[1:]) + 1) if history.size > 1 else 0
+    best = int(np.argmin(history))  # the uncompensated run when no iteration beat it
     note = _note(facility, frf, drive, reidentify)
     return Compensation(
         drive=_named_drive(drives[best], record, best), target=target, history=history,
