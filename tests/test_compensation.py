@@ -161,12 +161,19 @@ def test_bad_record_and_facility_are_type_errors(eucentre, excerpt):
 def test_linear_identification_of_the_servo(eucentre, excerpt):
     try:
         twin.frequency_response(eucentre, [1.0], drive="servo", output="table_acceleration")
-    except ValueError:
+    except ValueError:  # no linear model of the servo loop in this version
         with pytest.raises(NotImplementedError, match="identification='noise'"):
             compensate(eucentre, excerpt, drive="servo", identification="linear")
-    else:  # the servo's linear model is there: it must compensate as well as the noise route
-        comp = compensate(eucentre, excerpt, drive="servo", identification="linear", iterations=4)
-        assert comp.history[comp.best] <= 0.05
+        return
+    # the digital loop's linear model, sampled as the drive sees it, against the twin's noise H1
+    linear = identify_frf(eucentre, excerpt.dt, drive="servo", identification="linear")
+    noise = identify_frf(eucentre, excerpt.dt, drive="servo", identification="noise", band=(0.2, 45.0), level=0.05,
+                         duration=120.0, resolution=0.1)
+    use = (noise.frequency >= 0.5) & (noise.frequency <= 40.0) & (noise.coherence > 0.98)
+    h_lin, _ = linear.at(noise.frequency[use])
+    assert use.sum() > 300 and (np.abs(noise.response[use] - h_lin) / np.abs(h_lin)).max() < 0.05
+    comp = compensate(eucentre, excerpt, drive="servo", identification="linear", iterations=4)
+    assert comp.history[comp.best] <= 0.01 and np.all(comp.history[1:] < comp.history[:-1])
 
 
 def test_yielding_specimen_is_identified_at_low_level_and_says_so(eucentre, excerpt):

@@ -286,8 +286,9 @@ def sampled_linear_response(facility, frequency, dt: float, *, drive: str = "str
     trapezoid integrals of the acceleration's, ``TR(z) = (dt / 2)(1 + 1/z) / (1 - 1/z)`` once and
     twice (periodic in f, the same for every alias): ``H_d = sum_m (H_r(f_m) TR^2 + H_r'(f_m) TR)
     sinc^2(f_m dt)``. For the servo drive, whose reference generator integrates the interpolated
-    acceleration exactly, ``H_c`` is `twin.frequency_response`'s per reference acceleration when
-    it has the servo's linear model (else `NotImplementedError`).
+    acceleration exactly, ``H_c`` is `twin.frequency_response`'s per reference acceleration (the
+    digital loop, `twin.analysis.closed_loop`), summed over the aliases below the controller's
+    Nyquist frequency.
     """
     f = np.asarray(frequency, dtype=float)
     m = np.arange(-aliases, aliases + 1)
@@ -296,8 +297,12 @@ def sampled_linear_response(facility, frequency, dt: float, *, drive: str = "str
     if drive == "servo":
         from .modes import frequency_response
 
+        # the digital loop's response is defined below its controller's Nyquist frequency; the hold's
+        # sinc^2 has fallen to ~(dt rate / 2 pi)^-2 beyond it, and those aliases are left out
+        nyquist = 0.5 * facility.servo.controller_rate
+        valid = (np.abs(fm) > 0) & (np.abs(fm) < nyquist * (1 - 1e-9))
         try:
-            hc = frequency_response(facility, np.abs(fm).ravel(), drive="servo", output="table_acceleration")
+            values = frequency_response(facility, np.abs(fm[valid]), drive="servo", output="table_acceleration")
         except ValueError as err:
             if "drive" not in str(err):
                 raise
@@ -305,8 +310,8 @@ def sampled_linear_response(facility, frequency, dt: float, *, drive: str = "str
                 "compensate: identification='linear' with drive='servo' needs the servo loop's linear model, "
                 "twin.frequency_response(facility, f, drive='servo', output='table_acceleration'), which this "
                 f"version does not have ({err}); use identification='noise'") from None
-        hc = np.asarray(hc).reshape(fm.shape)
-        hc = np.where(fm < 0, np.conj(hc), hc)
+        hc = np.zeros(fm.shape, dtype=complex)
+        hc[valid] = np.where(fm[valid] < 0, np.conj(values), values)
         return np.sum(hc * hold, axis=1)
     from .linearize import linearize
 
