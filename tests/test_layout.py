@@ -45,12 +45,12 @@ def test_twin_exports_the_result_types():
         assert getattr(twin, name) is getattr(importlib.import_module(home), name)
 
 
-def test_records_reexports_readers_and_processing():
+def test_records_reexports_readers_processing_and_writers():
     from twin import records
-    from twin.records import processing, readers
+    from twin.records import processing, readers, writers
 
-    assert set(records.__all__) == set(readers.__all__) | set(processing.__all__)
-    for module in (readers, processing):
+    assert set(records.__all__) == set(readers.__all__) | set(processing.__all__) | set(writers.__all__)
+    for module in (readers, processing, writers):
         for name in module.__all__:
             assert getattr(records, name) is getattr(module, name)
 
