@@ -14,7 +14,7 @@ from pathlib import Path
 from ..files import write_atomic
 from .readers import Record, RecordError
 
-__all__ = ["AT2_VALUES_PER_LINE", "write_at2", "write_csv"]
+__all__ = ["write_at2", "write_csv"]
 
 AT2_VALUES_PER_LINE = 5
 """Values per data line of a written ``.AT2`` file (PEER's own files have 5)."""
