@@ -434,3 +434,13 @@ def test_servo_saturation(eucentre):
     assert_printed(achieved / servo.no_load_velocity, share, "saturated stroke rate over the no-load velocity")
     failed = {c.name for c in run.limit_checks() if not c.passed}
     assert {"valve_command", "velocity", "chamber_pressure"} <= failed
+
+
+def test_compensation_on_el_centro(eucentre, record):
+    first, second, third, peak = quoted(r"\| El Centro 1940 \(bundled\) +\| ([\d.]+) → ([\d.]+) → ([\d.]+) +\| "
+                                        r"([\d.]+) +\|")
+    comp = twin.compensate(eucentre, record, drive="servo")
+    assert len(comp.history) == 3
+    for value, printed in zip(comp.history, (first, second, third)):
+        assert_printed(value, printed, "El Centro's compensation history")
+    assert_printed(comp.peak_ratios[-1], peak, "El Centro's compensated peak ratio")
