@@ -155,3 +155,130 @@ def test_cli_estimate(campaign, tmp_path):
     assert code == 0
     assert (tmp_path / "out" / "response.csv").exists() and (tmp_path / "out" / "estimate.json").exists()
     assert (tmp_path / "out" / "plots" / "parameters.png").exists()
+
+
+# --- against an independent route: the linear-Gaussian problem solved in the test ----------
+# The twin at 1e-3 of El Centro is linear: a free run of `twin.simulate` agrees with the exact
+# discretisation of `twin.linearize(drive="stroke")` below to ~1e-6 of each channel's peak
+# (measured: Q1..Q4 <= 2.6e-5 of their peaks, the accelerations <= 1.2e-6), and the amplitude
+# does not change the filters' differences (measured the same at 1e-4 and 1e-2: they come from
+# linearize's Jacobian against the kernel's accelerations, ~1e-5 of the noise in the measurement
+# function), so the sigma-point filter must reproduce the plain Kalman filter, and its RTS
+# smoother the batch MAP solution, to far below one standard deviation.
+LINEAR_CHANNELS = ["A_acc_x", "A_acc_y", "B_acc_x", "C_acc_y", "Q4"]
+LINEAR_PROCESS = {"Q1": 1e-3, "Q2": 1e-3, "Q3": 1e-4, "Q4": 1e-2}  # white accelerations [unit/s^2/sqrt(Hz)]
+
+
+@pytest.fixture(scope="module")
+def linear_problem():
+    from scipy.linalg import expm
+
+    from twin.estimation import _filtered, _run, _smooth
+
+    f, record, scale, duration = twin.Facility.eucentre(), twin.el_centro(), 1e-3, 3.0
+    truth = twin.simulate(f, record, scale=scale, t_end=duration)
+    m = Measurements.from_result(truth, LINEAR_CHANNELS, relative_noise=0.02, seed=11)
+    sigma = {c: 0.02 * float(np.sqrt(np.mean(truth.channels()[c][0] ** 2))) for c in LINEAR_CHANNELS}
+    est = Estimator(f, [], record=record, scale=scale, noise=sigma, process_noise=LINEAR_PROCESS)
+    P0 = est.cov * np.outer(est.D, est.D)  # the filter's prior (zero mean), unscaled
+    _run(est, m, LINEAR_CHANNELS)
+    scaling = np.outer(est.D, est.D)
+    Xf, Pf = _filtered(est)
+    Xs, Ps = _smooth(est)
+    # the linear model, discretised exactly over one sample: the input u = (r, r') is linear
+    # between the record's samples (the drive's command k4 r + d4 r' is, `twin.drive.Drive`), so
+    # the augmented matrix [[A h, B h, 0], [0, 0, I], [0, 0, 0]] gives e^(A h) and the input's
+    # two integrals (its value at the start, its increment over the sample)
+    lm = twin.linearize(f, drive="stroke")
+    d = est.drive
+    np.testing.assert_allclose(d.command, f.oil_column_stiffness * d.reference.disp
+                               + f.oil_column_damping * d.reference.vel, rtol=1e-12, atol=1e-6)
+    u = np.column_stack([d.reference.disp, d.reference.vel])
+    n, k_in, h = lm.A.shape[0], 2, float(d.t[1] - d.t[0])
+    M = np.zeros((n + 2 * k_in, n + 2 * k_in))
+    M[:n, :n], M[:n, n:n + k_in], M[n:n + k_in, n + k_in:] = lm.A * h, lm.B * h, np.eye(k_in)
+    E = expm(M)
+    Phi, G0, G1 = E[:n, :n], E[:n, n:n + k_in], E[:n, n + k_in:]
+    N = m.t.size
+    g = np.array([G0 @ u[k] + G1 @ (u[k + 1] - u[k]) for k in range(N - 1)])
+    rows = [lm.output_index(c) for c in LINEAR_CHANNELS]
+    C, D = lm.C[rows], lm.D[rows]
+    # white acceleration on each coordinate, integrated over the sample as on a free mass (the
+    # estimator's stated model of its process noise): [[h^3/3, h^2/2], [h^2/2, h]] x density^2
+    nv = lm.nv
+    a = np.array([LINEAR_PROCESS[c] ** 2 for c in lm.coordinate_names])
+    Q = np.zeros((n, n))
+    i = np.arange(nv)
+    Q[i, i], Q[i, nv + i], Q[nv + i, i], Q[nv + i, nv + i] = a * h ** 3 / 3, a * h ** 2 / 2, a * h ** 2 / 2, a * h
+    R = np.diag([sigma[c] ** 2 for c in LINEAR_CHANNELS])
+    Y = np.column_stack([m.channels[c] for c in LINEAR_CHANNELS])
+    return dict(est=est, Xf=Xf * est.D, Pf=Pf * scaling, Xs=Xs * est.D, Ps=Ps * scaling, P0=P0, Phi=Phi, g=g,
+                C=C, D=D, u=u[:N], Q=Q, R=R, Y=Y, N=N, n=n)
+
+
+@needs_kernel
+def test_sigma_point_filter_is_the_kalman_filter_on_the_linear_twin(linear_problem):
+    p = linear_problem
+    x, P = np.zeros(p["n"]), p["P0"].copy()
+    means, covs = [], []
+    for k in range(p["N"]):
+        if k:
+            x, P = p["Phi"] @ x + p["g"][k - 1], p["Phi"] @ P @ p["Phi"].T + p["Q"]
+        S = p["C"] @ P @ p["C"].T + p["R"]
+        K = np.linalg.solve(S, p["C"] @ P).T
+        x = x + K @ (p["Y"][k] - p["C"] @ x - p["D"] @ p["u"][k])
+        P = P - K @ S @ K.T
+        means.append(x)
+        covs.append(P)
+    means, covs = np.array(means), np.array(covs)
+    sd = np.sqrt(np.einsum("kii->ki", covs))
+    # means: measured <= 4e-4 standard deviations (the model differences above); a wrong gain,
+    # noise or prediction would be O(1)
+    assert np.max(np.abs(p["Xf"] - means) / sd) < 3e-3
+    # covariances, independent of the data: measured 5e-7 (standard deviations, relative) and
+    # 1e-6 (correlations), the kernel's rtol 1e-6 (1e-8 at rtol 1e-8)
+    np.testing.assert_allclose(np.sqrt(np.einsum("kii->ki", p["Pf"])), sd, rtol=1e-5)
+    unit = sd[:, :, None] * sd[:, None, :]
+    assert np.max(np.abs(p["Pf"] / unit - covs / unit)) < 1e-5
+    # not vacuous: the measurements do hold the states, far below the open loop's spread
+    P = p["P0"].copy()
+    for _ in range(p["N"] - 1):
+        P = p["Phi"] @ P @ p["Phi"].T + p["Q"]
+    assert np.all(sd[-1] < 0.5 * np.sqrt(np.diag(P)))
+
+
+@needs_kernel
+def test_rts_smoother_is_the_batch_map_solution_of_the_linear_twin(linear_problem):
+    """For a linear-Gaussian model the RTS smoother's means are the minimiser of
+    |x0|^2_P0^-1 + sum |x(k+1) - Phi x(k) - g(k)|^2_Q^-1 + sum |y(k) - C x(k) - D u(k)|^2_R^-1,
+    its covariances the diagonal blocks of the inverse of that problem's Hessian: the stacked
+    normal equations, solved here in one dense system."""
+    p = linear_problem
+    n, N, Phi = p["n"], p["N"], p["Phi"]
+    Qi, Ri = np.linalg.inv(p["Q"]), np.linalg.inv(p["R"])
+    H, b = np.zeros((n * N, n * N)), np.zeros(n * N)
+
+    def at(k):
+        return slice(n * k, n * (k + 1))
+
+    H[at(0), at(0)] += np.linalg.inv(p["P0"])
+    for k in range(N):
+        H[at(k), at(k)] += p["C"].T @ Ri @ p["C"]
+        b[at(k)] += p["C"].T @ Ri @ (p["Y"][k] - p["D"] @ p["u"][k])
+        if k < N - 1:
+            H[at(k), at(k)] += Phi.T @ Qi @ Phi
+            H[at(k + 1), at(k + 1)] += Qi
+            H[at(k), at(k + 1)] -= Phi.T @ Qi
+            H[at(k + 1), at(k)] -= Qi @ Phi
+            b[at(k)] -= Phi.T @ Qi @ p["g"][k]
+            b[at(k + 1)] += Qi @ p["g"][k]
+    scale = np.tile(p["est"].D, N)  # conditioning: the filter's own scales
+    Hs = H * np.outer(scale, scale)
+    x_map = (np.linalg.solve(Hs, b * scale) * scale).reshape(N, n)
+    sd_map = np.sqrt(np.diag(np.linalg.inv(Hs))).reshape(N, n) * p["est"].D
+    # measured: 3e-4 standard deviations (means), 7e-8 (standard deviations)
+    assert np.max(np.abs(p["Xs"] - x_map) / sd_map) < 3e-3
+    np.testing.assert_allclose(np.sqrt(np.einsum("kii->ki", p["Ps"])), sd_map, rtol=1e-5)
+    # not vacuous: the smoothed states differ from the filtered ones by far more than that
+    # (measured up to 0.6 of a standard deviation)
+    assert np.max(np.abs(p["Xs"] - p["Xf"]) / sd_map) > 0.1
