@@ -24,7 +24,8 @@ from ..results import COORDINATES
 
 __all__ = [
     "SPECTRUM_DAMPING", "SPECTRUM_PERIODS", "bode_figure", "comparison_figure",
-    "convergence_figure", "coordinates_figure", "design_model_figure", "histories_figure",
+    "convergence_figure", "coordinates_figure", "design_model_figure", "estimate_parameters_figure",
+    "histories_figure",
     "hysteresis_figure", "impedance_figure", "imposed_computed_figure", "new_figure", "psa_figure",
     "save_figure", "save_run_plots", "servo_figure", "specimen_figure", "spectra_figure", "table_motion_figure",
     "tracking_figure",
@@ -460,6 +461,37 @@ def servo_figure(result) -> Figure:
         ax.legend(loc="upper right", fontsize=8)
     _title(fig, result, "servo-valve and chambers (servo drive)")
     return fig
+
+
+def estimate_parameters_figure(estimates: Mapping[str, object], *, truth: Mapping[str, float] | None = None,
+                               title: str | None = None) -> Figure:
+    """Each estimated parameter's trajectory with its +-2 sigma band, one panel per parameter,
+    one curve per estimate.
+
+    estimates : label -> `twin.Estimate` (``.t``, ``.names``, ``.theta``, ``.sigma_theta``);
+    truth : parameter name -> true value, drawn dotted in black where given.
+    """
+    if not estimates:
+        raise ValueError("estimate_parameters_figure: no estimates to draw")
+    names = []
+    for found in estimates.values():
+        names += [n for n in found.names if n not in names]
+    fig, axes = new_figure(len(names), 1, row_height=1.9)
+    for ax, name in zip(axes[:, 0], names):
+        for k, (label, found) in enumerate(estimates.items()):
+            if name not in found.names:
+                continue
+            j = list(found.names).index(name)
+            m, s = np.asarray(found.theta)[:, j], np.asarray(found.sigma_theta)[:, j]
+            ax.fill_between(found.t, m - 2 * s, m + 2 * s, color=f"C{k}", alpha=0.25, lw=0)
+            ax.plot(found.t, m, color=f"C{k}", lw=1.0, label=label)
+        if truth and name in truth:
+            ax.axhline(truth[name], color="k", ls=":", lw=1.0, label="truth")
+        ax.set_ylabel(name.replace("_", "\n"), fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("t [s]")
+    return _caption(fig, title)
 
 
 def save_figure(fig: Figure, path, *, dpi: int = 110) -> Path:
