@@ -491,6 +491,9 @@ class Kernel {
       u_ = commands_[k] = flow_compensation(
           controller_command(gains_, reference + 4 * k, stroke - stroke_zero_, stroke_rate, a, filtered_), dp,
           span_);
+      const double middle = 0.5 * (servo_.Ps + servo_.Pr);
+      peak_u_ = std::max(peak_u_, std::abs(u_));
+      peak_p_ = std::max({peak_p_, std::abs(y[o + 2] - middle), std::abs(y[o + 3] - middle)});
     }
     if (apply >= 0) held_ = std::min(1.0, std::max(-1.0, commands_[apply]));
   }
@@ -582,7 +585,7 @@ class Kernel {
     State y(y0.data(), y0.data() + m);
     double x = grid(0);
     const int o = 2 * nv_ + ni_;
-    held_ = u_ = filtered_ = 0.0;
+    held_ = u_ = filtered_ = peak_u_ = peak_p_ = 0.0;
     previous_ = y[o + 2] - y[o + 3];
     energy_.fill(0.0);
     {
@@ -616,7 +619,9 @@ class Kernel {
       sample_energies(t_samples.data(), n, states, qdd, mechanical);
       evaluations_ = counted;
     }
-    return out.release();
+    auto *peaks = new double[2]{peak_u_, peak_p_};
+    nb::tuple run = out.release();
+    return nb::make_tuple(run[0], run[1], run[2], run[3], run[4], Out1(peaks, {2}, RunOutput::owner(peaks)));
   }
 
   // Q'' at the samples, evaluated afresh at (t_i, y_i) as the Python kernel does, and the kinetic
@@ -906,6 +911,7 @@ class Kernel {
   std::array<double, 7> gains_{};
   double alpha_ = 0.0, span_ = 0.0, px_ = 0.0, py_ = 0.0;
   double held_ = 0.0, u_ = 0.0, filtered_ = 0.0, previous_ = 0.0;  // the controller's work data
+  double peak_u_ = 0.0, peak_p_ = 0.0;  // |u| and the pressures' excursion over every tick
   std::vector<double> commands_;
   std::vector<JointSpring> joint_springs_;
   std::vector<DampingEntry> joint_damping_;

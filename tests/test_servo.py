@@ -172,10 +172,13 @@ def test_reference_generator(rng, baseline):
     dt = record.dt
     at_samples = reference_at(ref, ref.t)
     d, v, a, j = at_samples.T
-    # v_r is the reference's trapezoid velocity, a_r its acceleration, j_r the slope to the next sample
+    # v_r is the reference's trapezoid velocity, a_r its acceleration, j_r at a sample the mean of
+    # the slopes on either side (the forward one at the first sample)
     np.testing.assert_allclose(v, ref.vel, rtol=0, atol=1e-12 * np.abs(ref.vel).max())
     np.testing.assert_allclose(a, ref.acc, rtol=0, atol=0)
-    np.testing.assert_allclose(j[:-1], np.diff(ref.acc) / dt, rtol=1e-12)
+    slopes = np.diff(ref.acc) / dt
+    np.testing.assert_allclose(j[0], slopes[0], rtol=1e-12)
+    np.testing.assert_allclose(j[1:-1], 0.5 * (slopes[:-1] + slopes[1:]), rtol=1e-12, atol=1e-12 * np.abs(slopes).max())
     assert d[0] == v[0] == 0.0
     # d_r is the integral of v_r: Simpson's rule is exact on each interval (v_r quadratic there)
     middle = reference_at(ref, ref.t[:-1] + dt / 2)[:, 1]
@@ -510,9 +513,21 @@ SERVO_VALUE_ERRORS = {
     "flow compensation": (dict(flow_compensation=2.0), r"flow_compensation = 2.0 must be 1 \(on\) or 0 \(off\)"),
     "supply equals return": (dict(return_pressure=21.0e6), r"supply_pressure = 21000000.0 Pa must exceed"),
     "gains of another type": (dict(gains=(1.0, 2.0)), r"gains = \(1.0, 2.0\) must be a ServoGains or None"),
-    "gain not finite": (dict(gains=ServoGains(displacement=math.nan)),
-                        r"displacement_gain = nan must be a finite number \[1/m\]"),
 }
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, "abc", True])
+def test_a_gain_must_be_a_finite_number(value):
+    with pytest.raises(ValueError, match=r"ServoGains: displacement = .* must be a finite number"):
+        ServoGains(displacement=value)
+
+
+def test_a_file_gives_all_gains_or_none(tmp_path):
+    gain = '\n[servo.pressure_gain]\nvalue = 1e-8\nunit = "1/Pa"\nsource = "estimate: one gain alone"\n'
+    _, toml_path = model_copy(tmp_path, toml_edits=[(r"(\[servo.supply_pressure\])", gain + r"\n\1")])
+    with pytest.raises(FacilityError, match=re.escape(str(toml_path)) + r": \[servo\]: gains \['pressure_gain'\] are "
+                       r"given but not \['displacement_gain', .*'jerk_feedforward'\]: give all seven gains or none"):
+        twin.Facility.from_files(None, toml_path)
 
 
 @pytest.mark.parametrize("case", SERVO_VALUE_ERRORS)

@@ -251,3 +251,25 @@ def test_frequency_response_at_the_runs_level_matches_a_stronger_noise_run(eucen
     assert level > 2 * eucentre.servo.friction_velocity
     H = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration", stroke_rate_rms=level)
     np.testing.assert_array_less(np.abs(h1 - H) / np.abs(H), 0.05)
+
+
+def test_frequency_response_of_a_coarsely_sampled_record(eucentre):
+    """A record at dt = 10 ms: the drive interpolates its samples linearly, so an H1 estimate
+    from them sees the loop weighted by sinc^2(f dt) with its aliases folded back (13 % at
+    20 Hz); `frequency_response(..., dt=)` says so (measured 1.1 %, against 14 % for the
+    continuous response); bar 5 %."""
+    dt = 0.01
+    rng = np.random.default_rng(2)
+    n = int(120 / dt)
+    noise = signal.sosfiltfilt(signal.butter(4, [0.5, 30], btype="band", fs=1 / dt, output="sos"),
+                               rng.normal(0, 1, n)) * signal.windows.tukey(n, 0.05)
+    record = twin.Record(dt=dt, acc=0.1 * noise / noise.std(), name="white noise at 10 ms")
+    run = twin.simulate(eucentre, record, drive="servo")
+    f, h1 = h1_estimate(run.reference_acceleration, run.table_acceleration[:, 0], dt, nperseg=512)
+    assert f.size > 30
+    sampled = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration", dt=dt)
+    continuous = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration")
+    np.testing.assert_array_less(np.abs(h1 - sampled) / np.abs(sampled), 0.05)
+    assert np.max(np.abs(h1 - continuous) / np.abs(continuous)) > 0.08
+    with pytest.raises(ValueError, match=r"with dt = 0.01 s the frequencies must lie in \(0, 50\) Hz"):
+        twin.frequency_response(eucentre, [10.0, 60.0], drive="servo", output="table_acceleration", dt=dt)

@@ -198,12 +198,8 @@ def _compensate(args) -> int:
         print(f"record: {DEFAULT_RECORD_NOTE}")
     if args.scale != 1.0:
         record = record.scaled(args.scale)
-    try:
-        comp = compensate(facility, record, drive=args.drive, iterations=args.iterations, tol=args.tol,
-                          gain=args.gain, identification=args.identification)
-    except NotImplementedError as err:
-        print(f"twin: error: {err}", file=sys.stderr)
-        return 2
+    comp = compensate(facility, record, drive=args.drive, iterations=args.iterations, tol=args.tol,
+                      gain=args.gain, identification=args.identification)
     out = Path(args.out)
     written = [write_at2(comp.drive, out / "drive.AT2"), write_csv(comp.drive, out / "drive.csv")]
     from .files import write_atomic

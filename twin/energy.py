@@ -24,7 +24,7 @@ import numpy as np
 from .force_elements import soil_potential
 from .kernels.state import ENERGY_CHANNELS
 
-__all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "energy_audit"]
+__all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "HYDRAULIC_ROUND_OFF", "energy_audit"]
 
 # Residual allowed, per unit of rtol, of the largest energy term: the global error of a run
 # accumulates over its ~10^4 steps (measured on EUCENTRE, El Centro, rtol 1e-4..1e-8: 0.4-0.8 x
@@ -33,6 +33,9 @@ ENERGY_TOLERANCE = 100.0
 # Round-off floor per unit of the largest absolute energy (gravity's potential of a table 3 m
 # up is ~1e6 J, so its differences carry ~1e-10 J of rounding): a hundred ulps.
 ROUND_OFF = 100 * np.finfo(float).eps
+# The hydraulic ledger's powers balance term by term, so its residual is the sum's rounding over
+# the run's ~10^5 steps: measured 1e-14 of the supply's work on El Centro; 1e-9 leaves five decades.
+HYDRAULIC_ROUND_OFF = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,26 +72,51 @@ class EnergyAudit:
         return float(np.abs(self.residual).max())
 
     @property
+    def hydraulic(self) -> bool:
+        """Whether the run has a hydraulic ledger (the servo drive)."""
+        return bool(np.any(self.hydraulic_supply != 0.0))
+
+    @property
+    def max_hydraulic_residual(self) -> float:
+        """max |hydraulic_residual| over the run [J]."""
+        return float(np.abs(self.hydraulic_residual).max())
+
+    @property
+    def hydraulic_tolerance(self) -> float:
+        """The hydraulic residual allowed [J]: `HYDRAULIC_ROUND_OFF` of the largest supply work."""
+        return HYDRAULIC_ROUND_OFF * float(np.abs(self.hydraulic_supply).max())
+
+    @property
     def closes(self) -> bool:
-        """Whether the balance closes to the tolerance."""
-        return bool(self.max_residual <= self.tolerance)
+        """Whether the balance (and the hydraulic ledger) closes to the tolerance."""
+        return bool(self.max_residual <= self.tolerance and self.max_hydraulic_residual <= self.hydraulic_tolerance)
 
     def summary(self) -> dict:
         """The final values [J], the largest residual, its share of the scale, and the verdict."""
         terms = ("kinetic", "strain", "gravity_work", "actuator_work", "soil_dashpots",
                  "joint_dashpots", "hysteresis")
+        if self.hydraulic:
+            terms += ("hydraulic_supply", "valve_throttling", "leakage", "oil_compression", "seal_friction")
+        hydraulic = {"max_hydraulic_residual_J": self.max_hydraulic_residual} if self.hydraulic else {}
         return {**{f"{name}_J": float(getattr(self, name)[-1]) for name in terms},
                 "max_residual_J": self.max_residual,
                 "relative_residual": self.max_residual / self.scale if self.scale > 0 else 0.0,
-                "tolerance_J": float(self.tolerance), "closes": self.closes}
+                "tolerance_J": float(self.tolerance), **hydraulic, "closes": self.closes}
 
     def format(self) -> str:
-        """The audit in two lines: where the work went [J], and whether the balance closes."""
+        """The audit in two lines (three with the hydraulic ledger): where the work went [J], and
+        whether the balance closes."""
         relative = self.max_residual / self.scale if self.scale > 0 else 0.0
         verdict = "closes" if self.closes else "DOES NOT CLOSE (tighten rtol)"
+        ledger = ""
+        if self.hydraulic:
+            ledger = (f"hydraulic [J]: supply {self.hydraulic_supply[-1]:.5g}, throttling {self.valve_throttling[-1]:.5g}, "
+                      f"leakage {self.leakage[-1]:.3g}, oil compression {self.oil_compression[-1]:.3g}, "
+                      f"seal friction {self.seal_friction[-1]:.3g}; residual {self.max_hydraulic_residual:.3g}\n")
         return (f"energy [J]: actuator {self.actuator_work[-1]:.5g}, gravity {self.gravity_work[-1]:.3g}, "
                 f"soil dashpots {self.soil_dashpots[-1]:.5g}, joint dashpots {self.joint_dashpots[-1]:.3g}, "
                 f"hysteresis {self.hysteresis[-1]:.3g}, kinetic {self.kinetic[-1]:.3g}, strain {self.strain[-1]:.3g}\n"
+                + ledger +
                 f"energy balance: residual {self.max_residual:.3g} J, {relative:.2g} of the largest flow: {verdict}")
 
 
@@ -108,8 +136,10 @@ def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
              work["hysteresis"])
     scale = float(max(np.abs(term).max() for term in terms))
     hydraulic = {name: work[name] for name in ENERGY_CHANNELS[4:]}
-    hydraulic_residual = (hydraulic["hydraulic_supply"] - hydraulic["valve_throttling"] - hydraulic["leakage"]
-                          - hydraulic["oil_compression"] - hydraulic["seal_friction"] - work["actuator_work"])
+    hydraulic_residual = np.zeros_like(kinetic)
+    if np.any(hydraulic["hydraulic_supply"] != 0.0):  # the servo drive's ledger
+        hydraulic_residual = (hydraulic["hydraulic_supply"] - hydraulic["valve_throttling"] - hydraulic["leakage"]
+                              - hydraulic["oil_compression"] - hydraulic["seal_friction"] - work["actuator_work"])
     return EnergyAudit(kinetic=kinetic, strain=strain, gravity_work=gravity_work,
                        actuator_work=work["actuator_work"], soil_dashpots=work["soil_dashpots"],
                        joint_dashpots=work["joint_dashpots"], hysteresis=work["hysteresis"],

@@ -209,7 +209,7 @@ class Result:
         acceleration, actuator force, overturning moment; with the servo drive also the valve
         command against its saturation (|u| <= 1) and the chamber pressures' excursion from
         mid-pressure against half the supply-return range (a chamber reaching supply or
-        return)."""
+        return), both over every controller tick."""
         limits = self.facility.limits
         demands = (("stroke", np.abs(self.q[:, SLIDE_INDEX]).max(), "m"),
                    ("velocity", np.abs(self.qd[:, SLIDE_INDEX]).max(), "m/s"),
@@ -221,8 +221,10 @@ class Result:
         if self.servo is not None:
             servo, history = self.facility.servo, self.servo
             middle, half_range = servo.pressure_range()
-            excursion = max(np.abs(history.pressure_a - middle).max(), np.abs(history.pressure_b - middle).max())
-            checks += [LimitCheck("valve_command", float(np.abs(history.command).max()), 1.0, "1"),
+            excursion = max(np.abs(history.pressure_a - middle).max(), np.abs(history.pressure_b - middle).max(),
+                            history.peak_pressure_excursion)
+            command = max(np.abs(history.command).max(), history.peak_command)
+            checks += [LimitCheck("valve_command", float(command), 1.0, "1"),
                        LimitCheck("chamber_pressure", float(excursion), half_range, "Pa")]
         return checks
 

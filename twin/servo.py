@@ -83,6 +83,12 @@ class ServoGains:
     jerk_feedforward: float = 0.0
     pressure: float = 0.0
 
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"ServoGains: {f.name} = {value!r} must be a finite number")
+
     def as_tuple(self) -> tuple:
         return tuple(float(getattr(self, f.name)) for f in fields(self))
 
@@ -156,13 +162,16 @@ class Servo:
             return
         if not isinstance(self.gains, ServoGains):
             raise ValueError(f"servo: gains = {self.gains!r} must be a ServoGains or None")
-        for name, value in zip(_GAIN_KEYS, self.gains.as_tuple()):
-            if isinstance(value, bool) or not math.isfinite(value):
-                raise ValueError(f"servo: {name} = {value!r} must be a finite number [{SERVO_UNITS[name]}]")
 
     @classmethod
     def from_values(cls, values: dict) -> "Servo":
-        """From a flat mapping of `SERVO_UNITS` names to SI values (the facility file's)."""
+        """From a flat mapping of `SERVO_UNITS` names to SI values (the facility file's): all
+        seven gains, or none (then `default_tuning`'s are used, see `tuned`)."""
+        given = [k for k in _GAIN_KEYS if k in values]
+        if given and len(given) < len(_GAIN_KEYS):
+            missing = [k for k in _GAIN_KEYS if k not in values]
+            raise ValueError(f"gains {given} are given but not {missing}: give all seven gains or none "
+                             "(none: twin.servo.default_tuning's)")
         gains = {_GAIN_KEYS[k]: v for k, v in values.items() if k in _GAIN_KEYS}
         return cls(**{k: v for k, v in values.items() if k not in _GAIN_KEYS},
                    gains=ServoGains(**gains) if gains else None)
@@ -276,7 +285,9 @@ def servo_rates(n, stroke, stroke_rate, x, xd, pa, pb, command):
 class ServoHistory:
     """The servo's channels of a run (n_times,): the controller's valve ``command`` [-] (before
     the saturation at +-1), the spool's ``valve_opening`` [-], the chamber pressures
-    ``pressure_a``, ``pressure_b`` [Pa] and the valve's ``flow_a``, ``flow_b`` into them [m^3/s]."""
+    ``pressure_a``, ``pressure_b`` [Pa] and the valve's ``flow_a``, ``flow_b`` into them
+    [m^3/s]; ``peak_command`` [-] and ``peak_pressure_excursion`` (from mid-pressure) [Pa]
+    over every controller tick, between the samples too."""
 
     command: np.ndarray
     valve_opening: np.ndarray
@@ -284,6 +295,8 @@ class ServoHistory:
     pressure_b: np.ndarray
     flow_a: np.ndarray
     flow_b: np.ndarray
+    peak_command: float = 0.0
+    peak_pressure_excursion: float = 0.0
 
     @property
     def pressure_difference(self) -> np.ndarray:
@@ -291,15 +304,16 @@ class ServoHistory:
         return self.pressure_a - self.pressure_b
 
     @classmethod
-    def of_run(cls, servo: Servo, stroke, stroke_rate, states, command) -> "ServoHistory":
-        """From a run's stroke [m], its rate [m/s], the servo states (n_times x 4, `twin.kernels.SERVO_STATES`)
-        and the controller's command (n_times,) [-]."""
+    def of_run(cls, servo: Servo, stroke, stroke_rate, states, command, peaks=(0.0, 0.0)) -> "ServoHistory":
+        """From a run's stroke [m], its rate [m/s], the servo states (n_times x 4, `twin.kernels.SERVO_STATES`),
+        the controller's command (n_times,) [-] and the kernel's peaks over the ticks
+        (`twin.kernels.KernelRun.peaks`)."""
         n = servo.numbers()
         flows = np.array([servo_rates(n, q, qd, x, xd, pa, pb, 0.0)[6]
                           for q, qd, (x, xd, pa, pb) in zip(stroke.tolist(), stroke_rate.tolist(), states.tolist())])
         flows = flows.reshape(-1, 2)
         arrays = [np.array(v, dtype=float) for v in (command, states[:, 0], states[:, 2], states[:, 3])]
-        return cls(*arrays, flows[:, 0].copy(), flows[:, 1].copy())
+        return cls(*arrays, flows[:, 0].copy(), flows[:, 1].copy(), float(peaks[0]), float(peaks[1]))
 
 
 def piston_force(servo: Servo, stroke_rate, pa, pb):
@@ -374,8 +388,11 @@ def reference_at(reference, times) -> np.ndarray:
     """The reference generator: ``(d_r [m], v_r [m/s], a_r [m/s^2], j_r [m/s^3])`` at ``times``
     (n,) [s] -> (n x 4), from a `twin.ReferenceMotion`: its acceleration linear between samples,
     ``a_r`` that interpolation, ``j_r`` its slope, ``v_r`` and ``d_r`` its exact integrals from
-    rest (``v_r`` is the reference's trapezoid velocity at the samples). After the last
-    sample the table holds its last position (a, j, v = 0)."""
+    rest (``v_r`` is the reference's trapezoid velocity at the samples). At a sample, where
+    the slope jumps, ``j_r`` is the mean of the two (a slope is the derivative at its
+    interval's middle: a tick on every sample would otherwise always read it half a sample
+    ahead, a phase lead of w dt / 2). After the last sample the table holds its last position
+    (a, j, v = 0)."""
     t0, dt = float(reference.t[0]), float(reference.t[1] - reference.t[0])
     acc = np.asarray(reference.acc, dtype=float)
     slope = np.diff(acc) / dt
@@ -386,6 +403,8 @@ def reference_at(reference, times) -> np.ndarray:
     k = np.clip(np.floor((times - t0) / dt + 1e-9).astype(int), 0, last - 1)
     tau = times - (t0 + k * dt)
     a, j, v, d = acc[k], slope[k], vel[k], disp[k]
+    on_sample = (np.abs(tau) <= 1e-9 * dt) & (k > 0)
+    j = np.where(on_sample, 0.5 * (slope[np.maximum(k - 1, 0)] + slope[k]), j)
     out = np.column_stack([d + v * tau + a * tau ** 2 / 2 + j * tau ** 3 / 6,
                            v + a * tau + j * tau ** 2 / 2, a + j * tau, j])
     after = times > t0 + last * dt * (1 + 1e-12)

@@ -119,7 +119,8 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     if layout.n_servo:
         states = run.states[:, layout.servo]
         actuator_force = piston_force(the_drive.servo, qd[:, SLIDE_INDEX], states[:, 2], states[:, 3])
-        servo = ServoHistory.of_run(the_drive.servo, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], states, run.command)
+        servo = ServoHistory.of_run(the_drive.servo, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], states, run.command,
+                                    run.peaks)
     else:
         actuator_force = slide_force(run.command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
                                      facility.oil_column_stiffness, facility.oil_column_damping)

@@ -10,7 +10,8 @@ practised"). `compensate` does it on the twin:
    of the twin, ``H1 = G_xy / G_xx`` by Welch averaging (Hann windows, half overlap) with the
    coherence ``|G_xy|^2 / (G_xx G_yy)`` (Bendat & Piersol, Random Data, ch. 9); or ``"linear"``,
    the linear model (`twin.linearize`) as the sampled drive and output see it, with the
-   first-order hold between samples and its aliases (`sampled_linear_response`); or a given
+   first-order hold between samples and its aliases
+   (`twin.analysis.modes.sampled_frequency_response`); or a given
    `IdentifiedFRF`.
 2. **Regularised inverse** ``H+ = conj(H) / (|H|^2 + eps^2)``, ``eps`` = ``regularisation`` x
    max |H| in the band, set to 0 outside ``band`` and where the coherence is below
@@ -46,9 +47,10 @@ import numpy as np
 from ..records import Record, baseline_correct, reference_motion
 from ..simulation import simulate
 from ..tracking import DEFAULT_PERIODS, PERIOD_BANDS, Tracking, tracking_of
+from .modes import HOLD_ALIASES, sampled_frequency_response
 
 __all__ = ["Compensation", "CompensationError", "IDENTIFICATIONS", "IdentifiedFRF", "band_limited_noise",
-           "compensate", "identify_frf", "inverse_filter", "sampled_linear_response"]
+           "compensate", "identify_frf", "inverse_filter"]
 
 IDENTIFICATIONS = ("noise", "linear")
 _DRIVES = ("servo", "stroke", "force")
@@ -242,8 +244,8 @@ def identify_frf(facility, dt: float, *, drive: str = "servo", identification: s
 
     identification : "noise" (a run under `band_limited_noise` of RMS ``level`` [m/s^2] in
     ``band`` [Hz] over ``duration`` [s], H1 with Welch segments of about 1 / ``resolution`` s)
-    or "linear" (`sampled_linear_response` on a grid of ``resolution`` up to the Nyquist
-    frequency).
+    or "linear" (`twin.analysis.modes.sampled_frequency_response` on a grid of ``resolution`` up
+    to the Nyquist frequency).
     """
     nyquist = 0.5 / dt
     if identification == "noise":
@@ -258,78 +260,12 @@ def identify_frf(facility, dt: float, *, drive: str = "servo", identification: s
     if identification == "linear":
         f = np.arange(1, int(nyquist / resolution) + 1) * resolution
         f = f[f < nyquist]
-        h = sampled_linear_response(facility, f, dt, drive=drive)
+        h = sampled_frequency_response(facility, f, dt, drive=drive)
         return IdentifiedFRF(f, h, np.ones_like(f), method="linear",
                              note="the linear model about the static equilibrium, as the sampled drive and output see "
-                                  f"it (first-order hold, {ALIASES} aliases each side)")
+                                  f"it (first-order hold, {HOLD_ALIASES} aliases each side)")
     raise ValueError(f"compensate: identification = {identification!r}: expected one of {IDENTIFICATIONS} "
                      "or an IdentifiedFRF")
-
-
-ALIASES = 12
-"""Aliases each side of the frequency summed by `sampled_linear_response` (the hold's sinc^2 has
-fallen below 1e-3 of its peak by the 12th)."""
-
-
-def sampled_linear_response(facility, frequency, dt: float, *, drive: str = "stroke", aliases: int = ALIASES):
-    """The linear model's response from the drive's acceleration samples to the table's
-    acceleration samples at ``frequency`` [Hz] < 1 / (2 dt), sample interval ``dt`` [s].
-
-    The drives make a continuous input of the samples by linear interpolation (a first-order
-    hold, spectrum ``dt sinc^2(f dt)``), the plant ``H_c`` filters it and the output is sampled,
-    which folds every alias ``f_m = f + m / dt`` back onto f:
-    ``H_d(f) = sum_m H_c(f_m) sinc^2(f_m dt)`` (the sampled-data equivalent of a hold; e.g.
-    Franklin, Powell & Workman, Digital Control of Dynamic Systems, ch. 4). ``H_c`` is per unit
-    of the interpolated input: for the force drive the force ``m_II a`` (so sum_m sinc^2 = 1 makes
-    a mass-like plant's response flat, where sinc^2 alone would droop); for the stroke drive the
-    two inputs the drive interpolates, the stroke ``r`` and its rate ``r'``, whose samples are the
-    trapezoid integrals of the acceleration's, ``TR(z) = (dt / 2)(1 + 1/z) / (1 - 1/z)`` once and
-    twice (periodic in f, the same for every alias): ``H_d = sum_m (H_r(f_m) TR^2 + H_r'(f_m) TR)
-    sinc^2(f_m dt)``. For the servo drive, whose reference generator integrates the interpolated
-    acceleration exactly, ``H_c`` is `twin.frequency_response`'s per reference acceleration (the
-    digital loop, `twin.analysis.closed_loop`), summed over the aliases below the controller's
-    Nyquist frequency.
-    """
-    f = np.asarray(frequency, dtype=float)
-    m = np.arange(-aliases, aliases + 1)
-    fm = f[:, None] + m[None, :] / dt  # (n_f, n_aliases)
-    hold = np.sinc(fm * dt) ** 2
-    if drive == "servo":
-        from .modes import frequency_response
-
-        # the digital loop's response is defined below its controller's Nyquist frequency; the hold's
-        # sinc^2 has fallen to ~(dt rate / 2 pi)^-2 beyond it, and those aliases are left out
-        nyquist = 0.5 * facility.servo.controller_rate
-        valid = (np.abs(fm) > 0) & (np.abs(fm) < nyquist * (1 - 1e-9))
-        try:
-            values = frequency_response(facility, np.abs(fm[valid]), drive="servo", output="table_acceleration")
-        except ValueError as err:
-            if "drive" not in str(err):
-                raise
-            raise NotImplementedError(
-                "compensate: identification='linear' with drive='servo' needs the servo loop's linear model, "
-                "twin.frequency_response(facility, f, drive='servo', output='table_acceleration'), which this "
-                f"version does not have ({err}); use identification='noise'") from None
-        hc = np.zeros(fm.shape, dtype=complex)
-        hc[valid] = np.where(fm[valid] < 0, np.conj(values), values)
-        return np.sum(hc * hold, axis=1)
-    from .linearize import linearize
-
-    model = linearize(facility, drive=drive)
-    row = model.output_index("table_acc_x")
-    n = model.A.shape[0]
-    eye = np.eye(n)
-    columns = np.empty(fm.shape + (model.B.shape[1],), dtype=complex)
-    for j in range(fm.shape[1]):
-        s = 2j * np.pi * fm[:, j]
-        x = np.linalg.solve(s[:, None, None] * eye - model.A, np.broadcast_to(model.B, (s.size,) + model.B.shape))
-        columns[:, j] = model.C[row] @ x + model.D[row]
-    if drive == "force":
-        return facility.table_mass * np.sum(columns[:, :, 0] * hold, axis=1)
-    z = np.exp(-2j * np.pi * f * dt)
-    trapezoid = 0.5 * dt * (1 + z) / (1 - z)
-    per_input = columns[:, :, 0] * (trapezoid ** 2)[:, None] + columns[:, :, 1] * trapezoid[:, None]
-    return np.sum(per_input * hold, axis=1)
 
 
 def inverse_filter(frf: IdentifiedFRF, frequency, *, band: tuple, regularisation: float,
@@ -549,6 +485,9 @@ def _check_arguments(facility, record, drive, iterations, tol, gain, regularisat
         raise TypeError(f"compensate: facility must be a twin.Facility, got {type(facility).__name__}")
     if drive not in _DRIVES:
         raise ValueError(f"compensate: drive = {drive!r}: expected one of {_DRIVES}")
+    if drive == "servo" and getattr(facility, "servo", None) is None:
+        raise ValueError(f"compensate: drive = 'servo': {facility.name} has no [servo] section (actuator, valve and "
+                         "controller); use drive='stroke' or 'force', or give the facility a twin.Servo")
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
         raise ValueError(f"compensate: iterations = {iterations!r} must be an integer >= 1")
     _number(tol, "tol", low=0.0)

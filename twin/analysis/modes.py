@@ -25,7 +25,7 @@ import scipy.linalg
 from ..dynamics import SLIDE_INDEX
 from .linearize import DiscreteLinearModel, LinearModel, linearize, reference_vector
 
-__all__ = ["FrequencyResponse", "Mode", "OUTPUT_ALIASES", "format_frequency_response", "format_modes", "free_decay", "frequency_response", "modes"]
+__all__ = ["FrequencyResponse", "HOLD_ALIASES", "Mode", "OUTPUT_ALIASES", "format_frequency_response", "format_modes", "free_decay", "frequency_response", "modes", "sampled_frequency_response"]
 
 MOTION_NAMES = ("sliding", "vertical", "rocking", "oil column")
 # A `LinearModel`'s input unit by its drive ("valve": `servo_plant`'s valve command).
@@ -223,7 +223,7 @@ OUTPUT_ALIASES = {"table_acceleration": "table_acc_x", "stroke": "Q4"}
 
 
 def frequency_response(system, frequency, outputs=None, *, drive: str = "force", output: str | None = None,
-                       stroke_rate_rms: float = 0.0):
+                       stroke_rate_rms: float = 0.0, dt: float | None = None):
     """The frequency response of a `LinearModel`, or of a `Facility` about its equilibrium.
 
     A `LinearModel`: ``H(i w) = C (i w I - A)^-1 B + D`` at ``frequency`` [Hz] for ``outputs``
@@ -243,6 +243,12 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
     ``stroke_rate_rms`` [m/s]: the level at which the seals' Coulomb friction is linearised
     (`twin.servo.friction_slope`; 0, the default: at rest, for motions slower than its
     smoothing velocity).
+
+    ``dt`` [s] (a facility and ``output``): the response from the reference's samples at that
+    interval to the output's samples, as an H1 estimate from such a record measures it — the
+    drives interpolate the samples linearly, which weighs the response by sinc^2(f dt) and folds
+    its aliases back (`sampled_frequency_response`; 3 % at 20 Hz for dt = 5 ms, 13 % for 10 ms).
+    None (the default): the continuous reference's response.
     """
     if isinstance(outputs, str):
         outputs = [outputs]
@@ -261,6 +267,15 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
         return _model_response(system, frequency, outputs)
     if output is not None and outputs is not None:
         raise ValueError("frequency_response: give output= (one response) or outputs= (a FrequencyResponse), not both")
+    if dt is not None:
+        if output is None or stroke_rate_rms != 0.0:
+            raise ValueError("frequency_response: dt= takes a facility with one output= (and the seals at rest)")
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"frequency_response: dt = {dt!r} must be a sample interval > 0 [s]")
+        f = _frequencies(frequency)
+        if np.any(f <= 0) or np.any(f >= 0.5 / dt):
+            raise ValueError(f"frequency_response: with dt = {dt!r} s the frequencies must lie in (0, {0.5 / dt:g}) Hz")
+        return sampled_frequency_response(system, f, dt, drive=drive, output=output)
     names = [OUTPUT_ALIASES.get(output, output)] if output is not None else outputs
     model = linearize(system, drive=drive, stroke_rate_rms=stroke_rate_rms)
     if drive == "servo":
@@ -376,3 +391,61 @@ def free_decay(t, x, *, floor: float = 1e-3):
     delta = -2.0 * decay_per_half
     zeta = delta / math.sqrt(4 * math.pi ** 2 + delta ** 2)
     return damped / math.sqrt(1 - zeta ** 2), zeta
+
+
+HOLD_ALIASES = 12
+"""Aliases each side of the frequency summed by `sampled_frequency_response` (the hold's sinc^2 has
+fallen below 1e-3 of its peak by the 12th)."""
+
+
+def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = "stroke",
+                               output: str = "table_acceleration", aliases: int = HOLD_ALIASES):
+    """The linear model's response from the drive's reference-acceleration samples to the
+    samples of ``output`` (a channel name, "table_acceleration" or "stroke") at ``frequency``
+    [Hz] < 1 / (2 dt), sample interval ``dt`` [s]: what an H1 estimate from a record sampled
+    at dt measures (`frequency_response` with ``dt=``).
+
+    The drives make a continuous input of the samples by linear interpolation (a first-order
+    hold, spectrum ``dt sinc^2(f dt)``), the plant ``H_c`` filters it and the output is sampled,
+    which folds every alias ``f_m = f + m / dt`` back onto f:
+    ``H_d(f) = sum_m H_c(f_m) sinc^2(f_m dt)`` (the sampled-data equivalent of a hold; e.g.
+    Franklin, Powell & Workman, Digital Control of Dynamic Systems, ch. 4). ``H_c`` is per unit
+    of the interpolated input: for the force drive the force ``m_II a`` (so sum_m sinc^2 = 1 makes
+    a mass-like plant's response flat, where sinc^2 alone would droop); for the stroke drive the
+    two inputs the drive interpolates, the stroke ``r`` and its rate ``r'``, whose samples are the
+    trapezoid integrals of the acceleration's, ``TR(z) = (dt / 2)(1 + 1/z) / (1 - 1/z)`` once and
+    twice (periodic in f, the same for every alias): ``H_d = sum_m (H_r(f_m) TR^2 + H_r'(f_m) TR)
+    sinc^2(f_m dt)``. For the servo drive, whose reference generator integrates the interpolated
+    acceleration exactly, ``H_c`` is `frequency_response`'s per reference acceleration (the
+    digital loop, `twin.analysis.linearize.servo_closed_loop`), summed over the aliases below the
+    controller's Nyquist frequency.
+    """
+    f = np.asarray(frequency, dtype=float)
+    m = np.arange(-aliases, aliases + 1)
+    fm = f[:, None] + m[None, :] / dt  # (n_f, n_aliases)
+    hold = np.sinc(fm * dt) ** 2
+    name = OUTPUT_ALIASES.get(output, output)
+    if drive == "servo":
+        # the digital loop's response is defined below its controller's Nyquist frequency; the hold's
+        # sinc^2 has fallen to ~(dt rate / 2 pi)^-2 beyond it, and those aliases are left out
+        nyquist = 0.5 * facility.servo.controller_rate
+        valid = (np.abs(fm) > 0) & (np.abs(fm) < nyquist * (1 - 1e-9))
+        values = frequency_response(facility, np.abs(fm[valid]), drive="servo", output=name)
+        hc = np.zeros(fm.shape, dtype=complex)
+        hc[valid] = np.where(fm[valid] < 0, np.conj(values), values)
+        return np.sum(hc * hold, axis=1)
+    model = linearize(facility, drive=drive)
+    row = model.output_index(name)
+    n = model.A.shape[0]
+    eye = np.eye(n)
+    columns = np.empty(fm.shape + (model.B.shape[1],), dtype=complex)
+    for j in range(fm.shape[1]):
+        s = 2j * np.pi * fm[:, j]
+        x = np.linalg.solve(s[:, None, None] * eye - model.A, np.broadcast_to(model.B, (s.size,) + model.B.shape))
+        columns[:, j] = model.C[row] @ x + model.D[row]
+    if drive == "force":
+        return facility.table_mass * np.sum(columns[:, :, 0] * hold, axis=1)
+    z = np.exp(-2j * np.pi * f * dt)
+    trapezoid = 0.5 * dt * (1 + z) / (1 - z)
+    per_input = columns[:, :, 0] * (trapezoid ** 2)[:, None] + columns[:, :, 1] * trapezoid[:, None]
+    return np.sum(per_input * hold, axis=1)

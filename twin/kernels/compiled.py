@@ -110,7 +110,7 @@ class CompiledKernel:
         grid, output, tick, apply = event_grid(t_out, servo.controller_rate, servo.valve_delay)
         reference = reference_at(self.drive.reference, grid[tick >= 0])
         return KernelRun(*self._kernel.run_servo(_c(grid), _c(output), _c(tick), _c(apply), _c(reference), _c(z0),
-                                                 float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))
+                                                 float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))  # with the peaks
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""

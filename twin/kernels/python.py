@@ -196,7 +196,8 @@ class PythonKernel:
             # kinematics once for both energies, as the compiled kernel does
             pin.forwardKinematics(model, data, pinocchio_configuration(q), pinocchio_velocity(q, qd))
             mechanical[i] = pin.computeKineticEnergy(model, data), pin.computePotentialEnergy(model, data)
-        return KernelRun(states, qdd, commands, energies, mechanical)
+        return KernelRun(states, qdd, commands, energies, mechanical,
+                         np.array(self._peaks) if self.servo else None)
 
     def _controller(self, grid, tick, apply, z0):
         """The digital controller over ``grid``: ``control(g, z)`` at grid point ``g`` with the
@@ -212,6 +213,8 @@ class PythonKernel:
         px, py = drive.table_point
         stroke_zero = self._stroke_zero
         memory = {"filtered": 0.0, "previous": z0[o + 2] - z0[o + 3]}
+        middle = 0.5 * (drive.servo.supply_pressure + drive.servo.return_pressure)
+        self._peaks = [0.0, 0.0]
         self._u = 0.0
 
         def control(g, z):
@@ -230,6 +233,8 @@ class PythonKernel:
                 u = controller_command(gains, d_r, v_r, a_r, j_r, stroke - stroke_zero, stroke_rate, a,
                                        memory["filtered"])
                 commands[k] = self._u = flow_compensation(u, dp, span)
+                self._peaks[0] = max(self._peaks[0], abs(self._u))
+                self._peaks[1] = max(self._peaks[1], abs(z[o + 2] - middle), abs(z[o + 3] - middle))
             j = int(apply[g])
             if j >= 0:
                 self.held = min(1.0, max(-1.0, commands[j]))

@@ -110,7 +110,9 @@ class KernelRun(NamedTuple):
     states (n_times x size): the state; qdd (n_times x nv): Q''; command (n_times,): F_cmd [N]
     (the servo drive: the controller's valve command [-], before saturation); energy
     (n_times x 9): the integrated powers of `ENERGY_CHANNELS` [J]; mechanical
-    (n_times x 2): kinetic and gravity's potential energy [J] (Pinocchio's).
+    (n_times x 2): kinetic and gravity's potential energy [J] (Pinocchio's); peaks (the servo
+    drive's, else None): the largest |valve command| [-] and chamber pressure excursion from
+    mid-pressure [Pa] over every controller tick, not only the samples.
     """
 
     states: np.ndarray
@@ -118,3 +120,4 @@ class KernelRun(NamedTuple):
     command: np.ndarray
     energy: np.ndarray
     mechanical: np.ndarray
+    peaks: np.ndarray | None = None
