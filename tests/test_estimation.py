@@ -157,6 +157,21 @@ def test_cli_estimate(campaign, tmp_path):
     assert (tmp_path / "out" / "plots" / "parameters.png").exists()
 
 
+@needs_kernel
+def test_cli_estimate_with_the_measured_force(force_campaign, tmp_path):
+    import json
+
+    from twin.cli import main
+
+    *_, with_force = force_campaign
+    short = Measurements(with_force.t[:801], {k: v[:801] for k, v in with_force.channels.items()}, with_force.units)
+    code = main(["estimate", str(short.to_csv(tmp_path / "measured.csv")), "--parameters", "horizontal_stiffness",
+                 "--input", "actuator_force", "--out", str(tmp_path / "out")])
+    assert code == 0
+    summary = json.loads((tmp_path / "out" / "estimate.json").read_text())
+    assert summary["stats"]["input"] == "actuator_force" and "actuator_force" in summary["noise"]
+
+
 # --- against an independent route: the linear-Gaussian problem solved in the test ----------
 # The twin at 1e-3 of El Centro is linear: a free run of `twin.simulate` agrees with the exact
 # discretisation of `twin.linearize(drive="stroke")` below to ~1e-6 of each channel's peak
@@ -282,3 +297,122 @@ def test_rts_smoother_is_the_batch_map_solution_of_the_linear_twin(linear_proble
     # not vacuous: the smoothed states differ from the filtered ones by far more than that
     # (measured up to 0.6 of a standard deviation)
     assert np.max(np.abs(p["Xs"] - p["Xf"]) / sd_map) > 0.1
+
+
+# --- the measured actuator force as the input ----------------------------------------------
+# The twin's stroke drive commands k4 r + d4 r' linear between the record's samples, so the
+# force it makes has a kink at every sample that no reconstruction from 100 Hz samples follows
+# (measured: the force-driven model on the true soil 4 % RMS off in Q1, linear or spline); a real
+# piston's stroke is smooth. The synthetic truth therefore runs on the record resampled x 10 by a
+# cubic spline (a smooth stroke), its channels kept at the original 100 Hz.
+def _smooth_record(record, factor=10):
+    from scipy.interpolate import CubicSpline
+
+    t = np.arange(record.acc.size) * record.dt
+    fine = np.arange((record.acc.size - 1) * factor + 1) * record.dt / factor
+    return twin.Record(record.dt / factor, CubicSpline(t, record.acc)(fine), f"{record.name} (cubic x {factor})")
+
+
+@pytest.fixture(scope="module")
+def force_campaign():
+    f = twin.Facility.eucentre()
+    record = twin.el_centro()
+    smooth = _smooth_record(record)
+    # the real oil column 20 % stiffer than the model's: the record's stroke drive is wrong
+    real = soil_variant(f, TRUTH).modified(oil_column_stiffness=1.2 * f.oil_column_stiffness, note="test: k4 x 1.2")
+    truth = twin.simulate(real, smooth, t_end=12.0)
+    every = slice(None, None, 10)
+    m = Measurements.from_result(truth, CHANNELS, relative_noise=0.02, seed=3)
+    force = Measurements.from_result(truth, ["actuator_force"], relative_noise=0.01, seed=4)
+    channels = {n: v[every] for n, v in m.channels.items()}
+    measured = Measurements(m.t[every], channels, m.units)
+    with_force = Measurements(m.t[every], {**channels, "actuator_force": force.channels["actuator_force"][every]},
+                              {**m.units, "actuator_force": "N"})
+    return f, record, smooth, truth, measured, with_force
+
+
+@needs_kernel
+def test_measured_force_as_input_is_unbiased_where_the_record_drive_is_wrong(force_campaign, tmp_path):
+    f, record, smooth, truth, measured, with_force = force_campaign
+    with_force = read_measurements(with_force.to_csv(tmp_path / "measured.csv"))
+    by_force = estimate(f, record, with_force, parameters=list(TRUTH), input="actuator_force")
+    # measured: kh 1.1013 +- 0.0019, kv 0.8997 +- 0.0007, dh 1.1998 +- 0.0016, dv 0.8508 +- 0.0008
+    # (all within 0.12 % and 1 standard error); 1.4 s for 12 s of data
+    for name, value in TRUTH.items():
+        assert abs(by_force.parameters[name] / value - 1) < 0.05, (name, by_force.parameters[name])
+        assert abs(by_force.parameters[name] - value) < 3 * by_force.standard_errors[name], name
+    assert by_force.stats["input"] == "actuator_force"
+    assert "actuator_force" not in by_force.innovations  # the input is not also a measurement
+    assert by_force.noise["actuator_force"] > 0
+    # the record's drive (the very record the truth ran, k4 the nominal's): measured kh +105 %,
+    # kv +75 %, Q1 47 % RMS off
+    by_drive = estimate(f, smooth, measured, parameters=list(TRUTH), drive="stroke")
+    worst = {k: max(abs(e.parameters[n] / v - 1) for n, v in TRUTH.items()) for k, e in (("force", by_force),
+                                                                                         ("drive", by_drive))}
+    assert worst["drive"] > 0.1 and worst["force"] < 0.2 * worst["drive"], worst
+    a = truth.channels()["Q1"][0][::10]
+    errors = {k: np.sqrt(np.mean((e.result.channels()["Q1"][0] - a) ** 2)) / np.sqrt(np.mean(a * a))
+              for k, e in (("force", by_force), ("drive", by_drive))}
+    assert errors["force"] < 0.02 and errors["force"] < errors["drive"], errors
+
+
+@needs_kernel
+def test_measured_force_linear_between_samples_is_biased(force_campaign):
+    """Why the spline: the chord of the force between 100 Hz samples is ~4 % off at the oil
+    column's 11 Hz; measured kh +3.3 % (18 standard errors) linearly, +0.12 % with the spline."""
+    f, record, _, _, _, with_force = force_campaign
+    linear = estimate(f, record, with_force, parameters=list(TRUTH), input="actuator_force",
+                      force_upsampling=1, smoother=False, tune=False)
+    spline = estimate(f, record, with_force, parameters=list(TRUTH), input="actuator_force",
+                      smoother=False, tune=False)
+    z = {k: abs(e.parameters["horizontal_stiffness"] - 1.1) / e.standard_errors["horizontal_stiffness"]
+         for k, e in (("linear", linear), ("spline", spline))}
+    bias = {k: abs(e.parameters["horizontal_stiffness"] / 1.1 - 1) for k, e in (("linear", linear), ("spline", spline))}
+    assert bias["spline"] < 0.01 and z["spline"] < 3 and z["linear"] > 3 * z["spline"] and z["linear"] > 5, (bias, z)
+
+
+@needs_kernel
+def test_measured_force_input_refusals():
+    f, record = twin.Facility.eucentre(), twin.el_centro()
+    t = np.arange(200) * 0.01
+    good = {"A_acc_x": np.sin(t), "actuator_force": 1e3 * np.cos(t)}
+    units = {"A_acc_x": "m/s^2", "actuator_force": "N"}
+    gap = dict(good, actuator_force=good["actuator_force"].copy())
+    gap["actuator_force"][[57, 90]] = np.nan
+    with pytest.raises(ValueError, match=r"'actuator_force' has a gap at t = 0\.57 s"):
+        estimate(f, record, Measurements(t, gap, units), parameters=["horizontal_stiffness"], input="actuator_force")
+    with pytest.raises(ValueError, match="no channel 'actuator_force'"):
+        estimate(f, record, Measurements(t, {"A_acc_x": good["A_acc_x"]}, {"A_acc_x": "m/s^2"}),
+                 parameters=["horizontal_stiffness"], input="actuator_force")
+    e = Estimator(f, ["horizontal_stiffness"], record=record, input="actuator_force",
+                  force=(t, good["actuator_force"]), noise={"actuator_force": 10.0})
+    with pytest.raises(ValueError, match="'actuator_force' is the filter's input"):
+        e.channel_plan(["actuator_force"])
+    # the model has no oil column; the force's noise is process noise, through M^-1 on all of Q1..Q4
+    assert e.model.oil_column_stiffness == 0.0 and e.model.oil_column_damping == 0.0
+    density = e.acceleration_density
+    assert np.all(np.abs(np.diag(density)) > 0) and abs(density[0, 3]) > 0
+    with pytest.raises(ValueError, match="input = 'stroke'"):
+        Estimator(f, [], record=record, input="stroke")
+
+
+@needs_kernel
+def test_force_driven_equilibria_hold_the_slide():
+    """Each parameter point's equilibrium keeps Q4 at the nominal Q4_eq and balances Q1..Q3 under
+    the static force (the nominal oil column's -k4 Q4_eq), in the model without oil column."""
+    f, record = twin.Facility.eucentre(), twin.el_centro()
+    q_eq = twin.static_equilibrium(f)
+    static = -f.oil_column_stiffness * q_eq[3]
+    t = np.arange(100) * 0.01
+    e = Estimator(f, ["vertical_stiffness", "stiffness_tilt"], record=record, input="actuator_force",
+                  force=(t, np.full(t.size, static)))
+    row = e._base.copy()
+    row[[_SOIL.index("vertical_stiffness"), _SOIL.index("stiffness_tilt")]] = (0.8, 0.4)
+    offsets = e.equilibrium_map.offsets(row[None], e._base)
+    assert offsets[0, 3] == 0.0 and np.abs(offsets[0, :3]).max() > 1e-4
+    K, C = e.soil.sums(row[None])
+    z = np.zeros((2, e.layout.size))
+    z[0, :e.nv] = offsets[0]
+    qdd = e._k.rhs_batch(0.5, z, np.vstack([K, K]), np.vstack([C, C]))[:, e.nv:2 * e.nv]
+    # at the held equilibrium Q1..Q3 are at rest (the nominal equilibrium is not: ~g x the settlement change)
+    assert np.abs(qdd[0, :3]).max() < 1e-6 * np.abs(qdd[1, :3]).max(), qdd

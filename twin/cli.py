@@ -172,7 +172,7 @@ def _estimate(args) -> int:
     measurements = read_measurements(args.measurements)
     names = [p.strip() for p in args.parameters.split(",") if p.strip()]
     found = estimate(facility, record, measurements, parameters=names, drive=args.drive, scale=args.scale,
-                     smoother=not args.no_smoother)
+                     smoother=not args.no_smoother, input=args.input)
     out = Path(args.out)
     found.result.save(out)
     summary = {"parameters": found.parameters, "standard_errors": found.standard_errors,
@@ -340,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--parameters", default="horizontal_stiffness,vertical_stiffness,horizontal_damping,vertical_damping",
                      help="comma-separated soil parameters (twin.analysis.calibration.soil_variant's names)")
     est.add_argument("--no-smoother", action="store_true", help="filtered states only (no RTS smoother)")
+    est.add_argument("--input", choices=("drive", "actuator_force"), default="drive",
+                     help="what drives the model: the record's --drive (default) or the measured actuator_force "
+                          "channel (the model then without its oil column; the channel is not also a measurement)")
     est.add_argument("--out", default="twin-estimate", help="output folder")
     est.add_argument("--plots", action="store_true", help="also write PNG plots to OUT/plots")
     est.set_defaults(func=_estimate)

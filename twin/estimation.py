@@ -38,16 +38,16 @@ import numpy as np
 
 from .analysis.calibration import SOIL_PARAMETERS, soil_variant
 from .analysis.equilibrium import static_equilibrium
-from .drive import make_drive, slide_force
-from .dynamics import SLIDE_INDEX
+from .drive import Drive, make_drive, slide_force
+from .dynamics import SLIDE_INDEX, Dynamics
 from .force_elements import ElementSet, _arms
 from .kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
 from .kernels.compiled import load
 from .measurements import Measurements
 from .results import COORDINATES, Result, coordinates
 
-__all__ = ["ESTIMATED_PARAMETERS", "Estimate", "Estimator", "EquilibriumMap", "SoilMap", "estimate",
-           "measurement_noise", "tune_disturbance"]
+__all__ = ["ESTIMATED_PARAMETERS", "INPUTS", "Estimate", "Estimator", "EquilibriumMap", "SoilMap", "estimate",
+           "force_input", "measured_force_drive", "measurement_noise", "tune_disturbance"]
 
 ESTIMATED_PARAMETERS = tuple(n for n in SOIL_PARAMETERS if not n.startswith("oil_column"))
 _SOIL = ("horizontal_stiffness", "vertical_stiffness", "horizontal_damping", "vertical_damping",
@@ -57,6 +57,59 @@ _DEFAULT = {"stiffness_tilt": 0.0, "damping_tilt": 0.0}
 PRIOR_SIGMA = {n: (0.3 if "tilt" in n else 0.25) for n in _SOIL}
 # default random-walk intensities [1/sqrt(s)] of the parameters: drift of ~0.2 % over 30 s
 PARAMETER_RANDOM_WALK = 3e-4
+# what drives the model: the record's drive, or the measured actuator force (Estimator's input)
+INPUTS = ("drive", "actuator_force")
+FORCE_CHANNEL = "actuator_force"
+# the measured force's reconstruction between its samples: a cubic spline on a grid this much finer
+# (`measured_force_drive`; 1: linear between the samples)
+FORCE_UPSAMPLING = 4
+
+
+def force_input(measurements: Measurements):
+    """(t, values) of the measured ``actuator_force`` channel, the estimator's input; refuses a
+    missing channel or a gap (NaN), naming the channel and the first gap's time (an input is not
+    interpolated across gaps)."""
+    if FORCE_CHANNEL not in measurements.channels:
+        raise ValueError(f"input = {FORCE_CHANNEL!r}: the measurements have no channel {FORCE_CHANNEL!r} "
+                         f"(they have {list(measurements.names)})")
+    values = np.asarray(measurements.channels[FORCE_CHANNEL], dtype=float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise ValueError(f"input = {FORCE_CHANNEL!r}: channel {FORCE_CHANNEL!r} has a gap at t = "
+                         f"{float(measurements.t[first]):.6g} s (sample {first}; {int(bad.sum())} missing in all); "
+                         "the input is not interpolated across gaps: fill the channel or use input='drive'")
+    return np.asarray(measurements.t, dtype=float), values
+
+
+def measured_force_drive(t, force, *, reference, upsampling: int = 1) -> Drive:
+    """A force drive whose command is the measured force ``force`` [N] at ``t`` [s] (even grid,
+    no gaps), held after the last sample; ``reference``: the record's reference motion
+    (`twin.drive.Drive`). ``upsampling`` 1: linear between the samples; n > 1: the not-a-knot
+    cubic spline through them, on a grid n times finer (the drive stays piecewise linear, on
+    that grid). Why: the chord of a smooth force misses it by ~ F'' h^2 / 12 on average over a
+    sample, (2 pi f h)^2 / 12 of a component at f: 4 % at the oil column's 11 Hz at h = 10 ms;
+    measured on the twin (a smooth stroke, its force sampled at 100 Hz, the model driven by it
+    on the true soil): Q1'' 3.0 % RMS off linearly, 0.23 % with the spline x 4."""
+    t = np.array(t, dtype=float)
+    command = np.array(force, dtype=float)
+    if t.ndim != 1 or t.shape != command.shape or t.size < 2:
+        raise ValueError(f"measured_force_drive: t {t.shape} and force {command.shape} must be equal 1-d, >= 2 samples")
+    if not np.all(np.isfinite(command)):
+        first = int(np.argmax(~np.isfinite(command)))
+        raise ValueError(f"measured_force_drive: channel {FORCE_CHANNEL!r} has a gap at t = {t[first]:.6g} s")
+    steps = np.diff(t)
+    if not np.allclose(steps, steps[0], rtol=1e-6, atol=0.0) or not steps[0] > 0:
+        raise ValueError("measured_force_drive: the force's samples must be evenly spaced")
+    if int(upsampling) > 1:
+        from scipy.interpolate import CubicSpline
+
+        fine = np.linspace(t[0], t[-1], (t.size - 1) * int(upsampling) + 1)
+        command = CubicSpline(t, command)(fine)
+        t = fine
+    t.flags.writeable = False
+    command.flags.writeable = False
+    return Drive("force", t, command, float(command[-1]), reference)
 
 
 class SoilMap:
@@ -109,8 +162,12 @@ class EquilibriumMap:
     the three basis sums of `SoilMap` (the soil is linear in its sums), each linearised about the
     nominal equilibrium by forward differences."""
 
-    def __init__(self, kernel, soil: SoilMap, nv: int, size: int, t: float):
+    def __init__(self, kernel, soil: SoilMap, nv: int, size: int, t: float, held=()):
         self.nv = nv
+        # coordinates held at the nominal equilibrium (offset 0, their rows not solved): the slide
+        # when the measured actuator force drives the model (see `Estimator`)
+        self.held = tuple(int(i) for i in held)
+        self.free = np.array([i for i in range(nv) if i not in self.held], dtype=int)
         H, V0, V1, _, _ = soil._springs
         zero = np.zeros(10)
         bases = [zero, H, V0, V1]
@@ -147,15 +204,19 @@ class EquilibriumMap:
         ``K``: their spring sums (N x 10) when already known."""
         c = self.coefficients(values)
         c0 = self.coefficients(nominal[None, :])
-        A_inv = np.linalg.inv(self.U[None] + np.einsum("nb,bij->nij", c, self.W))
-        delta = np.einsum("nij,nj->ni", A_inv, (c0 - c) @ self.w0)
+        f = self.free
+        A = self.U[None] + np.einsum("nb,bij->nij", c, self.W)
+        A_inv = np.linalg.inv(A[:, f[:, None], f[None, :]])
+        delta = np.zeros((values.shape[0], self.nv))
+        delta[:, f] = np.einsum("nij,nj->ni", A_inv, ((c0 - c) @ self.w0)[:, f])
         # a second Newton step on the exact accelerations (the rotation's nonlinearity)
         z = np.zeros((values.shape[0], self.size))
         z[:, :self.nv] = delta
         if K is None:
             K = self._soil.sums(values)[0]
         residual = self._kernel.rhs_batch(self.t, z, K, np.zeros_like(K))[:, self.nv:2 * self.nv] - self.a0
-        return delta - np.einsum("nij,nj->ni", A_inv, residual)
+        delta[:, f] -= np.einsum("nij,nj->ni", A_inv, residual[:, f])
+        return delta
 
 
 def measurement_noise(measurements: Measurements, order: int = 4) -> dict:
@@ -194,15 +255,33 @@ class Estimator:
         on that coordinate (model error as a random force); a parameter name: its random walk
         [1/sqrt(s)] (default `PARAMETER_RANDOM_WALK`). Coordinates default to 0.
     rtol : tolerance of the kernel's Dormand-Prince [-].
+    input : "drive" (default) or "actuator_force"
+        What drives the model. "drive": the command of the record's ``drive``. "actuator_force":
+        the measured total force on the table along the slide, ``force`` = (t, values) [s, N] on
+        an even grid without gaps (the channel ``actuator_force`` of `twin.Result.channels`, oil
+        column included): the model then runs without its oil column (k4 = d4 = 0, the oil column
+        is inside the measured force) under a force drive whose command is that force, linear
+        between its samples or (``force_upsampling`` > 1, the default) the cubic spline through
+        them, `measured_force_drive`. The compiled kernel's command table is fixed
+        when the filter is made, so the force history is given up front (online use: make the
+        filter over the horizon known). ``noise["actuator_force"]`` (SI), when given, is the
+        force's noise, taken as process noise (`input_noise_covariance`); the force is then an
+        input, not a channel of `update`. ``record`` still gives the reference motion (the
+        filter's scaling of the slide, `twin.Result`'s reference channels).
     """
 
     def __init__(self, facility, parameters, *, drive: str = "stroke", record=None, noise=None,
                  process_noise=None, disturbance=None, rtol: float = 1e-6, scale: float = 1.0,
-                 t0: float | None = None):
+                 t0: float | None = None, input: str = "drive", force=None, force_upsampling: int = FORCE_UPSAMPLING):
         if record is None:
             raise ValueError("Estimator: record is needed (the drive's input is the record's stroke or force)")
         if drive not in ("stroke", "force"):
             raise ValueError(f"Estimator: drive = {drive!r}: the estimator runs the open-loop drives 'stroke' or 'force'")
+        if input not in INPUTS:
+            raise ValueError(f"Estimator: input = {input!r}: expected one of {INPUTS}")
+        if input == "actuator_force" and force is None:
+            raise ValueError("Estimator: input = 'actuator_force' needs force = (t, values), the measured "
+                             "actuator_force history [s, N]")
         module, reason = load()
         if module is None:
             raise RuntimeError(f"Estimator: the compiled kernel is needed ({reason})")
@@ -227,11 +306,28 @@ class Estimator:
             prior.append(p0)
         self.facility = facility
         self.record = record
-        self.drive = make_drive(facility, record, drive, scale=scale)
+        self.input = input
+        # the static equilibrium is the nominal facility's, oil column included, for either input:
+        # at rest the measured force is the static force -k4 Q4_eq (the record's command is 0 at
+        # t = 0), the force the oil column holds the table with, so Q_eq is also where the model
+        # without oil column rests under that force (it has no static stiffness along the slide
+        # of its own; Q4 is held there, below)
         self.q_eq = static_equilibrium(facility)
-        self.kernel = CompiledKernel(facility, self.drive, self.q_eq)
+        if input == "actuator_force":
+            self.model = facility.modified(oil_column_stiffness=0.0, oil_column_damping=0.0,
+                                           note="estimation: driven by the measured actuator force (oil column inside it)")
+            reference = make_drive(facility, record, "force", scale=scale).reference
+            force_t = np.asarray(force[0], dtype=float)
+            self.force_dt = float(force_t[1] - force_t[0])
+            self.drive = measured_force_drive(force_t, force[1], reference=reference, upsampling=force_upsampling)
+            kind = "force"
+        else:
+            self.model = facility
+            self.drive = make_drive(facility, record, drive, scale=scale)
+            kind = drive
+        self.kernel = CompiledKernel(self.model, self.drive, self.q_eq)
         self._k = self.kernel._kernel
-        self.layout = StateLayout.of(facility, drive)
+        self.layout = StateLayout.of(self.model, kind)
         nv = self.nv = facility.model.nv
         self.rtol = float(rtol)
         self.atol = self.rtol * self.layout.default_atol_scale()
@@ -239,7 +335,20 @@ class Estimator:
         self._index = [_SOIL.index(n) for n in self.names]
         self._base = np.array([_DEFAULT.get(n, 1.0) for n in _SOIL])
         t_start = float(self.drive.t[0] if t0 is None else t0)
-        self.equilibrium_map = EquilibriumMap(self._k, self.soil, nv, self.layout.size, t_start)
+        if input == "actuator_force":
+            # each parameter point's equilibrium with Q4 held at the nominal Q4_eq (offset 0): on
+            # the nominal facility (its oil column in place, a zero command) the rows Q1..Q3 at
+            # dQ4 = 0 are those of the force-driven model under the static force, since the oil
+            # column's force -k4 (Q4_eq + dQ4) is then exactly it; the slide's own row is left out
+            # (without oil column the slide has no static stiffness: a table held by a force on a
+            # reaction mass the soil tilts otherwise is a genuine, slow drift of the model, which
+            # the measured force's static part, the true facility's, balances at the true soil)
+            still = Drive("force", np.array([t_start, t_start + 1.0]), np.zeros(2), 0.0, reference)
+            self._nominal_kernel = CompiledKernel(facility, still, self.q_eq)._kernel
+            self.equilibrium_map = EquilibriumMap(self._nominal_kernel, self.soil, nv, self.layout.size, t_start,
+                                                  held=(SLIDE_INDEX,))
+        else:
+            self.equilibrium_map = EquilibriumMap(self._k, self.soil, nv, self.layout.size, t_start)
         self.p = len(self.names)
         # disturbance states: an unknown generalised acceleration on a coordinate (model error
         # as a force the model lacks), random walks of the intensities given [unit/s^2/sqrt(s)]
@@ -271,6 +380,13 @@ class Estimator:
         self.noise = dict(noise or {})
         self._process = self._process_density(process_noise or {})
         self._process[self._d] = np.array([float(v) for v in disturbance.values()]) ** 2
+        # white accelerations' covariance density on Q (nv x nv): the coordinates' own (diagonal)
+        # plus the measured force's noise when it is the input
+        self.acceleration_density = np.diag(self._process[nv:2 * nv])
+        self.input_noise = None
+        if input == "actuator_force" and "actuator_force" in self.noise:
+            self.input_noise = float(self.noise["actuator_force"])
+            self.acceleration_density = self.acceleration_density + self.input_noise_covariance(self.input_noise)
         self._q_cache = {}
         self._plans = {}
         self.sensors = {name: np.asarray(s.position, dtype=float) for name, s in facility.sensors.items()}
@@ -294,6 +410,25 @@ class Estimator:
             q[2 * self.nv + j] = float(spec.get(name, PARAMETER_RANDOM_WALK)) ** 2
         return q
 
+    def input_noise_covariance(self, sigma: float) -> np.ndarray:
+        """The white-acceleration density on Q (nv x nv) [unit^2/s^3] of a white noise of
+        standard deviation ``sigma`` [N] on each sample of the measured force.
+
+        The force acts on Q4 alone (the slide is the relative coordinate: F on the table, -F on
+        the reaction mass), so an error dF accelerates Q by b dF, b = M^-1 e4 (`Dynamics` at the
+        equilibrium: the slide and, through the reaction, Q1..Q3). Between samples the command is
+        linear in two independent errors; the velocity error it leaves over a long run is that of
+        a white acceleration of density h sigma^2 b b^T (h the force's sample interval: the sum of
+        h (e_k + e_k+1) / 2 over N samples has variance N h^2 sigma^2). That is the estimator's
+        model of process noise (white accelerations over each sample, `_process_covariance`),
+        exact at low frequencies; the approximation: the per-sample error is in fact correlated
+        over two neighbouring intervals and its one-interval variance is half the model's, and b is
+        frozen at the equilibrium (the rotation of ~1e-5 rad changes it by as little)."""
+        dyn = Dynamics(self.model)
+        q, qd = self.q_eq.tolist(), [0.0] * self.nv
+        b = np.array(dyn.accelerations(q, qd, 1.0)) - np.array(dyn.accelerations(q, qd, 0.0))
+        return self.force_dt * sigma ** 2 * np.outer(b, b)
+
     def process_covariance(self, dt: float) -> np.ndarray:
         key = round(dt, 12)
         if key not in self._q_cache:
@@ -304,11 +439,10 @@ class Estimator:
         """The process noise over ``dt`` [s] in the filter's scaled coordinates: white acceleration
         on each coordinate (dt^3/3, dt^2/2, dt), random walks on the parameters."""
         nv, Q = self.nv, np.zeros((self.n, self.n))
-        a = self._process[nv:2 * nv]
-        i = np.arange(nv)
-        Q[i, i] = a * dt ** 3 / 3
-        Q[i, nv + i] = Q[nv + i, i] = a * dt ** 2 / 2
-        Q[nv + i, nv + i] = a * dt
+        a = self.acceleration_density
+        Q[:nv, :nv] = a * dt ** 3 / 3
+        Q[:nv, nv:2 * nv] = Q[nv:2 * nv, :nv] = a * dt ** 2 / 2
+        Q[nv:2 * nv, nv:2 * nv] = a * dt
         j = np.arange(2 * nv, self.n)
         Q[j, j] = self._process[j] * dt
         return Q / np.outer(self.D, self.D)
@@ -397,6 +531,9 @@ class Estimator:
                 plan.append(("qdd", coordinate_names.index(name[:-5])))
             elif name.endswith("_dot") and name[:-4] in coordinate_names:
                 plan.append(("qd", coordinate_names.index(name[:-4])))
+            elif name == "actuator_force" and self.input == "actuator_force":
+                raise ValueError("Estimator: channel 'actuator_force' is the filter's input (input='actuator_force'), "
+                                 "not a measurement of its update")
             elif name in ("table_acc_x", "table_acc_y", "actuator_force"):
                 plan.append((name, None))
             else:
@@ -431,7 +568,7 @@ class Estimator:
             elif kind == "qdd":
                 v = qdd[:, where]
             elif kind == "actuator_force":
-                f = self.facility
+                f = self.model
                 v = slide_force(self.drive.command_at(float(t)), q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
                                 f.oil_column_stiffness, f.oil_column_damping)
             else:  # the table's point (twin.Result.of_run): p = (Q4 + a, b), p' = (Q4', 0), p'' = (Q4'', 0)
@@ -580,7 +717,8 @@ class Estimate:
 def estimate(facility, record, measurements: Measurements, parameters=("horizontal_stiffness", "vertical_stiffness",
              "horizontal_damping", "vertical_damping"), drive: str = "stroke", *, noise=None, process_noise=None,
              channels=None, smoother: bool = True, rtol: float = 1e-6, scale: float = 1.0,
-             tune: bool = True, disturbance=None, rematch_noise: bool = False) -> Estimate:
+             tune: bool = True, disturbance=None, rematch_noise: bool = False, input: str = "drive",
+             force_upsampling: int = FORCE_UPSAMPLING) -> Estimate:
     """Run the `Estimator` over ``measurements`` and (``smoother``) the Rauch-Tung-Striebel
     smoother back over it.
 
@@ -600,11 +738,19 @@ def estimate(facility, record, measurements: Measurements, parameters=("horizont
         before the tuning; off by default: under model error it takes the model's misfit for
         noise (measured: the dynamic Q3 error 1.7 % -> 8 % on the non-uniform soil).
     channels : the measurement channels to use (default: all the filter can predict).
+    input : "drive" (default: the record's ``drive`` drives the model) or "actuator_force" (the
+        measurements' ``actuator_force`` channel does, the model without its oil column; see
+        `Estimator`): the channel is then the input, not a measurement; its noise is
+        ``noise["actuator_force"]`` or estimated from it (`measurement_noise`) and goes in as
+        process noise; a gap in it is refused. ``force_upsampling``: as `measured_force_drive`.
     """
     started = time.perf_counter()
     noise = dict(noise or {})
+    force = force_input(measurements) if input == "actuator_force" else None
+    if input not in INPUTS:
+        raise ValueError(f"estimate: input = {input!r}: expected one of {INPUTS}")
     probe = Estimator(facility, parameters, drive=drive, record=record, rtol=rtol, scale=scale,
-                      t0=float(measurements.t[0]))
+                      t0=float(measurements.t[0]), input=input, force=force, force_upsampling=force_upsampling)
     usable = []
     for name in (channels or measurements.names):
         try:
@@ -618,21 +764,29 @@ def estimate(facility, record, measurements: Measurements, parameters=("horizont
     data = measurements.select(usable)
     estimated = measurement_noise(data)
     given = set(noise)
+    if force is not None:
+        given_force = noise.get(FORCE_CHANNEL)
+        force_noise = float(given_force if given_force is not None
+                            else measurement_noise(measurements.select([FORCE_CHANNEL]))[FORCE_CHANNEL])
     noise = {n: float(noise.get(n, estimated[n])) for n in usable}
+    if force is not None:
+        noise[FORCE_CHANNEL] = force_noise  # the input's noise (process noise), not a measurement's
     process = dict(process_noise or {})
     tuning = {}
     if tune and disturbance is None:
         disturbance, tuning = tune_disturbance(facility, record, data, parameters, drive=drive, noise=noise,
                                                process_noise=process, rtol=rtol, scale=scale,
-                                               rematch=[n for n in usable if n not in given] if rematch_noise else ())
+                                               rematch=[n for n in usable if n not in given] if rematch_noise else (),
+                                               input=input, force=force, force_upsampling=force_upsampling)
     est = Estimator(facility, parameters, drive=drive, record=record, noise=noise, process_noise=process,
-                    disturbance=disturbance, rtol=rtol, scale=scale, t0=float(data.t[0]))
+                    disturbance=disturbance, rtol=rtol, scale=scale, t0=float(data.t[0]), input=input, force=force,
+                    force_upsampling=force_upsampling)
     _run(est, data, usable)
     filtered_at = time.perf_counter()
     X, P = _smooth(est) if smoother else _filtered(est)
     out = _assemble(est, data, usable, X, P, facility, record, smoother, noise, process)
     out.stats.update(wall_time_s=time.perf_counter() - started, filter_s=filtered_at - started,
-                     samples=int(data.t.size), tuning=tuning)
+                     samples=int(data.t.size), tuning=tuning, input=input)
     return out
 
 
@@ -645,14 +799,15 @@ def _run(est: Estimator, data: Measurements, names):
 
 def tune_disturbance(facility, record, data: Measurements, parameters, *, drive, noise, process_noise,
                      rtol, scale, window: float = 5.0, adequate: float = 1.3, levels=(3.0, 10.0, 30.0, 100.0),
-                     rematch=()):
+                     rematch=(), input: str = "drive", force=None, force_upsampling: int = FORCE_UPSAMPLING):
     """Model error, seen in the innovations: over the first ``window`` seconds the filter runs
     without disturbance states; if the mean NIS per degree of freedom stays below ``adequate``
     the model is taken as adequate (None). Otherwise disturbance states (`Estimator`) go on Q1..Q3
     with intensities ``level`` x (the accelerometers' noise, over the sensors' arm for Q3) per
     sqrt(s), the level searched among ``levels`` for a NIS per degree of freedom closest to 1
     (in log). ``rematch``: channels whose noise (in ``noise``, updated in place) is re-estimated
-    from the innovations first. Returns (disturbance or None, figures)."""
+    from the innovations first; ``input``, ``force``: as `Estimator`. Returns (disturbance or
+    None, figures)."""
     names = list(data.names)
     keep = data.t <= data.t[0] + window + 1e-9
     short = Measurements(data.t[keep], {n: v[keep] for n, v in data.channels.items()}, data.units)
@@ -662,7 +817,8 @@ def tune_disturbance(facility, record, data: Measurements, parameters, *, drive,
 
     def run(disturbance):
         est = Estimator(facility, parameters, drive=drive, record=record, noise=noise, process_noise=process_noise,
-                        disturbance=disturbance, rtol=rtol, scale=scale, t0=float(short.t[0]))
+                        disturbance=disturbance, rtol=rtol, scale=scale, t0=float(short.t[0]), input=input,
+                        force=force, force_upsampling=force_upsampling)
         est.keep_history = False
         _run(est, short, names)
         return est
@@ -750,7 +906,7 @@ def _assemble(est, data, names, Xs, Ps, facility, record, smoothed, noise, proce
     q = equilibrium + X[:, :nv]
     qd = z[:, nv:2 * nv]
     variant = soil_variant(facility, {n: v for n, v in zip(est.names, values[0, est._index].tolist())})
-    f = facility
+    f = est.model  # the oil column is inside the command when the measured force is the input
     command = np.array([est.drive.command_at(float(tk)) for tk in t])
     force = slide_force(command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], f.oil_column_stiffness, f.oil_column_damping)
     result = Result.of_run(variant, record, est.drive, scale=1.0, t=t, q=q, qd=qd, qdd=qdd, actuator_force=force,
