@@ -22,6 +22,10 @@ accelerations at the sample (``rhs_batch``) through the sensor kinematics of `tw
 estimated from the data when not given (`measurement_noise`), and a Rauch-Tung-Striebel
 smoother; it returns an `Estimate` whose ``result`` is a `twin.Result`.
 
+The model's input is the record's drive or (``input="actuator_force"``) the measured force on
+the table along the slide: the model then runs without its oil column (it is inside the
+measured force), the force's noise entering as process noise (`Estimator.input_noise_covariance`).
+
 Parameters are `twin.analysis.calibration.SOIL_PARAMETERS` but the oil column's (which would
 change the stroke drive's command itself); ``twin.analysis.calibration.soil_variant`` makes the
 estimated facility.
