@@ -273,3 +273,18 @@ def test_frequency_response_of_a_coarsely_sampled_record(eucentre):
     assert np.max(np.abs(h1 - continuous) / np.abs(continuous)) > 0.08
     with pytest.raises(ValueError, match=r"with dt = 0.01 s the frequencies must lie in \(0, 50\) Hz"):
         twin.frequency_response(eucentre, [10.0, 60.0], drive="servo", output="table_acceleration", dt=dt)
+
+
+def test_closed_loop_modes_name_a_yielding_frames_variables(eucentre):
+    """With a Bouc-Wen frame under the servo the loop has one rigid mode per hysteretic variable
+    (its z shifted on the elastic branch): each is named after its variable, once, and the
+    storeys' name the vibrating modes (2.7, 7.2 and 10.1 Hz) without a numeral."""
+    from twin.facility import bundled_model
+
+    frame = twin.specimens.read_specimen(bundled_model("specimens/three_storey_frame.toml"))
+    found = twin.modes(eucentre.with_specimen(frame), drive="servo")
+    rigid = sorted(m.name for m in found if m.frequency == 0.0 and m.name.endswith("_z"))
+    assert rigid == ["storey_1_z", "storey_2_z", "storey_3_z"]
+    storeys = [m for m in found if m.name in ("storey_1", "storey_2", "storey_3")]
+    assert [m.name for m in storeys] == ["storey_1", "storey_3", "storey_2"]
+    assert all(m.frequency > 2.0 for m in storeys)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 
 from ..dynamics import SLIDE_INDEX
 from .linearize import DiscreteLinearModel, LinearModel, linearize, reference_vector
@@ -86,7 +87,7 @@ def modes(system, *, drive: str = "force") -> list:
     servo = "valve_opening" in model.state_names
     if not servo:
         vectors = _internal_basis(eigenvalues, vectors, nv, scale)
-    found = []
+    found, shifts = [], []
     for k, lam in enumerate(eigenvalues):
         if lam.imag < -1e-9 * scale:
             continue  # the conjugate of a listed mode
@@ -105,6 +106,8 @@ def modes(system, *, drive: str = "force") -> list:
         if servo:
             totals = _participation(model.state_names, coordinates, left[:, k], vectors[:, k])
             name = max(totals, key=totals.get)
+            if rigid:
+                shifts.append((len(found), k))
         elif rigid and internal.size and internal.max() > 1e-6 * np.abs(vectors[:, k]).max():
             name = model.state_names[2 * nv + int(np.argmax(internal))]  # a shift of a Bouc-Wen z
         found.append(Mode(
@@ -113,8 +116,28 @@ def modes(system, *, drive: str = "force") -> list:
             damped_frequency=max(lam.imag, 0.0) / (2 * math.pi),
             damping_ratio=math.nan if rigid else -lam.real / magnitude,
             eigenvalue=complex(lam), shape=shape, energy_share=share, coordinates=coordinates, units=units))
+    if shifts:
+        _name_shifts(found, shifts, model.state_names, left, vectors)
     found.sort(key=lambda m: (m.frequency, m.damping_ratio))
     return _unique_names(found)
+
+
+def _name_shifts(found, shifts, names, left, right):
+    """Name the servo loop's rigid modes that shift a Bouc-Wen variable after it: their zero
+    eigenvalues span one space, in which each variable goes to the mode where its participation
+    factor ``|l_i r_i|`` (a share, independent of the states' units) is largest, by an
+    assignment so that each name is given once. ``shifts``: (index in ``found``, eigenvector
+    column)."""
+    rows = [i for i, state in enumerate(names) if state.endswith("_z")]
+    if not rows:
+        return
+    columns = [k for _, k in shifts]
+    product = np.abs(left[:, columns].conj() * right[:, columns])
+    share = product[rows] / product.sum(axis=0)
+    for r, c in zip(*scipy.optimize.linear_sum_assignment(-share)):
+        if share[r, c] > 1e-3:
+            index = shifts[c][0]
+            found[index] = replace(found[index], name=names[rows[r]])
 
 
 def _participation(names, coordinates, left, right) -> dict:
