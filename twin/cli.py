@@ -288,8 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     modal = commands.add_parser("modes", parents=[after_command],
                                   help="natural frequencies, damping ratios and mode shapes")
-    modal.add_argument("--facility", default="eucentre",
-                       help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
+    _facility_argument(modal)
     modal.add_argument("--specimen", default=None, metavar="FILE.toml",
                        help="a specimen file ([specimen]) on the top plate: the coupled modes")
     modal.add_argument("--drive", choices=DRIVES, default="force",
@@ -299,8 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     frf = commands.add_parser("frf", parents=[after_command],
                               help="frequency response per reference acceleration of the linearised drive")
-    frf.add_argument("--facility", default="eucentre",
-                     help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
+    _facility_argument(frf)
     frf.add_argument("--specimen", default=None, metavar="FILE.toml",
                      help="a specimen file ([specimen]) on the top plate in place of the payload")
     frf.add_argument("--drive", choices=DRIVES, default="servo", help="the drive (default servo)")
@@ -345,8 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     iterate = commands.add_parser("compensate", parents=[after_command],
                                   help="drive-signal iteration: the drive that makes the table reproduce the record")
-    iterate.add_argument("--facility", default="eucentre",
-                         help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
+    _facility_argument(iterate)
     iterate.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
     iterate.add_argument("--scale", type=float, default=1.0, help="factor on the record's acceleration")
     iterate.add_argument("--drive", choices=("servo", "stroke", "force"), default="servo")
@@ -378,11 +375,15 @@ def _with_specimen(facility, path):
         raise FacilityError(message if message.startswith(str(path)) else f"{path}: {message}") from None
 
 
-def _facility_and_record(command):
+def _facility_argument(command):
     command.add_argument("--facility", default="eucentre",
                          help=f"a bundled facility ({', '.join(bundled_facilities())}) or a facility TOML file")
+
+
+def _facility_and_record(command):
+    _facility_argument(command)
     command.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
-    command.add_argument("--drive", choices=("stroke", "force", "servo"), default="stroke",
+    command.add_argument("--drive", choices=DRIVES, default="stroke",
                          help="'stroke': the piston follows the reference stroke through the oil column "
                               "(default); 'force': the table's mass times the reference acceleration; "
                               "'servo': the closed servo-hydraulic loop of the facility's [servo] (valve, "
