@@ -351,13 +351,14 @@ class Kernel {
     has_servo_ = servo.size() > 0;
     if (has_servo_) {
       expect_size(servo, 15, "servo");
-      expect_size(controller, 9, "controller");
+      expect_size(controller, 10, "controller");
       expect_size(table_point, 2, "table_point");
       const double *v = servo.data();
       servo_ = {v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13], v[14]};
       for (int i = 0; i < 7; ++i) gains_[i] = controller(i);
       alpha_ = controller(7);
       span_ = controller(8);
+      period_ = controller(9);
       px_ = table_point(0);
       py_ = table_point(1);
     }
@@ -613,7 +614,7 @@ class Kernel {
           ++sample;
         }
         if (g + 1 == g_count) break;
-        dopri5_to(x, y, grid(g + 1), rtol, tol, max_steps);
+        dopri5_to(x, y, grid(g + 1), rtol, tol, max_steps, period_);
       }
       const std::int64_t counted = evaluations_;
       sample_energies(t_samples.data(), n, states, qdd, mechanical);
@@ -813,7 +814,7 @@ class Kernel {
   // `ode('dopri5').integrate` called at each sample. k1_ = f(x, y) on entry and on exit (first
   // same as last: the re-evaluation scipy makes at a call's start gives the same bits).
   void dopri5_to(double &x, State &y, double x_end, double rtol, const State &atol,
-                 std::int64_t max_steps) {
+                 std::int64_t max_steps, double first_step = 0.0) {
     // Dormand & Prince (1980) coefficients; error weights E = b5 - b4.
     constexpr double c2 = 0.2, c3 = 0.3, c4 = 0.8, c5 = 8.0 / 9.0;
     constexpr double a21 = 0.2, a31 = 3.0 / 40.0, a32 = 9.0 / 40.0;
@@ -830,7 +831,8 @@ class Kernel {
     constexpr double safe = 0.9, facc1 = 1.0 / 0.2, facc2 = 1.0 / 10.0, beta = 0.04;
     constexpr double expo1 = 0.2 - beta * 0.75, uround = 2.3e-16;
     const double hmax = std::abs(x_end - x);
-    double h = initial_step(x, y, k1_, hmax, rtol, atol);
+    // scipy's first_step: the given one (capped at the interval), else Hairer's guess
+    double h = first_step > 0.0 ? std::min(first_step, hmax) : initial_step(x, y, k1_, hmax, rtol, atol);
     double facold = 1e-4;
     bool last = false, reject = false;
     State &k1 = k1_, &k2 = k2_, &k3 = k3_, &k4 = k4s_, &k5 = k5_, &k6 = k6_, &k7 = k7_;
@@ -909,7 +911,7 @@ class Kernel {
   bool has_servo_ = false;
   Servo servo_{};
   std::array<double, 7> gains_{};
-  double alpha_ = 0.0, span_ = 0.0, px_ = 0.0, py_ = 0.0;
+  double alpha_ = 0.0, span_ = 0.0, period_ = 0.0, px_ = 0.0, py_ = 0.0;
   double held_ = 0.0, u_ = 0.0, filtered_ = 0.0, previous_ = 0.0;  // the controller's work data
   double peak_u_ = 0.0, peak_p_ = 0.0;  // |u| and the pressures' excursion over every tick
   std::vector<double> commands_;

@@ -221,3 +221,15 @@ def h1_estimate(reference, response, dt, *, nperseg=2048, band=(1.0, 20.0), cohe
     keep = (f >= band[0]) & (f <= band[1]) & (coherence > coherence_above)
     return f[keep], cross[keep] / auto[keep]
 
+
+def servo_drive(facility, record, **options):
+    """`twin.make_drive` for "servo" with its gains resolved as `twin.simulate` resolves them (the
+    facility's, or `twin.default_tuning`'s), for the kernels built directly in tests."""
+    from dataclasses import replace
+
+    from twin.analysis.linearize import tuned_servo
+    from twin.drive import make_drive
+
+    drive = make_drive(facility, record, "servo", **options)
+    return replace(drive, servo=tuned_servo(facility, drive.servo))
+

@@ -24,9 +24,10 @@ import numpy as np
 import pytest
 
 import twin
-from conftest import record_head
+from conftest import record_head, servo_drive
 from test_facility import model_copy
 from twin import kernels
+from twin.analysis.linearize import tuned_servo
 from twin.analysis.modes import modes
 from twin.facility import FacilityError
 from twin.kernels.state import ENERGY_CHANNELS, StateLayout
@@ -81,7 +82,7 @@ def start_state(facility, drive):
 
 
 def test_single_evaluations_match_python(compiled, eucentre, servo):
-    drive = twin.make_drive(eucentre, twin.el_centro(), "servo")
+    drive = servo_drive(eucentre, twin.el_centro())
     q_eq = twin.static_equilibrium(eucentre)
     python, cpp = kernels.PythonKernel(eucentre, drive, q_eq), kernels.CompiledKernel(eucentre, drive, q_eq)
     rng = np.random.default_rng(2024)
@@ -118,7 +119,7 @@ def kernel_runs(eucentre):
     """4 s of El Centro on both kernels, straight from their `run`: every state, the spool's
     rate included."""
     record = record_head(4.0)
-    drive = twin.make_drive(eucentre, record, "servo")
+    drive = servo_drive(eucentre, record)
     q_eq, layout, z0 = start_state(eucentre, drive)
     atol = 1e-6 * layout.default_atol_scale()
     runs = {}
@@ -342,7 +343,7 @@ def test_oil_column_stiffness_against_the_oil_column_mode(eucentre):
     oil-column mode of the open-loop facility whose k4 is that stiffness (and d4 = 0)."""
     facility = frictionless(eucentre)
     servo = facility.servo
-    drive = twin.make_drive(facility, twin.el_centro(), "servo")
+    drive = servo_drive(facility, twin.el_centro())
     q_eq, layout, z0 = start_state(facility, drive)
     kernel = kernels.PythonKernel(facility, drive, q_eq)
     kernel.set_valve_command(0.0)
@@ -540,16 +541,16 @@ def test_servo_validation(servo, case):
 
 def test_given_gains_are_kept(eucentre, servo):
     gains = ServoGains(displacement=-1.0, pressure=-1e-9)  # signed: only finite is asked of a gain
-    assert servo.with_gains(gains).tuned(eucentre).gains == gains
-    assert servo.gains is None and servo.tuned(eucentre).gains == twin.servo.default_tuning(eucentre)
+    assert tuned_servo(eucentre, servo.with_gains(gains)).gains == gains
+    assert servo.gains is None and tuned_servo(eucentre).gains == twin.default_tuning(eucentre)
 
 
 def test_a_facility_without_servo_says_so(eucentre):
     bare = eucentre.modified(servo=None, note="no servo")
     with pytest.raises(ValueError, match=r"drive = 'servo': .* has no \[servo\] section"):
         twin.simulate(bare, record_head(1.0), drive="servo")
-    with pytest.raises(ValueError, match=r"default_tuning: .* has no \[servo\]; pass a Servo"):
-        twin.servo.default_tuning(bare)
+    with pytest.raises(ValueError, match=r"default_tuning: .* has no \[servo\]; pass a twin.Servo"):
+        twin.default_tuning(bare)
     # the open-loop drives do not need it
     assert twin.simulate(bare, record_head(1.0), drive="stroke").servo is None
 

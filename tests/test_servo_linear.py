@@ -12,10 +12,9 @@ from scipy import signal
 from scipy.linalg import matrix_balance
 
 import twin
-from conftest import central_difference, column_error, h1_estimate
+from conftest import central_difference, column_error, h1_estimate, servo_drive
 from twin.analysis.linearize import reference_vector, servo_closed_loop
-from twin.analysis.linearize import servo_plant
-from twin.drive import make_drive
+from twin.analysis.linearize import servo_plant, tuned_servo
 from twin.kernels.python import PythonKernel
 
 T = 1.0 / 1024.0  # the bundled facility's controller period [s]
@@ -32,7 +31,7 @@ def test_plant_jacobian_matches_finite_differences_of_the_kernel(eucentre):
     leak's volume derivative is the smallest, ~1e-6 of its column) exceeds the bar."""
     plant = servo_plant(eucentre)
     record = twin.Record(dt=0.002, acc=np.zeros(10), name="zero")
-    drive = make_drive(eucentre, record, "servo", baseline=None)
+    drive = servo_drive(eucentre, record, baseline=None)
     q_eq = twin.static_equilibrium(eucentre)
     kernel = PythonKernel(eucentre, drive, q_eq)
     z0 = np.zeros(plant.A.shape[0])
@@ -132,7 +131,7 @@ def test_closed_loop_matches_python_control(eucentre, delay_ticks):
     interconnection), so round-off: measured <= 3e-10 relative (the stroke near 500 Hz, 1e-10 m per
     m/s^2; <= 7e-12 for the others), bar 1e-9. A fractional delay
     checks the split zero-order hold against the plant sampled at half the period."""
-    servo = replace(eucentre.servo, valve_delay=delay_ticks * T).tuned(eucentre)
+    servo = tuned_servo(eucentre, replace(eucentre.servo, valve_delay=delay_ticks * T))
     facility = eucentre.modified(servo=servo, note=f"valve delay {delay_ticks} ticks")
     f = np.geomspace(0.2, 500.0, 60)
     ours = twin.frequency_response(facility, f, ["table_acc_x", "Q4", "valve_command"], drive="servo")
@@ -288,3 +287,28 @@ def test_closed_loop_modes_name_a_yielding_frames_variables(eucentre):
     storeys = [m for m in found if m.name in ("storey_1", "storey_2", "storey_3")]
     assert [m.name for m in storeys] == ["storey_1", "storey_3", "storey_2"]
     assert all(m.frequency > 2.0 for m in storeys)
+
+
+def test_default_tuning_fits_the_feedforwards_on_the_full_loop(eucentre):
+    """`default_tuning`'s feed-forwards minimise sum |H - 1|^2 over its band on the closed loop
+    (least squares): moving any of them by 1 % raises the sum (an independent check of the fit's
+    optimality); the fit is closer to 1 than the rigid model's own feed-forwards (`analytic_gains`)
+    over 1-10 Hz (measured max |H - 1|: 0.126 against 0.168)."""
+    f = np.geomspace(*twin.analysis.linearize.TUNING_BAND, 120)
+
+    def misfit(gains):
+        tuned = eucentre.modified(servo=eucentre.servo.with_gains(gains), note="tuning")
+        return np.sum(np.abs(twin.frequency_response(tuned, f, drive="servo", output="table_acceleration") - 1) ** 2)
+
+    fitted = twin.default_tuning(eucentre)
+    best = misfit(fitted)
+    for name in ("velocity_feedforward", "acceleration_feedforward", "jerk_feedforward"):
+        for factor in (0.99, 1.01):
+            assert misfit(replace(fitted, **{name: factor * getattr(fitted, name)})) > best
+    band = np.geomspace(1.0, 10.0, 60)
+
+    def worst(gains):
+        tuned = eucentre.modified(servo=eucentre.servo.with_gains(gains), note="tuning")
+        return np.abs(twin.frequency_response(tuned, band, drive="servo", output="table_acceleration") - 1).max()
+
+    assert worst(fitted) < 0.8 * worst(twin.servo.analytic_gains(eucentre))

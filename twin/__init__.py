@@ -10,8 +10,7 @@ Quick start::
 from .analysis.calibration import Calibration, calibrate
 from .analysis.compensation import Compensation, compensate
 from .analysis.equilibrium import static_equilibrium
-from .analysis.linearize import DiscreteLinearModel
-from .analysis.linearize import LinearModel, linearize
+from .analysis.linearize import DiscreteLinearModel, LinearModel, default_tuning, linearize
 from .analysis.modes import FrequencyResponse, Mode, frequency_response, modes
 from .analysis.sensitivity import Sensitivity
 from .analysis.sweep import sweep
@@ -24,7 +23,7 @@ from .measurements import Measurements, MeasurementError, read_measurements
 from .planning import Payload, Plan, plan
 from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
-from .servo import Servo, ServoGains, ServoHistory, default_tuning
+from .servo import Servo, ServoGains, ServoHistory
 from .simulation import simulate
 from .specimens import Cantilever, RigidBlock, ShearFrame, SpecimenResponse
 from .tracking import Tracking, table_tracking

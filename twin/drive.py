@@ -78,7 +78,7 @@ def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float =
                baseline: str | None = "polynomial"):
     """The drive of ``kind`` for ``record`` (acceleration scaled by ``scale`` [-]) on
     ``facility``: a `Drive`, or for "servo" a `twin.servo.ServoDrive` (the facility's
-    ``[servo]``, its gains `twin.servo.default_tuning`'s unless given); ``baseline`` as
+    ``[servo]``; without gains `twin.simulate` gives it `twin.default_tuning`'s); ``baseline`` as
     `twin.records.reference_motion`."""
     if kind not in DRIVES:
         raise ValueError(f"drive = {kind!r}: expected one of {DRIVES}")
@@ -100,7 +100,7 @@ def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float =
     if kind == "servo":
         from .servo import ServoDrive
 
-        return ServoDrive("servo", facility.servo.tuned(facility), ref, tuple(float(v) for v in facility.table_offset))
+        return ServoDrive("servo", facility.servo, ref, tuple(float(v) for v in facility.table_offset))
     if kind == "force":
         command = facility.table_mass * ref.acc
         after_end = 0.0

@@ -35,8 +35,8 @@ high-pass (backward Euler, `highpass_step`); the command is then divided by the 
 load factor (`flow_compensation`: the same opening passes less flow against the load, more with
 it) and saturated at +-1. ``K_jf j_r`` feeds forward the flow that
 compresses the oil column (the reference is known before the test, so its jerk is exact); the
-issue's three-variable law is the case ``K_jf = 0``. `default_tuning` derives every gain from
-the linear model of the facility.
+issue's three-variable law is the case ``K_jf = 0``. `twin.default_tuning` derives every gain
+from the linear model of the facility (`analytic_gains`, then a fit of the feed-forwards).
 
 Every formula here is mirrored by src/twin_kernel.cpp (list in `twin.kernels`).
 """
@@ -47,7 +47,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-__all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "controller_command", "default_tuning",
+__all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "analytic_gains", "controller_command",
            "cavitation_factor", "event_grid", "flow_compensation", "friction_slope", "highpass_alpha", "orifice", "highpass_step", "piston_force", "reference_at", "servo_rates",
            "table_acceleration_x"]
 
@@ -114,7 +114,8 @@ class Servo:
     [m^3/(s Pa)]; cavitation_pressure: the absolute pressure below which the oil's effective
     bulk modulus falls in proportion (`cavitation_factor`) [Pa]; controller_rate [Hz]; pressure_highpass: the corner of the differential
     pressure's high-pass [Hz]; flow_compensation: 1 to divide the command by the load's flow
-    factor (`flow_compensation`), 0 not to; gains (`ServoGains`; None: `default_tuning`'s, see `tuned`).
+    factor (`flow_compensation`), 0 not to; gains (`ServoGains`; None: `twin.default_tuning`'s,
+    which `twin.simulate` and `twin.linearize` use then).
     """
 
     supply_pressure: float
@@ -166,12 +167,12 @@ class Servo:
     @classmethod
     def from_values(cls, values: dict) -> "Servo":
         """From a flat mapping of `SERVO_UNITS` names to SI values (the facility file's): all
-        seven gains, or none (then `default_tuning`'s are used, see `tuned`)."""
+        seven gains, or none (then `twin.default_tuning`'s are used)."""
         given = [k for k in _GAIN_KEYS if k in values]
         if given and len(given) < len(_GAIN_KEYS):
             missing = [k for k in _GAIN_KEYS if k not in values]
             raise ValueError(f"gains {given} are given but not {missing}: give all seven gains or none "
-                             "(none: twin.servo.default_tuning's)")
+                             "(none: twin.default_tuning's)")
         gains = {_GAIN_KEYS[k]: v for k, v in values.items() if k in _GAIN_KEYS}
         return cls(**{k: v for k, v in values.items() if k not in _GAIN_KEYS},
                    gains=ServoGains(**gains) if gains else None)
@@ -179,10 +180,6 @@ class Servo:
     def with_gains(self, gains: ServoGains) -> "Servo":
         """A copy with ``gains``."""
         return replace(self, gains=gains)
-
-    def tuned(self, facility) -> "Servo":
-        """Itself when its gains are given, else a copy with `default_tuning`'s for ``facility``."""
-        return self if self.gains is not None else self.with_gains(default_tuning(facility, self))
 
     # --- derived ---------------------------------------------------------------------------
     @property
@@ -450,7 +447,7 @@ def event_grid(t_out, rate: float, delay: float):
 
 @dataclass(frozen=True, eq=False)
 class ServoDrive:
-    """The closed-loop drive of one run (``kind`` "servo"): the tuned `Servo`, the reference
+    """The closed-loop drive of one run (``kind`` "servo"): the `Servo` (its gains resolved by `twin.simulate`), the reference
     (a `twin.ReferenceMotion` on the record's grid; the controller's reference generator is
     `reference_at` it) and the accelerometer's point on the table (reaction-mass frame at
     Q4 = 0 [m], the table's centre of gravity)."""
@@ -476,15 +473,21 @@ class ServoDrive:
 
     def controller_numbers(self) -> tuple:
         """The kernels' controller row: the seven gains, the high-pass's alpha, the span of
-        `flow_compensation` [Pa] (0: off)."""
+        `flow_compensation` [Pa] (0: off), the controller's period [s] (the integrator's first
+        step in each interval of the event grid, which no interval exceeds: Hairer's initial-step
+        guess would cost an evaluation per interval)."""
         s = self.servo
+        if s.gains is None:
+            raise ValueError("servo drive: the servo has no gains; twin.analysis.linearize.tuned_servo(facility) gives "
+                             "it twin.default_tuning's (twin.simulate does so itself)")
         span = (s.supply_pressure - s.return_pressure) if s.flow_compensation else 0.0
-        return (*s.gains.as_tuple(), highpass_alpha(s), span)
+        return (*s.gains.as_tuple(), highpass_alpha(s), span, 1.0 / s.controller_rate)
 
 
-def default_tuning(facility, servo: Servo | None = None, *, damping: float = 0.5,
+def analytic_gains(facility, servo: Servo | None = None, *, damping: float = 0.7,
                    displacement_bandwidth: float = 1.0) -> ServoGains:
-    """Gains for ``servo`` on ``facility`` (default its own) from the linear model of the loop:
+    """Gains for ``servo`` on ``facility`` (default its own) from a rigid model of the loop (the
+    starting point of `twin.default_tuning`, which then fits the feed-forwards on the full one):
     rigid reaction mass, valve flow gain at null (``v_nl`` = `Servo.no_load_velocity` per unit
     command), oil column ``k_oil`` = `Servo.oil_column_stiffness` between the masses,
     ``w_h^2 = k_oil (1/m_table + 1/m_reaction)``. With ``a = s^2 d``, ``d / u = v_nl / (s (1 +
@@ -493,8 +496,7 @@ def default_tuning(facility, servo: Servo | None = None, *, damping: float = 0.5
     feedback, ``K_a + K_dp m_table / A``):
 
     - differential-pressure gain: ``K_A = 2 damping / (v_nl w_h)`` places the oil-column pair
-      at ``damping`` [-] (0.5 by default, against the issue's >= 0.3 once the valve's lag takes
-      its share);
+      at ``damping`` [-] (0.7 by default: the valve's lag and the soil take their share);
     - displacement gain ``K_d = 2 pi displacement_bandwidth / v_nl`` (1 Hz: the stroke's drift);
     - feed-forwards that make the reference path the characteristic polynomial itself (flat
       magnitude and phase): ``K_vf = 1 / v_nl``, ``K_af = K_A`` (it undoes the pressure
@@ -507,7 +509,7 @@ def default_tuning(facility, servo: Servo | None = None, *, damping: float = 0.5
     """
     servo = facility.servo if servo is None else servo
     if servo is None:
-        raise ValueError(f"default_tuning: {facility.name} has no [servo]; pass a Servo")
+        raise ValueError(f"tuning: {facility.name} has no [servo]; pass a Servo")
     m_table = facility.table_mass
     w_h = math.sqrt(servo.oil_column_stiffness * (1.0 / m_table + 1.0 / facility.reaction_mass_mass))
     w_v = 2.0 * math.pi * servo.valve_frequency

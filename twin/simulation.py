@@ -16,11 +16,13 @@ import math
 import time
 import warnings
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
 from . import kernels
 from .analysis.equilibrium import static_equilibrium
+from .analysis.linearize import tuned_servo
 from .drive import make_drive, slide_force
 from .dynamics import SLIDE_INDEX
 from .records import Record
@@ -81,6 +83,8 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     if kernel not in kernels.KERNELS:
         raise ValueError(f"kernel = {kernel!r}: expected one of {tuple(kernels.KERNELS)}")
     the_drive = make_drive(facility, record, drive, scale=scale, baseline=baseline)
+    if the_drive.kind == "servo":
+        the_drive = replace(the_drive, servo=tuned_servo(facility, the_drive.servo))
     nv = facility.model.nv
     layout = kernels.StateLayout.of(facility, drive)
     if atol is None:

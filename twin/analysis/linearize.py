@@ -53,8 +53,9 @@ its outputs the plant's at the tick and the command ``valve_command`` [-].
 """
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -66,12 +67,12 @@ from ..facility import state_vector
 from ..specimens import ShearFrame, plate_point
 from ..force_elements import JointElements, joint_coordinate, soil_wrench_jacobian
 from ..kernels.state import SERVO_STATES
-from ..servo import flow_compensation, highpass_alpha
+from ..servo import ServoGains, analytic_gains, flow_compensation, highpass_alpha
 from .equilibrium import static_equilibrium
 
-__all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "LinearModel", "REFERENCE_INPUTS", "SERVO_OUTPUTS",
-           "acceleration_jacobian", "linearize", "reference_vector", "sampled_plant", "servo_closed_loop", "servo_plant",
-           "state_names"]
+__all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "LinearModel", "REFERENCE_INPUTS",
+           "SERVO_OUTPUTS", "TUNING_BAND", "acceleration_jacobian", "default_tuning", "linearize", "reference_vector",
+           "sampled_plant", "servo_closed_loop", "servo_plant", "state_names", "tuned_servo"]
 
 INPUT_NAMES = {"force": ("F",), "stroke": ("r", "r_dot")}
 # The servo plant's outputs beside `_output_rows`' (`servo_plant`).
@@ -632,12 +633,9 @@ def _compensation_gain(servo, plant) -> float:
 def servo_closed_loop(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> DiscreteLinearModel:
     """The linearised digital closed loop of ``facility``'s servo drive (module docstring):
     `servo_plant` sampled at the controller's rate with its valve delay, the controller with
-    ``servo``'s gains (default the facility's `twin.Servo`, `twin.servo.default_tuning`'s when it
-    gives none); the seals' friction linearised at ``stroke_rate_rms`` [m/s] (`servo_plant`)."""
-    servo = facility.servo if servo is None else servo
-    if servo is None:
-        raise ValueError(f"linearize: drive = 'servo': {facility.name} has no [servo] section")
-    servo = servo.tuned(facility)
+    ``servo``'s gains (default the facility's `twin.Servo`; `default_tuning`'s when it gives
+    none); the seals' friction linearised at ``stroke_rate_rms`` [m/s] (`servo_plant`)."""
+    servo = tuned_servo(facility, servo)
     plant = servo_plant(facility, servo, stroke_rate_rms=stroke_rate_rms)
     dt = 1.0 / servo.controller_rate
     phi, gamma0, gamma1, n_whole = sampled_plant(plant, dt, servo.valve_delay)
@@ -682,3 +680,58 @@ def servo_closed_loop(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> 
         output_names=(*plant.output_names, "valve_command"), output_units=(*plant.output_units, "1"),
         state_names=(*plant.state_names, "pressure_highpass", *lags),
         state_units=(*plant.state_units, "Pa", *("1",) * n_delay), plant=plant)
+
+
+# --------------------------------------------------------------------------- the servo's tuning
+
+TUNING_BAND = (0.5, 15.0)
+"""Band [Hz] over which `default_tuning` fits the feed-forwards: the records' strong band."""
+
+
+def default_tuning(facility, servo=None, *, damping: float = 0.7, displacement_bandwidth: float = 1.0,
+                   band=TUNING_BAND) -> ServoGains:
+    """Gains for ``servo`` on ``facility`` (default its own `twin.Servo`) from the linear model
+    of the loop: the differential-pressure and displacement gains of `twin.servo.analytic_gains`
+    (the oil-column pair at ``damping`` [-], a ``displacement_bandwidth`` [Hz] stroke loop on a
+    rigid model), then the three feed-forwards (velocity, acceleration, jerk) that bring the full
+    closed loop's table acceleration per reference acceleration (`servo_closed_loop`: valve,
+    chambers, soil, the hold and the sampling) closest to 1 over ``band`` [Hz], by linear least
+    squares: they enter the loop's input matrix only, so the response is affine in them. For
+    EUCENTRE |H| stays within 0.91-1.03 over 1-10 Hz (the rigid model's own feed-forwards:
+    1.01-1.16). Run it again for another facility, payload or servo."""
+    servo = facility.servo if servo is None else servo
+    if servo is None:
+        raise ValueError(f"default_tuning: {facility.name} has no [servo]; pass a twin.Servo")
+    start = analytic_gains(facility, servo, damping=damping, displacement_bandwidth=displacement_bandwidth)
+    try:
+        low, high = (float(b) for b in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"default_tuning: band = {band!r} must be (low, high) [Hz]") from None
+    if not 0 < low < high < 0.5 * servo.controller_rate:
+        raise ValueError(f"default_tuning: band = {band!r} must satisfy 0 < low < high < "
+                         f"{0.5 * servo.controller_rate:g} Hz (half the controller's rate)")
+    unit = replace(start, velocity_feedforward=1.0, acceleration_feedforward=1.0, jerk_feedforward=1.0)
+    loop = servo_closed_loop(facility, servo.with_gains(unit))
+    f = np.geomspace(low, high, 120)
+    per_input = loop.transfer(f, ["table_acc_x"])[:, 0, :] * reference_vector(f)  # d_r, v_r, a_r, j_r paths
+    scale = np.array([start.velocity_feedforward, start.acceleration_feedforward, start.jerk_feedforward])
+    basis = per_input[:, 1:] * scale  # per unit of the rigid model's feed-forwards (the velocity and
+    target = 1.0 - per_input[:, 0]    # acceleration feedback gains are 0 in the start)
+    solution = np.linalg.lstsq(np.vstack([basis.real, basis.imag]), np.concatenate([target.real, target.imag]),
+                               rcond=None)[0] * scale
+    return replace(start, velocity_feedforward=float(solution[0]), acceleration_feedforward=float(solution[1]),
+                   jerk_feedforward=float(solution[2]))
+
+
+def tuned_servo(facility, servo=None):
+    """``servo`` (default the facility's) with its gains: its own, or `default_tuning`'s when it
+    gives none (computed once per facility and servo)."""
+    servo = facility.servo if servo is None else servo
+    if servo is None:
+        raise ValueError(f"servo drive: {facility.name} has no [servo] section")
+    return servo if servo.gains is not None else servo.with_gains(_default_gains(facility, servo))
+
+
+@functools.lru_cache(maxsize=32)
+def _default_gains(facility, servo):
+    return default_tuning(facility, servo)

@@ -173,17 +173,18 @@ class PythonKernel:
                 energies[output[i]] = energy
                 commands[output[i]] = self.command_at(float(grid[i])) if control is None else self._u
 
+        first_step = self.drive.controller_numbers()[9] if self.servo else 0.0
         states = integrate_on_grid(scaled, np.asarray(z0, dtype=float) / units, grid, rtol=rtol,
                                    atol=float(np.min(atol)), progress=progress, step_callback=accepted,
-                                   sample_callback=sample) * units
+                                   sample_callback=sample, first_step=first_step) * units
         states = states[output >= 0]
-        # SciPy's dopri5 evaluates f at each interval's start, then once for its first step's size,
-        # then six times a step; the compiled kernel reuses the last stage at a start (first
-        # same as last) unless the servo's valve command changed there: count as it does, so
-        # that the same steps give the same statistics
+        # SciPy's dopri5 evaluates f at each interval's start, then once for its first step's size
+        # (unless first_step gives it: the servo's), then six times a step; the compiled kernel
+        # reuses the last stage at a start (first same as last) unless the servo's valve command
+        # changed there: count as it does, so that the same steps give the same statistics
         intervals = grid.size - 1
         scipy_evaluations = self.evaluations - 1  # the start's evaluation above is scipy's first one again
-        attempts = (scipy_evaluations - 2 * intervals) // 6
+        attempts = (scipy_evaluations - (1 if first_step else 2) * intervals) // 6
         restarts = int(np.count_nonzero(apply[1:-1] >= 0)) if self.servo else 0
         counted = scipy_evaluations - (intervals - 1) + restarts
         nv = self.layout.nv
@@ -206,7 +207,7 @@ class PythonKernel:
         saturated at +-1)."""
         drive = self.drive
         gains = drive.servo.gains.as_tuple()
-        alpha, span = drive.controller_numbers()[7:]
+        alpha, span = drive.controller_numbers()[7:9]
         reference = reference_at(drive.reference, grid[tick >= 0]).tolist()
         commands = [0.0] * len(reference)
         nv, o = self._nv, 2 * self._nv + self.layout.n_internal
@@ -243,14 +244,15 @@ class PythonKernel:
 
 
 def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=False,
-                      step_callback=None, sample_callback=None) -> np.ndarray:
+                      step_callback=None, sample_callback=None, first_step=0.0) -> np.ndarray:
     """Integrate ``y' = rhs(t, y)`` with SciPy's ``ode(method)`` stepped from one grid time
     ``t_out`` [s] to the next (no step straddles a kink of an input piecewise linear on the
     grid); the states (n_times x n_state). A failed step is a RuntimeError saying where.
     ``step_callback(t, y)`` is called after each accepted step (and at each interval's start),
     ``sample_callback(i, y)`` at each grid time ``t_out[i]`` with the state there (y is the
-    integrated one, from i = 0)."""
-    solver = ode(rhs).set_integrator(method, rtol=rtol, atol=atol, nsteps=MAX_STEPS_PER_SAMPLE)
+    integrated one, from i = 0). ``first_step`` [s]: every interval's first step (0: the
+    integrator's own guess)."""
+    solver = ode(rhs).set_integrator(method, rtol=rtol, atol=atol, nsteps=MAX_STEPS_PER_SAMPLE, first_step=first_step)
     if step_callback is not None:
         solver.set_solout(step_callback)
     solver.set_initial_value(y0, t_out[0])
