@@ -384,8 +384,8 @@ def test_servo_actuator_figures(eucentre):
 
 def test_servo_modes_and_frequency_response(eucentre):
     open_f, open_z, closed_f, closed_z, valve = quoted(
-        r"the oil column moves from ([\d.]+) Hz at ([\d.]+) % \(stroke drive\) to ([\d.]+) Hz at ([\d.]+) %; the "
-        r"valve pair sits at ([\d.]+) Hz")
+        r"the oil column moves from ([\d.]+) Hz at ([\d.]+) % \(stroke drive\) to ([\d.]+) Hz at ([\d.]+) % \(two "
+        r"real poles\); the valve pair sits at ([\d.]+) Hz")
     stroke = next(m for m in twin.modes(eucentre, drive="stroke") if m.name == "oil column")
     closed = {m.name: m for m in twin.modes(eucentre, drive="servo")}
     assert_printed(stroke.frequency, open_f, "open-loop oil column [Hz]")
