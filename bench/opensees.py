@@ -11,7 +11,6 @@ gravity), by Newmark's average acceleration at a quarter of the sample interval.
 drift difference over the peak drift.
 """
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np

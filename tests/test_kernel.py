@@ -14,6 +14,7 @@ The same holds with joints below the table and joint elements (a two-storey fram
 spring-dashpots and a Bouc-Wen storey): the compiled kernel builds that model from the URDF
 text with Pinocchio's parser, with no change to its construction.
 """
+import os
 import sys
 import types
 
@@ -22,7 +23,7 @@ import pinocchio as pin
 import pytest
 
 import twin
-from conftest import joint, link, random_two_body, two_storey, with_extra
+from conftest import joint, link, random_two_body, two_storey
 from twin import kernels
 from twin.dynamics import pinocchio_configuration, pinocchio_velocity
 

@@ -484,7 +484,7 @@ def test_a_pier_is_linearised_drawn_and_planned(eucentre, tmp_path):
     assert main(["view", "--specimen", str(path), "--html", str(tmp_path / "pier.html")]) == 0
     assert main(["modes", "--specimen", str(path)]) == 0
     result = twin.simulate(facility, record_head(3.0))
-    s = result.specimen
+    assert result.specimen.displacement.shape == (result.t.size, 1)  # the pier's top, one column
     weak = tmp_path / "weak.toml"
     weak.write_text(path.read_text().replace("2.5e8", "1e3"))
     assert main(["simulate", "--specimen", str(weak), "--t-end", "0.5", "--quiet", "--out", str(tmp_path / "o")]) == 2

@@ -59,12 +59,12 @@ class EnergyAudit:
     residual: np.ndarray
     scale: float
     tolerance: float
-    hydraulic_supply: np.ndarray = None
-    valve_throttling: np.ndarray = None
-    leakage: np.ndarray = None
-    oil_compression: np.ndarray = None
-    seal_friction: np.ndarray = None
-    hydraulic_residual: np.ndarray = None
+    hydraulic_supply: np.ndarray
+    valve_throttling: np.ndarray
+    leakage: np.ndarray
+    oil_compression: np.ndarray
+    seal_friction: np.ndarray
+    hydraulic_residual: np.ndarray
 
     @property
     def max_residual(self) -> float:

@@ -32,7 +32,6 @@ estimated facility.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -48,7 +47,7 @@ from .force_elements import ElementSet, _arms
 from .kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
 from .kernels.compiled import load
 from .measurements import Measurements
-from .results import COORDINATES, Result, coordinates
+from .results import Result, coordinates
 
 __all__ = ["ESTIMATED_PARAMETERS", "INPUTS", "Estimate", "Estimator", "EquilibriumMap", "SoilMap", "estimate",
            "force_input", "measured_force_drive", "measurement_noise", "tune_disturbance"]

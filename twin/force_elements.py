@@ -20,8 +20,7 @@ Joint elements act on one coordinate of a one-coordinate joint of the facility's
 slide, or a specimen's prismatic or revolute joint), named by the joint's URDF name: a linear
 spring-dashpot (`JointSpringDashpot`), viscous damping coupling several coordinates
 (`JointDamping`), and a hysteretic spring (`HystereticSpring` with a
-`BoucWen` law) whose variable ``z`` is an internal state of the kernels, the hook hysteretic
-storeys and servo-valves use. Each
+`BoucWen` law) whose variable ``z`` is an internal state of the kernels. Each
 formula here is mirrored by src/twin_kernel.cpp (list in `twin.kernels`).
 """
 from __future__ import annotations

@@ -47,9 +47,9 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-__all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "analytic_gains", "controller_command",
-           "cavitation_factor", "event_grid", "flow_compensation", "friction_slope", "highpass_alpha", "orifice", "highpass_step", "piston_force", "reference_at", "servo_rates",
-           "table_acceleration_x"]
+__all__ = ["SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "analytic_gains", "cavitation_factor",
+           "controller_command", "event_grid", "flow_compensation", "friction_slope", "highpass_alpha", "highpass_step",
+           "orifice", "piston_force", "reference_at", "servo_rates", "servo_start", "table_acceleration_x"]
 
 # Each parameter's SI unit, as the facility file's [servo] section must give it.
 SERVO_UNITS = {
@@ -445,6 +445,16 @@ def event_grid(t_out, rate: float, delay: float):
     return grid, columns[0], columns[1], columns[2]
 
 
+def servo_start(facility, servo: Servo, q_eq) -> tuple:
+    """``(stroke_zero [m], servo state (4,))`` at the static equilibrium ``q_eq``: the LVDT
+    zeroed at Q4_eq, the spool closed and at rest, the chambers at mid-pressure +- half the
+    difference whose force holds the table where the oil column ``k4`` held it in
+    `twin.static_equilibrium`."""
+    holding = -facility.oil_column_stiffness * float(q_eq[3]) / servo.piston_area
+    middle = servo.pressure_range()[0]
+    return float(q_eq[3]), [0.0, 0.0, middle + 0.5 * holding, middle - 0.5 * holding]
+
+
 @dataclass(frozen=True, eq=False)
 class ServoDrive:
     """The closed-loop drive of one run (``kind`` "servo"): the `Servo` (its gains resolved by `twin.simulate`), the reference
@@ -462,14 +472,8 @@ class ServoDrive:
         return self.reference.t
 
     def start(self, facility, q_eq) -> tuple:
-        """``(stroke_zero [m], servo state (4,))`` at the static equilibrium ``q_eq``: the LVDT
-        zeroed at Q4_eq, the spool closed and at rest, the chambers at mid-pressure +- half the
-        difference whose force holds the table where the oil column ``k4`` held it in
-        `twin.static_equilibrium`."""
-        s = self.servo
-        holding = -facility.oil_column_stiffness * float(q_eq[3]) / s.piston_area
-        middle = s.pressure_range()[0]
-        return float(q_eq[3]), [0.0, 0.0, middle + 0.5 * holding, middle - 0.5 * holding]
+        """`servo_start` of this drive's servo."""
+        return servo_start(facility, self.servo, q_eq)
 
     def controller_numbers(self) -> tuple:
         """The kernels' controller row: the seven gains, the high-pass's alpha, the span of

@@ -4,7 +4,8 @@ Two kernels, one interface and one code path (`twin.kernels`): ``kernel="compile
 runs the right-hand side and a Dormand-Prince 5(4) integrator in C++, the whole history in one
 call; ``kernel="python"`` is the readable reference, the right-hand side in Python over
 Pinocchio, integrated by SciPy's compiled dopri5. Both step from one record sample to the next
-so that no step straddles a kink of the piecewise-linear drive, with the same coefficients and
+so that no step straddles a kink of the piecewise-linear drive (the servo drive: from one event
+of `twin.servo.event_grid` to the next, the controller acting at its ticks), with the same coefficients and
 step-size control, and agree to round-off (tests/test_kernel.py). The state
 (`twin.kernels.state`) holds the deviation from the static equilibrium, so ``rtol`` applies to
 the dynamic motion, not to the settlement, plus the internal states of the joint elements and

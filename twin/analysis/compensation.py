@@ -46,7 +46,7 @@ import numpy as np
 
 from ..records import Record, baseline_correct, reference_motion
 from ..simulation import simulate
-from ..tracking import DEFAULT_PERIODS, PERIOD_BANDS, Tracking, tracking_of
+from ..tracking import Tracking, tracking_of
 from .modes import HOLD_ALIASES, sampled_frequency_response
 
 __all__ = ["Compensation", "CompensationError", "IDENTIFICATIONS", "IdentifiedFRF", "band_limited_noise",

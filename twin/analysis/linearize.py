@@ -67,7 +67,7 @@ from ..facility import state_vector
 from ..specimens import ShearFrame, plate_point
 from ..force_elements import JointElements, joint_coordinate, soil_wrench_jacobian
 from ..kernels.state import SERVO_STATES
-from ..servo import ServoGains, analytic_gains, flow_compensation, highpass_alpha
+from ..servo import ServoGains, analytic_gains, flow_compensation, friction_slope, highpass_alpha, orifice, servo_start
 from .equilibrium import static_equilibrium
 
 __all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "LinearModel", "REFERENCE_INPUTS",
@@ -200,7 +200,7 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force
 
 
 def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> LinearModel:
-    """The servo drive's continuous plant about the start of a run (`twin.servo.ServoDrive.start`:
+    """The servo drive's continuous plant about the start of a run (`twin.servo.servo_start`:
     static equilibrium at rest, spool closed, chambers at mid-pressure +- half the holding
     difference), input the held valve command ``u`` [-] (``drive = "valve"``).
 
@@ -231,14 +231,12 @@ def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> Linear
 
     ``servo``: a `twin.Servo` (default the facility's).
     """
-    from ..servo import ServoDrive, friction_slope, orifice
-
     servo = facility.servo if servo is None else servo
     if servo is None:
         raise ValueError(f"linearize: drive = 'servo': {facility.name} has no [servo] section")
     nv = facility.model.nv
     q, qd = static_equilibrium(facility), np.zeros(nv)
-    _, (_, _, pa, pb) = ServoDrive("servo", servo, None, tuple(facility.table_offset)).start(facility, q)
+    _, (_, _, pa, pb) = servo_start(facility, servo, q)
     Ps, Pr, area, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, _, _ = servo.numbers()
     for name, p in (("p_A", pa), ("p_B", pb)):
         if not Pr < p < Ps:
@@ -648,7 +646,7 @@ def servo_closed_loop(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> 
     acceleration = plant.C[plant.output_index("table_acc_x")]
     pressure = plant.C[plant.output_index("pressure_a")] - plant.C[plant.output_index("pressure_b")]
     n = nx + 1 + n_delay
-    h, delays = nx, slice(nx + 1, n)  # the high-pass's state, the past commands u_(k-1) ..
+    h = nx  # the high-pass's state; the past commands u_(k-1) .. follow it
     # u_k = F X_k + K r_k
     F = np.zeros(n)
     F[:nx] = -gain * (Kd * stroke + Kv * rate + Ka * acceleration + Kdp * alpha * pressure)

@@ -5,7 +5,8 @@ its ``pinocchio::Model`` from the facility's URDF text with Pinocchio's own pars
 model the Python side has, joints and all) and holds the physics of `PythonKernel` term for
 term (the list is in `twin.kernels`), with an adaptive Dormand-Prince 5(4) integrator with
 Hairer's error norm and step-size control (as SciPy's dopri5: scalar rtol, per-component atol)
-stepping from one record sample to the next. The whole history comes back in one call.
+stepping from one record sample to the next (the servo: from one event of its grid to the next).
+The whole history comes back in one call.
 
 The module is a top-level one (installed beside ``pinocchio`` in site-packages), so a source
 checkout's ``twin/`` finds it too. When it is absent (no compiler at install time) or was
@@ -110,7 +111,7 @@ class CompiledKernel:
         grid, output, tick, apply = event_grid(t_out, servo.controller_rate, servo.valve_delay)
         reference = reference_at(self.drive.reference, grid[tick >= 0])
         return KernelRun(*self._kernel.run_servo(_c(grid), _c(output), _c(tick), _c(apply), _c(reference), _c(z0),
-                                                 float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))  # with the peaks
+                                                 float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))  # six arrays: peaks last
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""

@@ -103,7 +103,8 @@ class PythonKernel:
         qdd = dynamics.accelerations(q, qd, force, external)
         self._powers.append((dynamics.last_slide_force * qd[SLIDE_INDEX], dynamics.last_soil_power, joint_power,
                              hysteresis, *hydraulic))
-        return qd + qdd + internal_rates + [dx, dxd, dpa, dpb]
+        self._last_rate = qd + qdd + internal_rates + [dx, dxd, dpa, dpb]
+        return self._last_rate
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""
@@ -142,10 +143,10 @@ class PythonKernel:
         else:
             grid, output, control = np.asarray(t_out, dtype=float), np.arange(t_out.size), None
         self.evaluations = 0
+        self._rate(float(t_out[0]), np.asarray(z0, dtype=float).tolist())
+        step["p1"] = self._powers[-1]  # the powers do not depend on the valve command the controller sets
         if control is not None:
             control(0, np.asarray(z0, dtype=float).tolist())
-        self._rate(float(t_out[0]), np.asarray(z0, dtype=float).tolist())
-        step["p1"] = self._powers[-1]
 
         def accepted(t, y):
             if t > step["t"]:
@@ -221,9 +222,10 @@ class PythonKernel:
         def control(g, z):
             k = int(tick[g])
             if k >= 0:
-                qdd = self._rate(float(grid[g]), z)[nv:2 * nv]  # an extra evaluation, not the integrator's
-                self._powers.pop()
-                self.evaluations -= 1
+                # the sensors read Q'' at (t_g, z): the last evaluation was there (at the start, the
+                # run's first; after an interval, its last accepted step's final stage, as the
+                # compiled kernel's first-same-as-last stage), and Q'' does not depend on the command
+                qdd = self._last_rate[nv:2 * nv]
                 th, w, stroke, stroke_rate = self.q_eq[2] + z[2], z[nv + 2], self.q_eq[3] + z[3], z[nv + 3]
                 a = table_acceleration_x(math.cos(th), math.sin(th), px + stroke, py, qdd[0], w, qdd[2], stroke_rate,
                                          qdd[3])
