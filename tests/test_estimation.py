@@ -48,9 +48,11 @@ def test_reader_mapping_and_round_trip(tmp_path):
     ("t [s],Q4\n0,1\n1,2\n", "column 'Q4' gives no unit"),
     ("t [s],Q4 [m]\n0,1\n0.01,2\n0.02,3\n0.035,4\n0.04,5\n", "uneven sampling at row 4"),
     ("t [s],Q4 [m]\n0,1\n0.01,2\n0.01,3\n", "row 3"),
+    ("t [s],Q4 [m]\n0,1\n0.01,abc\n0.02,3\n", "row 2 (line 3), column 'Q4 [m]': 'abc' is not a number"),
+    ("t [s],Q4 [m]\n0,1\n0.01,2,7\n", "row 2 (line 3) has 3 values, the header 2 columns"),
 ])
 def test_reader_refusals_name_the_column_or_row(tmp_path, text, needle):
-    with pytest.raises(MeasurementError, match=None) as err:
+    with pytest.raises(MeasurementError) as err:
         read_measurements(_write(tmp_path / "bad.csv", text))
     assert needle in str(err.value)
 
@@ -155,6 +157,13 @@ def test_cli_estimate(campaign, tmp_path):
     assert code == 0
     assert (tmp_path / "out" / "response.csv").exists() and (tmp_path / "out" / "estimate.json").exists()
     assert (tmp_path / "out" / "plots" / "parameters.png").exists()
+    # a run that cannot write one of its files writes none of them
+    failing = tmp_path / "failing"
+    failing.mkdir()
+    (failing / "plots").write_text("a file where the plots' folder would go")
+    assert main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(failing),
+                 "--plots"]) != 0
+    assert sorted(p.name for p in failing.iterdir()) == ["plots"]
 
 
 @needs_kernel

@@ -18,6 +18,7 @@ from . import __version__
 from .analysis.modes import format_frequency_response, format_modes, frequency_response, modes
 from .drive import DRIVES
 from .facility import Facility, FacilityError, bundled_facilities
+from .files import write_together
 from .planning import Payload, plan
 from .records import DEFAULT_RECORD_NOTE, RecordError, el_centro, read_record
 from .results import format_limit_table
@@ -174,23 +175,24 @@ def _estimate(args) -> int:
     found = estimate(facility, record, measurements, parameters=names, drive=args.drive, scale=args.scale,
                      smoother=not args.no_smoother, input=args.input)
     out = Path(args.out)
-    found.result.save(out)
     summary = {"parameters": found.parameters, "standard_errors": found.standard_errors,
                "nis_per_dof": found.nis_mean, "noise": found.noise, "stats": found.stats}
-    (out / "estimate.json").write_text(json.dumps(summary, indent=2, default=str))
-    print(found.format())
+    writers = {out / "response.csv": found.result._write_csv, out / "summary.json": found.result._write_json,
+               out / "estimate.json": lambda f: json.dump(summary, f, indent=2, allow_nan=False, default=str)}
     if args.plots:
-        from .viz.plots import save_estimate_plots  # lazy: matplotlib
+        from .viz import plots  # lazy: matplotlib
 
-        for path in save_estimate_plots(found, measurements, out / "plots"):
-            print(f"wrote {path}")
-    print(f"wrote {out / 'response.csv'}, {out / 'summary.json'}, {out / 'estimate.json'}")
+        writers.update({out / "plots" / f"{name}.png": plots.png_writer(fig)
+                        for name, fig in plots.estimate_figures(found, measurements).items()})
+    print(found.format())
+    for path in write_together(writers):  # all the files or none
+        print(f"wrote {path}")
     return 0
 
 
 def _compensate(args) -> int:
     from .analysis.compensation import compensate
-    from .records import write_at2, write_csv
+    from .records import at2_text, csv_text
 
     facility = _with_specimen(load_facility(args.facility), args.specimen)
     record = load_record(args.record)
@@ -201,14 +203,13 @@ def _compensate(args) -> int:
     comp = compensate(facility, record, drive=args.drive, iterations=args.iterations, tol=args.tol,
                       gain=args.gain, identification=args.identification)
     out = Path(args.out)
-    written = [write_at2(comp.drive, out / "drive.AT2"), write_csv(comp.drive, out / "drive.csv")]
-    from .files import write_atomic
-
-    written.append(write_atomic(out / "history.csv", lambda f: f.write(comp.history_csv())))
+    texts = {out / "drive.AT2": at2_text(comp.drive), out / "drive.csv": csv_text(comp.drive),
+             out / "history.csv": comp.history_csv()}
+    writers = {path: (lambda f, text=text: f.write(text)) for path, text in texts.items()}
     if not args.no_plots:
         from .viz import plots  # lazy: matplotlib
 
-        first, final = comp.trackings[0], comp.final
+        first, final = comp.uncompensated, comp.final
         figures = {
             "tracking": plots.compensation_tracking_figure(comp, title=f"{facility.name}: {record.name}"),
             "spectra": plots.psa_figure(first.periods, {"uncompensated": first.achieved_spectrum,
@@ -218,7 +219,8 @@ def _compensate(args) -> int:
             "history": plots.compensation_history_figure({args.drive: comp}, tol=args.tol),
             "frf": plots.identified_frf_figure({comp.frf.method: comp.frf}, band=comp.band),
         }
-        written += [plots.save_figure(fig, out / "plots" / f"{name}.png") for name, fig in figures.items()]
+        writers.update({out / "plots" / f"{name}.png": plots.png_writer(fig) for name, fig in figures.items()})
+    written = write_together(writers)  # all the files or none
     print(f"{facility.name} | {record.name} | drive {args.drive}")
     print(comp.format())
     print()
@@ -346,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(iterate)
     iterate.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
     iterate.add_argument("--scale", type=float, default=1.0, help="factor on the record's acceleration")
-    iterate.add_argument("--drive", choices=("servo", "stroke", "force"), default="servo")
+    iterate.add_argument("--drive", choices=DRIVES, default="servo")
     iterate.add_argument("--specimen", default=None, metavar="FILE.toml",
                          help="a specimen file ([specimen]) on the top plate in place of the payload")
     iterate.add_argument("--iterations", type=int, default=8, help="compensated runs at most (default 8)")

@@ -18,10 +18,10 @@ from typing import Mapping
 import numpy as np
 
 from .files import write_atomic
+from .records.readers import G
 
 __all__ = ["Measurements", "MeasurementError", "UNITS", "channel_dimension", "read_measurements"]
 
-G = 9.80665
 
 # unit -> (dimension, factor to SI)
 UNITS = {
@@ -147,6 +147,35 @@ class Measurements:
         return cls(result.t[keep], out, units, source=f"twin run {result.facility.name}, {result.record_name}")
 
 
+# Cells read as a gap (NaN): the estimator skips them; anything else that is not a number is an error.
+_GAPS = ("", "nan", "NaN", "NA")
+
+
+def _rows(f, delimiter, header, path) -> list:
+    """The data rows below the header as floats (gaps NaN); a MeasurementError names the row,
+    its line and the column of a cell that is not a number, or a row of the wrong width."""
+    rows = []
+    for k, line in enumerate(f, start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        cells = [c.strip() for c in line.rstrip("\r\n").split(delimiter)]
+        if len(cells) != len(header):
+            raise MeasurementError(f"{path}: row {k} (line {k + 1}) has {len(cells)} values, the header "
+                                   f"{len(header)} columns")
+        row = []
+        for cell, column in zip(cells, header):
+            if cell in _GAPS:
+                row.append(math.nan)
+                continue
+            try:
+                row.append(float(cell))
+            except ValueError:
+                raise MeasurementError(f"{path}: row {k} (line {k + 1}), column {column!r}: {cell!r} is not a "
+                                       "number (a gap is an empty cell or 'nan')") from None
+        rows.append(row)
+    return rows
+
+
 def read_measurements(path, channels=None, units: Mapping[str, str] | None = None) -> Measurements:
     """Read a measurement CSV.
 
@@ -169,19 +198,13 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
             raise MeasurementError(f"{path}: empty file (expected a header row)")
         delimiter = "," if "," in header_line else ("\t" if "\t" in header_line else ";" if ";" in header_line else None)
         header = [h.strip() for h in header_line.strip().split(delimiter)]
-        try:
-            data = np.genfromtxt(f, delimiter=delimiter, dtype=float, missing_values=("", "nan", "NaN", "NA"),
-                                 filling_values=np.nan, ndmin=2, invalid_raise=True)
-        except ValueError as err:
-            raise MeasurementError(f"{path}: {err}") from None
+        data = np.array(_rows(f, delimiter, header, path), dtype=float).reshape(-1, len(header))
     parsed = []
     for h in header:
         m = _HEADER.match(h)
         parsed.append((m.group("name"), m.group("unit")) if m else (h, None))
     if data.size == 0:
         raise MeasurementError(f"{path}: no data rows")
-    if data.shape[1] != len(header):
-        raise MeasurementError(f"{path}: {data.shape[1]} values per row, {len(header)} columns in the header")
     names = [n for n, _ in parsed]
     time_index = next((i for i, n in enumerate(names) if n.lower() in ("t", "time")), None)
     if time_index is None:

@@ -23,11 +23,11 @@ from .readers import (
     el_centro,
     read_record,
 )
-from .writers import write_at2, write_csv
+from .writers import at2_text, csv_text, write_at2, write_csv
 
 __all__ = [
     "BASELINES", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
     "RecordError", "ReferenceMotion", "bandpass", "baseline_correct", "el_centro", "integrate",
     "read_record", "reference_motion", "resample", "response_spectrum", "scaled_to_pga",
-    "write_at2", "write_csv",
+    "at2_text", "csv_text", "write_at2", "write_csv",
 ]

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..files import write_atomic
 from .readers import Record, RecordError
 
-__all__ = ["write_at2", "write_csv"]
+__all__ = ["at2_text", "csv_text", "write_at2", "write_csv"]
 
 AT2_VALUES_PER_LINE = 5
 """Values per data line of a written ``.AT2`` file (PEER's own files have 5)."""
@@ -28,12 +28,17 @@ def _single_line(text: str, what: str) -> str:
 
 
 def write_at2(record: Record, path, *, title: str | None = None, description: str | None = None) -> Path:
-    """Write ``record`` as a PEER ``.AT2`` file at ``path``; returns the path.
+    """Write ``record`` as a PEER ``.AT2`` file at ``path`` (`at2_text`, atomically); returns the path."""
+    text = at2_text(record, title=title, description=description)
+    return write_atomic(path, lambda f: f.write(text))
+
+
+def at2_text(record: Record, *, title: str | None = None, description: str | None = None) -> str:
+    """``record`` as the text of a PEER ``.AT2`` file.
 
     Parameters
     ----------
     record : Record
-    path : str or os.PathLike
     title : str, optional
         Line 2, which `read_record` takes as the record's name (default: the record's name, or
         "twin record"); blanks and line breaks are collapsed to one blank.
@@ -48,17 +53,22 @@ def write_at2(record: Record, path, *, title: str | None = None, description: st
     values = record.acc.tolist()
     rows = ["".join(f"{v:25.17E}" for v in values[i:i + AT2_VALUES_PER_LINE])
             for i in range(0, len(values), AT2_VALUES_PER_LINE)]
-    text = "\n".join([first, title, "ACCELERATION TIME SERIES IN UNITS OF M/S^2",
+    return "\n".join([first, title, "ACCELERATION TIME SERIES IN UNITS OF M/S^2",
                       f"NPTS= {record.n:d}, DT= {record.dt!r} SEC", *rows]) + "\n"
-    return write_atomic(path, lambda f: f.write(text))
 
 
 def write_csv(record: Record, path) -> Path:
-    """Write ``record`` as two columns ``time [s], acc [m/s^2]`` (17 significant digits) at
-    ``path``; `read_record` reads it back (the acceleration exactly, dt to round-off)."""
+    """Write ``record`` as `csv_text` at ``path`` (atomically); returns the path."""
+    text = csv_text(record)
+    return write_atomic(path, lambda f: f.write(text))
+
+
+def csv_text(record: Record) -> str:
+    """``record`` as two columns ``time [s], acc [m/s^2]`` (17 significant digits);
+    `read_record` reads it back (the acceleration exactly, dt to round-off)."""
     if not isinstance(record, Record):
         raise TypeError(f"write_csv: record must be a twin.Record, got {type(record).__name__}")
     name = " ".join(record.name.split())
     lines = [f"# {name}" if name else "# twin record", "# time [s], acc [m/s^2]"]
     lines += [f"{i * record.dt!r},{v!r}" for i, v in enumerate(record.acc.tolist())]
-    return write_atomic(path, lambda f: f.write("\n".join(lines) + "\n"))
+    return "\n".join(lines) + "\n"

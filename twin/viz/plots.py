@@ -27,8 +27,8 @@ from ..results import COORDINATES
 __all__ = [
     "SPECTRUM_DAMPING", "SPECTRUM_PERIODS", "bode_figure", "comparison_figure", "compensation_history_figure",
     "compensation_tracking_figure", "convergence_figure", "coordinates_figure", "design_model_figure",
-    "estimate_parameters_figure", "histories_figure", "identified_frf_figure",
-    "hysteresis_figure", "impedance_figure", "imposed_computed_figure", "new_figure", "psa_figure",
+    "estimate_figures", "estimate_parameters_figure", "histories_figure", "identified_frf_figure",
+    "hysteresis_figure", "impedance_figure", "imposed_computed_figure", "new_figure", "png_writer", "psa_figure",
     "save_figure", "save_run_plots", "servo_figure", "specimen_figure", "spectra_figure", "table_motion_figure",
     "tracking_figure",
 ]
@@ -505,8 +505,8 @@ def compensation_tracking_figure(compensation, *, window=None, title: str | None
     compensation : `twin.analysis.compensation.Compensation`; window : (start, end) [s] of the
     histories shown, None = all.
     """
-    tracks = {"uncompensated": compensation.trackings[0],
-              f"compensated, iteration {compensation.best}": compensation.trackings[compensation.best]}
+    tracks = {"uncompensated": compensation.uncompensated,
+              f"compensated, iteration {compensation.best}": compensation.final}
     return tracking_figure(tracks, window=window, title=title)
 
 
@@ -576,7 +576,13 @@ def estimate_parameters_figure(estimates: Mapping[str, object], *, truth: Mappin
 
 def save_figure(fig: Figure, path, *, dpi: int = 110) -> Path:
     """Write ``fig`` as a PNG at ``path`` (atomically), ``dpi`` pixels per inch."""
-    return write_atomic(path, lambda f: fig.savefig(f.buffer, format="png", dpi=dpi))
+    return write_atomic(path, png_writer(fig, dpi=dpi))
+
+
+def png_writer(fig: Figure, *, dpi: int = 110):
+    """A write function of ``fig`` as a PNG for `twin.files.write_together` (a figure among a
+    run's other files: all of them or none)."""
+    return lambda f: fig.savefig(f.buffer, format="png", dpi=dpi)
 
 
 def save_run_plots(result, out_dir, *, dpi: int = 110) -> list[Path]:
@@ -664,40 +670,14 @@ def _unit_text(unit: str) -> str:
     return unit.replace("^2", "$^2$")
 
 
-def save_estimate_plots(found, measurements, folder) -> list:
-    """PNGs of an estimate (`twin.estimate`): each measured channel against the estimated one
-    (``measured_vs_estimated.png``) and each parameter's trajectory with its +-2 sigma band
-    (``parameters.png``). Returns the paths written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+def estimate_figures(found, measurements) -> dict:
+    """The figures of an estimate (`twin.estimate`), name -> Figure: each measured channel
+    against the estimated one (``measured_vs_estimated``, `histories_figure`) and each
+    parameter's trajectory with its +-2 sigma band (``parameters``, `estimate_parameters_figure`)."""
     channels = found.result.channels()
-    names = [n for n in measurements.names if n in channels]
-    fig, axes = plt.subplots(len(names), 1, figsize=(9, 1.8 * len(names) + 0.5), sharex=True, squeeze=False)
-    for ax, name in zip(axes[:, 0], names):
-        ax.plot(measurements.t, measurements.channels[name], lw=0.5, color="0.6", label="measured")
-        ax.plot(found.t, channels[name][0], lw=0.8, color="C0", label="estimated")
-        ax.set_ylabel(f"{name}\n[{channels[name][1]}]", fontsize=8)
-    axes[0, 0].legend(fontsize=8, loc="upper right")
-    axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
-    paths = [folder / "measured_vs_estimated.png"]
-    fig.savefig(paths[0], dpi=110)
-    plt.close(fig)
-    fig, axes = plt.subplots(len(found.names), 1, figsize=(8, 1.8 * len(found.names) + 0.5), sharex=True, squeeze=False)
-    for j, (ax, name) in enumerate(zip(axes[:, 0], found.names)):
-        m, s = found.theta[:, j], found.sigma_theta[:, j]
-        ax.fill_between(found.t, m - 2 * s, m + 2 * s, color="C1", alpha=0.3, lw=0, label="+-2 sigma")
-        ax.plot(found.t, m, color="C1", lw=1.0, label=name)
-        ax.set_ylabel(name.replace("_", "\n"), fontsize=8)
-        ax.set_ylim(m[-1] - 0.2, m[-1] + 0.2)
-    axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
-    paths.append(folder / "parameters.png")
-    fig.savefig(paths[1], dpi=110)
-    plt.close(fig)
-    return paths
+    panels = {f"{name} [{channels[name][1]}]": {"measured": measurements.channels[name], "estimated": channels[name][0]}
+              for name in measurements.names if name in channels}
+    figures = {"measured_vs_estimated": histories_figure(found.t, panels)}
+    if found.names:
+        figures["parameters"] = estimate_parameters_figure({"estimate": found})
+    return figures
