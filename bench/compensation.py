@@ -35,10 +35,6 @@ def synthetic_high_frequency(*, dt=0.002, duration=20.0, band=(5.0, 40.0), pga=0
                        source="bench/compensation.py synthetic_high_frequency")
 
 
-def nrmse(achieved, target):
-    return float(np.sqrt(np.mean((achieved - target) ** 2)) / np.sqrt(np.mean(target ** 2)))
-
-
 def measure(facility, record, *, drive, iterations):
     started = time.perf_counter()
     comp = twin.compensate(facility, record, drive=drive, iterations=iterations)
@@ -47,9 +43,9 @@ def measure(facility, record, *, drive, iterations):
     replay = twin.simulate(facility, comp.drive, drive=drive)
     achieved = replay.table_acceleration[:, 0]
     h = comp.history
-    growth = float(np.max(h[1:] / h[:-1]))
+    growth = float(np.max(h[1:] / h[:-1], initial=0.0))
     return dict(name=record.name, history=h, peak=float(np.abs(achieved).max() / np.abs(target).max()),
-                replay=nrmse(achieved, target), final=float(h[comp.best]), growth=growth, time=elapsed,
+                replay=twin.tracking.tracking_of(achieved, target, record.dt).nrmse, final=float(h[comp.best]), growth=growth, time=elapsed,
                 iterations=len(h) - 1)
 
 

@@ -159,12 +159,6 @@ def test_bad_record_and_facility_are_type_errors(eucentre, excerpt):
 
 
 def test_linear_identification_of_the_servo(eucentre, excerpt):
-    try:
-        twin.frequency_response(eucentre, [1.0], drive="servo", output="table_acceleration")
-    except ValueError:  # no linear model of the servo loop in this version
-        with pytest.raises(NotImplementedError, match="identification='noise'"):
-            compensate(eucentre, excerpt, drive="servo", identification="linear")
-        return
     # the digital loop's linear model, sampled as the drive sees it, against the twin's noise H1
     linear = identify_frf(eucentre, excerpt.dt, drive="servo", identification="linear")
     noise = identify_frf(eucentre, excerpt.dt, drive="servo", identification="noise", band=(0.2, 45.0), level=0.05,

@@ -302,7 +302,7 @@ def test_rts_smoother_is_the_batch_map_solution_of_the_linear_twin(linear_proble
     sd_map = np.sqrt(np.diag(np.linalg.inv(Hs))).reshape(N, n) * p["est"].D
     # measured: 3e-4 standard deviations (means), 7e-8 (standard deviations)
     assert np.max(np.abs(p["Xs"] - x_map) / sd_map) < 3e-3
-    np.testing.assert_allclose(np.sqrt(np.einsum("kii->ki", p["Ps"])), sd_map, rtol=1e-5)
+    np.testing.assert_allclose(np.sqrt(np.einsum("kii->ki", p["Ps"])), sd_map, rtol=1e-6)  # measured 7e-8
     # not vacuous: the smoothed states differ from the filtered ones by far more than that
     # (measured up to 0.6 of a standard deviation)
     assert np.max(np.abs(p["Xs"] - p["Xf"]) / sd_map) > 0.1

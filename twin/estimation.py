@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
+import scipy.linalg
 
 from .analysis.calibration import SOIL_PARAMETERS, soil_variant
 from .analysis.equilibrium import static_equilibrium
@@ -48,6 +49,7 @@ from .kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
 from .kernels.compiled import load
 from .measurements import Measurements
 from .results import Result, coordinates
+from .sensors import point_kinematics
 
 __all__ = ["ESTIMATED_PARAMETERS", "INPUTS", "Estimate", "Estimator", "EquilibriumMap", "SoilMap", "estimate",
            "force_input", "measured_force_drive", "measurement_noise", "tune_disturbance"]
@@ -361,7 +363,6 @@ class Estimator:
         if bad:
             raise ValueError(f"Estimator: disturbance on {bad}: expected coordinates {coordinate_names}")
         self.disturbed = [coordinate_names.index(k) for k in disturbance]
-        self.d_names = tuple(disturbance)
         self.nd = len(self.disturbed)
         self.n = 2 * nv + self.p + self.nd
         self._th = slice(2 * nv, 2 * nv + self.p)
@@ -377,7 +378,6 @@ class Estimator:
         self.t = t_start
         self.mean = np.zeros(self.n)
         self.mean[self._th] = start
-        self.start = np.array(start)
         sigma0 = np.concatenate([1e-3 * position, 1e-3 * 2 * math.pi * 5 * position, np.array(prior), 1e-2 * acc_scale])
         self.cov = np.diag((sigma0 / self.D) ** 2)
         self.noise = dict(noise or {})
@@ -386,13 +386,12 @@ class Estimator:
         # white accelerations' covariance density on Q (nv x nv): the coordinates' own (diagonal)
         # plus the measured force's noise when it is the input
         self.acceleration_density = np.diag(self._process[nv:2 * nv])
-        self.input_noise = None
         if input == "actuator_force" and "actuator_force" in self.noise:
-            self.input_noise = float(self.noise["actuator_force"])
-            self.acceleration_density = self.acceleration_density + self.input_noise_covariance(self.input_noise)
+            force_noise = float(self.noise["actuator_force"])
+            self.acceleration_density = self.acceleration_density + self.input_noise_covariance(force_noise)
         self._q_cache = {}
         self._plans = {}
-        self.sensors = {name: np.asarray(s.position, dtype=float) for name, s in facility.sensors.items()}
+        self.sensors = {name: tuple(map(float, s.position)) for name, s in facility.sensors.items()}
         self.table_point = np.asarray(facility.table_offset, dtype=float)
         self.history = []          # per step: (t, mean, cov, predicted mean, predicted cov, cross cov)
         self.records = []          # per update: (channels, innovation, S diag, nis)
@@ -548,22 +547,25 @@ class Estimator:
 
     def _channels(self, t, q, qd, qdd, X, names):
         """The channels from absolute Q, Q', Q'' (N x nv) and the filter points X (N x n)."""
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        w, wd = qd[:, 2], qdd[:, 2]
-        w2 = w * w
         out = np.empty((q.shape[0], len(names)))
+        points = {}  # the kinematics of each point once (twin.sensors.point_kinematics)
+
+        def kinematics(where):
+            if where not in points:
+                if where == "table":  # the table's point, as twin.Result.of_run: p = (Q4 + a, b)
+                    zero = np.zeros(q.shape[0])
+                    slide = np.column_stack([q[:, SLIDE_INDEX], zero])
+                    points[where] = point_kinematics(q, qd, qdd, slide + self.table_point,
+                                                     np.column_stack([qd[:, SLIDE_INDEX], zero]),
+                                                     np.column_stack([qdd[:, SLIDE_INDEX], zero]))
+                else:
+                    points[where] = point_kinematics(q, qd, qdd, where)
+            return points[where]
+
         for j, (kind, where) in enumerate(self.channel_plan(names)):
             if kind in ("acc_x", "acc_y", "vel_x", "vel_y"):
-                px, py = where
-                rx, ry = c * px - s * py, s * px + c * py
-                if kind == "acc_x":
-                    v = qdd[:, 0] - wd * ry - w2 * rx
-                elif kind == "acc_y":
-                    v = qdd[:, 1] + wd * rx - w2 * ry
-                elif kind == "vel_x":
-                    v = qd[:, 0] - w * ry
-                else:
-                    v = qd[:, 1] + w * rx
+                _, velocity, acceleration = kinematics(where)
+                v = (acceleration if kind.startswith("acc") else velocity)[:, 0 if kind.endswith("x") else 1]
             elif kind == "q":
                 v = X[:, where]  # about the equilibrium, as Result.channels
             elif kind == "qd":
@@ -574,14 +576,8 @@ class Estimator:
                 f = self.model
                 v = slide_force(self.drive.command_at(float(t)), q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
                                 f.oil_column_stiffness, f.oil_column_damping)
-            else:  # the table's point (twin.Result.of_run): p = (Q4 + a, b), p' = (Q4', 0), p'' = (Q4'', 0)
-                a, b = self.table_point
-                u, ud, udd = q[:, SLIDE_INDEX] + a, qd[:, SLIDE_INDEX], qdd[:, SLIDE_INDEX]
-                rx, ry = c * u - s * b, s * u + c * b
-                if kind == "table_acc_x":
-                    v = qdd[:, 0] - wd * ry - w2 * rx - 2 * w * s * ud + c * udd
-                else:
-                    v = qdd[:, 1] + wd * rx - w2 * ry + 2 * w * c * ud + s * udd
+            else:  # table_acc_x, table_acc_y
+                v = kinematics("table")[2][:, 0 if kind == "table_acc_x" else 1]
             out[:, j] = v
         return out
 
@@ -609,7 +605,7 @@ class Estimator:
         Cxz = dx.T @ dz / Z.shape[0]
         L = _cholesky(S)
         nu = y - zm
-        gain = np.linalg.solve(S, Cxz.T).T
+        gain = scipy.linalg.cho_solve((L, True), Cxz.T).T  # S's factor, once
         self.mean = self.mean + gain @ nu
         cov = self.cov - gain @ S @ gain.T
         self.cov = 0.5 * (cov + cov.T)
@@ -795,8 +791,7 @@ def estimate(facility, record, measurements: Measurements, parameters=("horizont
 
 def _run(est: Estimator, data: Measurements, names):
     columns = np.column_stack([data.channels[n] for n in names])
-    est.update(float(data.t[0]), dict(zip(names, columns[0].tolist())))
-    for k in range(1, data.t.size):
+    for k in range(data.t.size):  # no prediction at the first sample: the filter starts there
         est.update(float(data.t[k]), dict(zip(names, columns[k].tolist())))
 
 

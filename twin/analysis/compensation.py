@@ -44,6 +44,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..drive import DRIVES
+from ..dynamics import SLIDE_INDEX
 from ..records import Record, baseline_correct, reference_motion
 from ..simulation import simulate
 from ..tracking import Tracking, tracking_of
@@ -53,8 +55,6 @@ __all__ = ["Compensation", "CompensationError", "IDENTIFICATIONS", "IdentifiedFR
            "compensate", "identify_frf", "inverse_filter"]
 
 IDENTIFICATIONS = ("noise", "linear")
-_DRIVES = ("servo", "stroke", "force")
-_SLIDE = 3  # Q4, the stroke
 
 
 class CompensationError(ValueError):
@@ -358,9 +358,10 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
         raise ValueError(f"compensate: start = {start!r}: expected 'record' or 'inverse'")
     band = settings["band"]
     dt, n = record.dt, record.n
-    target = np.array(reference_motion(record).acc)
+    reference = reference_motion(record)
+    target = np.array(reference.acc)
     limit = getattr(facility.limits, "stroke", None)
-    _check_stroke(reference_motion(record).disp, limit, "the target (the record itself)")  # the table's motion
+    _check_stroke(reference.disp, limit, "the target (the record itself)")  # the table's motion
 
     if isinstance(identification, IdentifiedFRF):
         frf = identification
@@ -380,7 +381,7 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
         if drive != "force":  # the force drive's reference is a force per mass, not a stroke
             _check_stroke(reference_motion(d).disp, limit, f"the drive of iteration {k}")
         result = simulate(facility, d, drive=drive)
-        _check_stroke(result.q[:, _SLIDE], limit, f"the run of iteration {k}", reached=True)
+        _check_stroke(result.q[:, SLIDE_INDEX], limit, f"the run of iteration {k}", reached=True)
         achieved = np.array(result.table_acceleration[:, 0])
         return d, result, tracking_of(achieved, target, dt)
 
@@ -483,8 +484,8 @@ def _check_arguments(facility, record, drive, iterations, tol, gain, regularisat
         raise TypeError(f"compensate: record must be a twin.Record, got {type(record).__name__}")
     if not hasattr(facility, "limits") or not hasattr(facility, "model"):
         raise TypeError(f"compensate: facility must be a twin.Facility, got {type(facility).__name__}")
-    if drive not in _DRIVES:
-        raise ValueError(f"compensate: drive = {drive!r}: expected one of {_DRIVES}")
+    if drive not in DRIVES:
+        raise ValueError(f"compensate: drive = {drive!r}: expected one of {DRIVES}")
     if drive == "servo" and getattr(facility, "servo", None) is None:
         raise ValueError(f"compensate: drive = 'servo': {facility.name} has no [servo] section (actuator, valve and "
                          "controller); use drive='stroke' or 'force', or give the facility a twin.Servo")
