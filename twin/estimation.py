@@ -40,11 +40,11 @@ from typing import Mapping
 import numpy as np
 import scipy.linalg
 
-from .analysis.calibration import SOIL_PARAMETERS, soil_variant
+from .analysis.calibration import SOIL_PARAMETERS, soil_variant, vertical_elements
 from .analysis.equilibrium import static_equilibrium
 from .drive import Drive, make_drive, slide_force
 from .dynamics import SLIDE_INDEX, Dynamics
-from .force_elements import ElementSet, _arms
+from .force_elements import ElementSet, linear_sums
 from .kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
 from .kernels.compiled import load
 from .measurements import Measurements
@@ -130,35 +130,31 @@ class SoilMap:
 
     @staticmethod
     def _basis(elements: ElementSet):
-        vertical = np.abs(np.sin(elements.angle)) > np.abs(np.cos(elements.angle))
+        vertical = vertical_elements(elements)
         k = elements.coefficient
-
-        n, d, e = _arms(elements)
-
-        def sums(weight):  # LinearSoil.of with coefficients k * weight (of either sign)
-            w = k * weight
-            N = (w[:, None, None] * n[:, :, None] * n[:, None, :]).sum(axis=0)
-            ne, nd = (w * e) @ n, (w * d) @ n
-            return np.array([N[0, 0], N[0, 1], N[1, 1], ne[0], ne[1], nd[0], nd[1], w @ (d * d), w @ (d * e),
-                             w @ (e * e)])
-
         x = elements.position[:, 0]
         shape = np.where(vertical, x / max(np.abs(x[vertical]).max(), 1e-300), 0.0) if vertical.any() else 0 * x
-        H, V0, V1 = sums((~vertical).astype(float)), sums(vertical.astype(float)), sums(vertical * shape)
+        H, V0, V1 = (linear_sums(elements, w) for w in ((~vertical).astype(float), vertical.astype(float),
+                                                         vertical * shape))
         total, first = float(k[vertical].sum()), float((k * vertical * shape).sum())
         return H, V0, V1, total, first
 
     @staticmethod
-    def _of(basis, h, v, tilt):
-        H, V0, V1, total, first = basis
+    def _coefficients(basis, h, v, tilt):
+        """The basis sets' coefficients (N x 3): ``h``, ``v g(t)``, ``v g(t) t``."""
+        _, _, _, total, first = basis
         g = total / (total + tilt * first) if total > 0 else np.ones_like(v)
-        vg = v * g
-        return np.column_stack([h, vg, vg * tilt]) @ np.array([H, V0, V1])
+        return np.column_stack([h, v * g, v * g * tilt])
+
+    def spring_coefficients(self, values: np.ndarray) -> np.ndarray:
+        """The spring basis sets' coefficients (N x 3) for ``values`` (N x 6) in `_SOIL` order."""
+        return self._coefficients(self._springs, values[:, 0], values[:, 1], values[:, 4])
 
     def sums(self, values: np.ndarray):
         """(spring sums, dashpot sums), each (N x 10), for ``values`` (N x 6) in `_SOIL` order."""
-        return (self._of(self._springs, values[:, 0], values[:, 1], values[:, 4]),
-                self._of(self._dashpots, values[:, 2], values[:, 3], values[:, 5]))
+        dashpots = self._coefficients(self._dashpots, values[:, 2], values[:, 3], values[:, 5])
+        return (self.spring_coefficients(values) @ np.array(self._springs[:3]),
+                dashpots @ np.array(self._dashpots[:3]))
 
 
 class EquilibriumMap:
@@ -198,17 +194,11 @@ class EquilibriumMap:
         K0, _ = soil.sums(np.array([[1.0, 1.0, 1.0, 1.0, 0.0, 0.0]]))
         self.a0 = kernel.rhs_batch(t, np.zeros((1, size)), K0, np.zeros((1, 10)))[0, nv:2 * nv]
 
-    def coefficients(self, values):
-        _, _, _, total, first = self._soil._springs
-        kh, kv, kt = values[:, 0], values[:, 1], values[:, 4]
-        g = total / (total + kt * first) if total > 0 else np.ones_like(kv)
-        return np.column_stack([kh, kv * g, kv * g * kt])
-
     def offsets(self, values, nominal, K=None):
         """The offsets (N x nv) for soil ``values`` (N x 6) from those of ``nominal`` (6,);
         ``K``: their spring sums (N x 10) when already known."""
-        c = self.coefficients(values)
-        c0 = self.coefficients(nominal[None, :])
+        c = self._soil.spring_coefficients(values)
+        c0 = self._soil.spring_coefficients(nominal[None, :])
         f = self.free
         A = self.U[None] + np.einsum("nb,bij->nij", c, self.W)
         A_inv = np.linalg.inv(A[:, f[:, None], f[None, :]])

@@ -33,7 +33,7 @@ import numpy as np
 __all__ = ["BoucWen", "ElementSet", "HystereticSpring", "JointDamping", "JointElements", "JointSpringDashpot",
            "LinearSoil",
            "bouc_wen_rate",
-           "element_forces", "elongation", "elongation_rate", "soil_dissipation", "soil_potential",
+           "element_forces", "elongation", "elongation_rate", "linear_sums", "soil_dissipation", "soil_potential",
            "soil_wrench", "soil_wrench_jacobian"]
 
 
@@ -107,18 +107,24 @@ class LinearSoil:
 
     @classmethod
     def of(cls, elements: ElementSet) -> "LinearSoil":
-        n, d, e = _arms(elements)
-        w = elements.coefficient
-        N = (w[:, None, None] * n[:, :, None] * n[:, None, :]).sum(axis=0)
-        ne, nd = (w * e) @ n, (w * d) @ n
-        return cls(*(float(v) for v in (N[0, 0], N[0, 1], N[1, 1], ne[0], ne[1], nd[0], nd[1],
-                                         w @ (d * d), w @ (d * e), w @ (e * e))))
+        return cls(*(float(v) for v in linear_sums(elements)))
 
     def lumped_matrix(self) -> np.ndarray:
         """Lumped 3 x 3 matrix on (Q1, Q2, Q3) at Q = 0 (k_ij or c_ij of the paper's Eq. (47))."""
         return np.array([[self.nxx, self.nxy, self.nex],
                          [self.nxy, self.nyy, self.ney],
                          [self.nex, self.ney, self.ee]])
+
+
+def linear_sums(elements: ElementSet, weight=1.0) -> np.ndarray:
+    """The ten sums of `LinearSoil` (its field order) of ``elements`` with coefficients
+    ``w = coefficient x weight`` (``weight`` (n_elements,) or a number, of either sign: the
+    sums are linear in w, so weighted sets add up)."""
+    n, d, e = _arms(elements)
+    w = elements.coefficient * weight
+    N = (w[:, None, None] * n[:, :, None] * n[:, None, :]).sum(axis=0)
+    ne, nd = (w * e) @ n, (w * d) @ n
+    return np.array([N[0, 0], N[0, 1], N[1, 1], ne[0], ne[1], nd[0], nd[1], w @ (d * d), w @ (d * e), w @ (e * e)])
 
 
 def _arms(elements: ElementSet):

@@ -120,8 +120,14 @@ def specimen_variant(facility, values: Mapping[str, float]):
                           note=f"twin.analysis.calibration.specimen_variant: {own}")
 
 
+def vertical_elements(elements: ElementSet) -> np.ndarray:
+    """Which elements act closer to the vertical than to the horizontal (n_elements,) bool: those
+    the vertical factors and the tilt scale."""
+    return np.abs(np.sin(elements.angle)) > np.abs(np.cos(elements.angle))
+
+
 def _scaled(elements: ElementSet, horizontal: float, vertical: float, tilt: float) -> ElementSet:
-    is_vertical = np.abs(np.sin(elements.angle)) > np.abs(np.cos(elements.angle))
+    is_vertical = vertical_elements(elements)
     weight = np.where(is_vertical, vertical, horizontal).astype(float)
     if tilt and is_vertical.any():
         x = elements.position[is_vertical, 0]
