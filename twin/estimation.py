@@ -647,9 +647,6 @@ class Estimate:
     names: tuple
     parameters: dict
     standard_errors: dict
-    t: np.ndarray = field(repr=False)
-    q: np.ndarray = field(repr=False)
-    qd: np.ndarray = field(repr=False)
     sigma_q: np.ndarray = field(repr=False)
     sigma_qd: np.ndarray = field(repr=False)
     theta: np.ndarray = field(repr=False)
@@ -659,10 +656,29 @@ class Estimate:
     nis_dof: np.ndarray = field(repr=False)
     noise: dict = field(repr=False)
     process_noise: dict = field(repr=False)
-    facility: object = field(repr=False)
     result: Result = field(repr=False)
     smoothed: bool = True
     stats: dict = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        """The measurements' times [s] (`result`'s)."""
+        return self.result.t
+
+    @property
+    def q(self) -> np.ndarray:
+        """The estimated Q (absolute, as `twin.Result.q`; `result`'s)."""
+        return self.result.q
+
+    @property
+    def qd(self) -> np.ndarray:
+        """The estimated Q' (`result`'s)."""
+        return self.result.qd
+
+    @property
+    def facility(self):
+        """`soil_variant` of the nominal facility with the estimated parameters (`result`'s)."""
+        return self.result.facility
 
     @property
     def nis_mean(self) -> float:
@@ -895,7 +911,7 @@ def _assemble(est, data, names, Xs, Ps, facility, record, smoothed, noise, proce
     qd = z[:, nv:2 * nv]
     variant = soil_variant(facility, {n: v for n, v in zip(est.names, values[0, est._index].tolist())})
     f = est.model  # the oil column is inside the command when the measured force is the input
-    command = np.array([est.drive.command_at(float(tk)) for tk in t])
+    command = np.array([est.drive.command_at(tk) for tk in t.tolist()])
     force = slide_force(command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], f.oil_column_stiffness, f.oil_column_damping)
     result = Result.of_run(variant, record, est.drive, scale=1.0, t=t, q=q, qd=qd, qdd=qdd, actuator_force=force,
                            equilibrium=equilibrium, internal=np.zeros((t.size, 0)), energy=np.zeros((t.size, 9)),
@@ -908,7 +924,6 @@ def _assemble(est, data, names, Xs, Ps, facility, record, smoothed, noise, proce
         for n, v in zip(used, normalised):
             innovations[n][k] = v
         nis[k], dof[k] = value, len(used)
-    return Estimate(names=est.names, parameters=final, standard_errors=errors, t=t.copy(), q=q, qd=qd,
-                    sigma_q=sd[:, :nv], sigma_qd=sd[:, nv:2 * nv], theta=theta, sigma_theta=sd[:, est._th],
+    return Estimate(names=est.names, parameters=final, standard_errors=errors, sigma_q=sd[:, :nv], sigma_qd=sd[:, nv:2 * nv], theta=theta, sigma_theta=sd[:, est._th],
                     innovations=innovations, nis=np.nan_to_num(nis), nis_dof=dof, noise=dict(noise),
-                    process_noise=dict(process), facility=variant, result=result, smoothed=smoothed, stats={})
+                    process_noise=dict(process), result=result, smoothed=smoothed, stats={})
