@@ -18,12 +18,16 @@ PUBLIC_MODULES = [
     "twin.sensors", "twin.tracking", "twin.planning", "twin.analysis.calibration",
     "twin.analysis.sensitivity", "twin.analysis.sweep", "twin.analysis.modes", "twin.analytic",
     "twin.analytic.paper", "twin.analytic.rigid_body", "twin.analytic.design_model", "twin.viz",
-    "twin.viz.plots", "twin.viz.scene", "twin.viz.server", "twin.viz.viewer",
+    "twin.viz.plots", "twin.viz.scene", "twin.viz.server", "twin.viz.viewer", "twin.errors", "twin.dynamics",
+    "twin.dynamics.engine", "twin.dynamics.coordinates", "twin.dynamics.equilibrium", "twin.dynamics.linear",
+    "twin.force_elements", "twin.force_elements.soil", "twin.force_elements.soil_parameters",
+    "twin.force_elements.joints", "twin.force_elements.hysteresis", "twin.force_elements.slide",
+    "twin.analysis.linearize",
 ]
 
 # result type -> the module that defines it
 RESULT_TYPES = {
-    "Mode": "twin.analysis.modes", "LinearModel": "twin.analysis.linearize",
+    "Mode": "twin.analysis.modes", "LinearModel": "twin.dynamics.linear",
     "Plan": "twin.planning", "Calibration": "twin.analysis.calibration",
     "Tracking": "twin.tracking", "ReferenceMotion": "twin.records.processing",
     "FrequencyResponse": "twin.analysis.modes", "Sensitivity": "twin.analysis.sensitivity",
@@ -55,12 +59,61 @@ def test_records_reexports_readers_processing_and_writers():
             assert getattr(records, name) is getattr(module, name)
 
 
+@pytest.mark.parametrize("package, modules", [
+    ("twin.force_elements", ("soil", "soil_parameters", "joints", "hysteresis", "slide")),
+    ("twin.dynamics", ("engine", "coordinates", "equilibrium")),
+])
+def test_packages_reexport_their_modules(package, modules):
+    outer = importlib.import_module(package)
+    inner = [importlib.import_module(f"{package}.{m}") for m in modules]
+    assert set(outer.__all__) == set().union(*(m.__all__ for m in inner))
+    for module in inner:
+        for name in module.__all__:
+            assert getattr(outer, name) is getattr(module, name)
+
+
+def test_moved_names_keep_their_old_homes():
+    from twin import analysis, drive, dynamics, force_elements
+    from twin.analysis import calibration, equilibrium, linearize
+    from twin.dynamics import linear
+
+    assert drive.slide_force is force_elements.slide_force
+    assert equilibrium.static_equilibrium is dynamics.static_equilibrium is twin.static_equilibrium
+    for name in ("SOIL_PARAMETERS", "soil_variant", "vertical_elements"):
+        assert getattr(calibration, name) is getattr(force_elements, name)
+    for name in ("LinearModel", "AccelerationJacobian", "INPUT_NAMES", "acceleration_jacobian", "state_names"):
+        assert getattr(linearize, name) is getattr(linear, name)
+    assert analysis.linearize.linearize is twin.linearize
+
+
 MODULES = {".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__"): p
            for p in PACKAGE.glob("**/*.py")}
 
+# twin's packages from the bottom up (a top-level module is its own package): a package imports
+# only from its own layer (without a cycle) or from a lower one, lazily inside a function or not.
+LAYERS = (
+    ("twin.records", "twin.files", "twin.errors", "twin.measurements"),  # data
+    ("twin.force_elements", "twin.sensors", "twin.specimens", "twin.dynamics", "twin.facility"),  # the model
+    ("twin.drive", "twin.servo", "twin.kernels"),  # inputs and integration
+    ("twin.simulation", "twin.results", "twin.energy"),  # runs
+    ("twin.analysis", "twin.analytic", "twin.estimation", "twin.planning", "twin.tracking"),  # studies
+    ("twin.viz",),
+    ("twin.cli", "twin.__main__", "twin"),  # the command line and the package's face
+)
+# Imports the other branches of issue 18 remove (package edge -> owner); each must still exist,
+# so the list can only shrink. Empty once those branches are merged.
+PENDING = {
+    ("twin.facility", "twin.servo"): "servo: the [servo] value types (Servo, SERVO_UNITS) the facility reads",
+    ("twin.specimens", "twin.facility"): "specimens: FacilityError from twin.errors",
+    ("twin.specimens", "twin.dynamics"): "specimens: the response (SLIDE_INDEX) above the model layer",
+    ("twin.simulation", "twin.analysis"): "servo: tuned_servo from twin.servo.tuning",
+    ("twin.results", "twin.viz"): "unassigned: Result.to_html's lazy import of twin.viz",
+}
+
 
 def _imports(path, module):
-    """Every twin module that ``module`` (file ``path``) imports, at the top or lazily."""
+    """``(imported twin module, line)`` for every import of ``module`` (file ``path``), at the top
+    or lazily."""
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found = set()
     for node in ast.walk(ast.parse(path.read_text())):
@@ -68,22 +121,28 @@ def _imports(path, module):
             base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
             source = ".".join(base + ([node.module] if node.module else []))
             for alias in node.names:
-                found.add(f"{source}.{alias.name}" if f"{source}.{alias.name}" in MODULES else source)
+                found.add((f"{source}.{alias.name}" if f"{source}.{alias.name}" in MODULES else source, node.lineno))
         elif isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-    return {name for name in found if name in MODULES and name != module}
+            found.update((alias.name, node.lineno) for alias in node.names)
+    return {(name, line) for name, line in found if name in MODULES and name != module}
 
 
-def test_no_import_cycle():
-    # lazy imports count: a cycle held together by one is still a cycle (results -> viz ->
-    # results was one until write_atomic left results)
-    graph = {module: _imports(path, module) for module, path in MODULES.items()}
+GRAPH = {module: {name for name, _ in _imports(path, module)} for module, path in MODULES.items()}
 
+
+def _package(module: str) -> str:
+    """The top-level subpackage (or module) of twin that holds ``module``."""
+    return ".".join(module.split(".")[:2])
+
+
+def _cycles(graph):
+    """The cycles of ``graph`` found from each node, each once (lists of nodes from its
+    smallest, first = last)."""
     def cycle_from(start):
         stack, seen = [(start, [start])], set()
         while stack:
-            module, trail = stack.pop()
-            for target in graph[module]:
+            node, trail = stack.pop()
+            for target in sorted(graph.get(node, ())):
                 if target == start:
                     return trail + [start]
                 if target not in seen:
@@ -91,9 +150,55 @@ def test_no_import_cycle():
                     stack.append((target, trail + [target]))
         return None
 
-    cycles = [c for c in map(cycle_from, sorted(graph)) if c]
-    assert cycles == []
-    assert "twin.results" in graph["twin.viz.plots"]  # the graph does see imports
+    return [c for c in map(cycle_from, sorted(graph)) if c and c[0] == min(c)]
+
+
+def _package_edges():
+    """``{(package, imported package): ["module:line -> module", ...]}`` across packages."""
+    edges = {}
+    for module, path in MODULES.items():
+        for target, line in sorted(_imports(path, module)):
+            if _package(module) != _package(target):
+                edges.setdefault((_package(module), _package(target)), []).append(f"{module}:{line} -> {target}")
+    return edges
+
+
+def test_no_import_cycle():
+    # lazy imports count: a cycle held together by one is still a cycle (results -> viz ->
+    # results was one until write_atomic left results)
+    assert _cycles(GRAPH) == []
+    assert "twin.results" in GRAPH["twin.viz.plots"]  # the graph does see imports
+
+
+def test_no_import_cycle_between_packages():
+    edges = {edge: where for edge, where in _package_edges().items() if edge not in PENDING}
+    graph = {}
+    for a, b in edges:
+        graph.setdefault(a, set()).add(b)
+    cycles = _cycles(graph)
+    assert cycles == [], "\n".join(" -> ".join(c) + ": " + "; ".join(edges[a, b][0] for a, b in zip(c, c[1:]))
+                                    for c in cycles)
+
+
+def test_layers_import_only_downwards():
+    layer = {package: i for i, packages in enumerate(LAYERS) for package in packages}
+    packages = {_package(m) for m in MODULES}
+    assert packages <= set(layer), f"packages in no layer: {sorted(packages - set(layer))}"
+    upward = [line for (a, b), where in sorted(_package_edges().items())
+              if layer[b] > layer[a] and (a, b) not in PENDING for line in where]
+    assert upward == [], "upward imports:\n" + "\n".join(upward)
+
+
+def test_pending_edges_still_exist():
+    gone = sorted(set(PENDING) - set(_package_edges()))
+    assert gone == [], f"{gone} no longer imported: remove them from PENDING"
+
+
+def test_the_checks_see_a_cycle_and_an_upward_import():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
+    assert ("twin.simulation", "twin.records") in _package_edges()  # a lazy import inside a function too:
+    assert any(line.startswith("twin.drive:") and line.endswith("twin.servo")
+               for line in _package_edges()["twin.drive", "twin.servo"])
 
 
 def test_import_twin_loads_no_viewer_plotter_or_sympy():

@@ -2,7 +2,7 @@
 
 Both drives reduce to a piecewise-linear command force ``F_cmd(t)`` [N] on the table (and
 ``-F_cmd`` on the reaction mass), with the oil column ``-k4 Q4 - d4 Q4'`` always in parallel
-(`slide_force`, the one definition of the force along the slide):
+(`twin.force_elements.slide_force`, the one definition of the force along the slide):
 
 - ``"force"``: the paper's follower load, ``F_cmd = m_II a_ref(t)`` (Eq. (35)'s ``Q4*``, signed,
   not its absolute value; see ERRATA);
@@ -22,19 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .force_elements import slide_force
 from .records import G, MAX_GROUND_ACCELERATION, Record, RecordError, ReferenceMotion, reference_motion
 
 __all__ = ["DRIVES", "Drive", "make_drive", "slide_force"]
 
 DRIVES = ("force", "stroke", "servo")
-
-
-def slide_force(command, stroke, stroke_rate, oil_column_stiffness, oil_column_damping):
-    """The actuator's force on the table along the slide [N] (``-`` that on the reaction mass):
-    the command [N] with the oil column in parallel, ``F_cmd - k4 Q4 - d4 Q4'`` (Eq. (25)-(26)
-    with the elongation Q4, ERRATA); stroke Q4 [m], its rate [m/s], k4 [N/m], d4 [N s/m].
-    Scalars or arrays."""
-    return command - oil_column_stiffness * stroke - oil_column_damping * stroke_rate
 
 
 @dataclass(frozen=True, eq=False)

@@ -40,7 +40,7 @@ from typing import Mapping
 import numpy as np
 import scipy.linalg
 
-from .analysis.calibration import SOIL_PARAMETERS, soil_variant, vertical_elements
+from .force_elements.soil_parameters import SOIL_PARAMETERS, soil_variant, vertical_elements
 from .analysis.equilibrium import static_equilibrium
 from .drive import Drive, make_drive, slide_force
 from .dynamics import SLIDE_INDEX, Dynamics

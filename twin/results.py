@@ -15,7 +15,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .dynamics import SLIDE_INDEX, TABLE_JOINT
+from .dynamics import COORDINATES, SLIDE_INDEX, TABLE_JOINT, coordinates
 from .energy import EnergyAudit, energy_audit
 from .facility import Facility
 from .files import write_atomic, write_together
@@ -24,18 +24,6 @@ from .servo import ServoHistory
 from .specimens import SpecimenResponse, specimen_response
 
 __all__ = ["COORDINATES", "LimitCheck", "Peak", "Result", "coordinates", "format_limit_table"]
-
-COORDINATES = ("Q1", "Q2", "Q3", "Q4")
-_UNITS = {"Q1": "m", "Q2": "m", "Q3": "rad", "Q4": "m"}
-
-
-def coordinates(facility) -> list:
-    """``(name, unit)`` of each coordinate of ``facility``'s Q: Q1..Q4, then each further joint
-    by its URDF name, [m] for a prismatic joint, [rad] for a revolute one."""
-    model = facility.model
-    extra = [(model.names[j], "m" if model.joints[j].shortname().startswith("JointModelP") else "rad")
-             for j in range(TABLE_JOINT + 1, model.njoints)]
-    return [(name, _UNITS[name]) for name in COORDINATES] + extra
 
 
 @dataclass(frozen=True)

@@ -22,10 +22,10 @@ from dataclasses import replace
 import numpy as np
 
 from . import kernels
-from .analysis.equilibrium import static_equilibrium
-from .analysis.linearize import tuned_servo
-from .drive import make_drive, slide_force
-from .dynamics import SLIDE_INDEX
+from .analysis.linearize import tuned_servo  # the servo's tuning, bound for twin.servo.tuning (issue 18)
+from .drive import make_drive
+from .dynamics import SLIDE_INDEX, static_equilibrium
+from .force_elements import slide_force
 from .records import Record
 from .results import Result
 from .servo import ServoHistory, piston_force

@@ -7,7 +7,8 @@ for "least-squares identification"; `calibrate` does that with
 
 Parameters are named values; a *variant* function ``variant(facility, values) -> Facility``
 (module-level, so that it pickles for `twin.analysis.sweep`) turns them into a facility.
-The default, `soil_variant`, knows `SOIL_PARAMETERS`. Besides those, every run knows
+The default, `soil_variant`, knows `SOIL_PARAMETERS` (the soil's vocabulary, defined in
+`twin.force_elements.soil_parameters`). Besides those, every run knows
 `RUN_PARAMETERS`: ``scale`` (factor on the record) and initial offsets from the static
 equilibrium ``initial_Q1`` .. ``initial_Q4`` [m, m, rad, m] and ``initial_Q1_dot`` ..
 ``initial_Q4_dot`` [m/s, m/s, rad/s, m/s] (the settlement rotation of the paper's Section 4).
@@ -26,25 +27,14 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from ..force_elements import ElementSet
+from ..force_elements.soil_parameters import SOIL_PARAMETER_RANGES, SOIL_PARAMETERS, soil_variant, vertical_elements
 from ..simulation import simulate
 
 __all__ = [
     "PARAMETER_RANGES", "RUN_PARAMETERS", "SOIL_PARAMETERS", "SPECIMEN_PARAMETERS", "Calibration", "calibrate",
-    "run_with", "soil_variant", "specimen_variant", "target_values",
+    "run_with", "soil_variant", "specimen_variant", "target_values", "vertical_elements",
 ]
 
-SOIL_PARAMETERS = {
-    "horizontal_stiffness": "factor on every horizontal spring's stiffness [-]",
-    "vertical_stiffness": "factor on every vertical spring's stiffness [-]",
-    "horizontal_damping": "factor on every horizontal dashpot's damping [-]",
-    "vertical_damping": "factor on every vertical dashpot's damping [-]",
-    "stiffness_tilt": "linear variation of the vertical springs along the base, "
-                      "k_i ~ 1 + tilt x_i / max|x|, their total kept [-], in [-1, 1]",
-    "damping_tilt": "the same for the vertical dashpots [-], in [-1, 1]",
-    "oil_column_stiffness": "factor on the oil column's stiffness k4 [-]",
-    "oil_column_damping": "factor on the oil column's damping d4 [-]",
-}
 SPECIMEN_PARAMETERS = {
     "specimen_stiffness": "factor on the specimen's stiffnesses (every storey's, or the pier's) [-]",
     "specimen_damping_ratio": "the specimen's damping ratio [-], in [0, 1)",
@@ -55,40 +45,10 @@ RUN_PARAMETERS = ("scale",) + tuple(f"initial_{c}" for c in _COORDINATES) \
 
 # (lower, upper, typical magnitude) of the known parameters; typical sets the finite-difference
 # step and the scaling of the problem where the starting value is 0
-PARAMETER_RANGES = {name: (0.0, math.inf, 1.0) for name in SOIL_PARAMETERS}
-PARAMETER_RANGES.update(stiffness_tilt=(-1.0, 1.0, 1.0), damping_tilt=(-1.0, 1.0, 1.0), scale=(0.0, math.inf, 1.0),
-                        specimen_stiffness=(0.0, math.inf, 1.0), specimen_damping_ratio=(0.0, 0.99, 0.02))
+PARAMETER_RANGES = dict(SOIL_PARAMETER_RANGES, scale=(0.0, math.inf, 1.0), specimen_stiffness=(0.0, math.inf, 1.0),
+                        specimen_damping_ratio=(0.0, 0.99, 0.02))
 PARAMETER_RANGES.update({f"initial_{c}": (-math.inf, math.inf, 1e-4 if c == "Q3" else 1e-3) for c in _COORDINATES})
 PARAMETER_RANGES.update({f"initial_{c}_dot": (-math.inf, math.inf, 1e-3 if c == "Q3" else 1e-2) for c in _COORDINATES})
-
-
-def soil_variant(facility, values: Mapping[str, float]):
-    """``facility`` with its soil (and oil column) scaled by ``values`` (`SOIL_PARAMETERS`).
-
-    Elements are horizontal where ``|cos angle| >= |sin angle|``, vertical otherwise; a tilt
-    re-weights the vertical elements by ``1 + tilt x_i / max|x_i|`` and rescales them to keep
-    their total. The variant is checked like a new facility.
-    """
-    unknown = sorted(set(values) - set(SOIL_PARAMETERS))
-    if unknown:
-        raise ValueError(f"soil_variant: unknown parameter(s) {unknown}; expected some of "
-                         f"{sorted(SOIL_PARAMETERS)}")
-    for name in ("stiffness_tilt", "damping_tilt"):
-        if not -1.0 <= values.get(name, 0.0) <= 1.0:
-            raise ValueError(f"soil_variant: {name} = {values[name]!r} must be in [-1, 1] "
-                             "(else a coefficient turns negative)")
-    for name, value in values.items():
-        if "tilt" not in name and not (math.isfinite(value) and value >= 0):
-            raise ValueError(f"soil_variant: {name} = {value!r} must be finite and >= 0")
-    springs = _scaled(facility.springs, values.get("horizontal_stiffness", 1.0),
-                      values.get("vertical_stiffness", 1.0), values.get("stiffness_tilt", 0.0))
-    dashpots = _scaled(facility.dashpots, values.get("horizontal_damping", 1.0),
-                       values.get("vertical_damping", 1.0), values.get("damping_tilt", 0.0))
-    return facility.modified(
-        springs=springs, dashpots=dashpots,
-        oil_column_stiffness=facility.oil_column_stiffness * values.get("oil_column_stiffness", 1.0),
-        oil_column_damping=facility.oil_column_damping * values.get("oil_column_damping", 1.0),
-        note=f"twin.analysis.calibration.soil_variant: {dict(values)}")
 
 
 def specimen_variant(facility, values: Mapping[str, float]):
@@ -118,25 +78,6 @@ def specimen_variant(facility, values: Mapping[str, float]):
     kept = [e for e in built.joint_elements if not set(getattr(e, "joints", (getattr(e, "joint", None),))) & joints]
     return built.modified(joint_elements=(*kept, *new.joint_elements(built.gravity)), structure=new,
                           note=f"twin.analysis.calibration.specimen_variant: {own}")
-
-
-def vertical_elements(elements: ElementSet) -> np.ndarray:
-    """Which elements act closer to the vertical than to the horizontal (n_elements,) bool: those
-    the vertical factors and the tilt scale."""
-    return np.abs(np.sin(elements.angle)) > np.abs(np.cos(elements.angle))
-
-
-def _scaled(elements: ElementSet, horizontal: float, vertical: float, tilt: float) -> ElementSet:
-    is_vertical = vertical_elements(elements)
-    weight = np.where(is_vertical, vertical, horizontal).astype(float)
-    if tilt and is_vertical.any():
-        x = elements.position[is_vertical, 0]
-        k = elements.coefficient[is_vertical]
-        shape = 1.0 + tilt * x / max(np.abs(x).max(), 1e-300)
-        total = k.sum()
-        weight[is_vertical] *= shape * (total / (k * shape).sum() if total > 0 else 1.0)
-    rows = np.column_stack([elements.position, elements.angle, elements.coefficient * weight])
-    return ElementSet.from_rows(rows)
 
 
 def run_with(facility, record, values: Mapping[str, float], *, variant: Callable = soil_variant,

@@ -24,7 +24,7 @@ from typing import Mapping
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT, Dynamics
+from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT, Dynamics, state_vector
 from ..force_elements import ElementSet, HystereticSpring, JointDamping, JointElements, JointSpringDashpot, LinearSoil
 from .loader import read_config
 from .parameters import checked_parameters
@@ -320,15 +320,3 @@ def bundled_facilities() -> list[str]:
     """Names of the bundled facilities (the ``models/*.toml`` files), sorted."""
     return sorted(entry.name[:-len(".toml")] for entry in _models_folder().iterdir()
                   if entry.name.endswith(".toml"))
-
-
-def state_vector(value, name: str, size: int = 4) -> np.ndarray:
-    """``value`` as ``size`` finite floats, one per coordinate Q1, Q2, Q3, Q4, ..., or a
-    ValueError naming ``name``."""
-    v = np.asarray(value, dtype=float)
-    if v.shape != (size,):
-        coordinates = ", ".join(f"Q{i + 1}" for i in range(size))
-        raise ValueError(f"{name}: expected {size} values (one per {coordinates}), got shape {v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} = {v.tolist()}: values must be finite")
-    return v

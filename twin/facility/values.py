@@ -1,13 +1,12 @@
-"""The facility's value types and its error, shared by the `Facility` class and its readers."""
+"""The facility's value types, shared by the `Facility` class and its readers, and its error
+(`twin.errors`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..errors import FacilityError
+
 __all__ = ["FacilityError", "Limits", "Sensor", "Specimen"]
-
-
-class FacilityError(ValueError):
-    """A facility file or parameter is malformed or non-physical; the message names it."""
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ paper's Q1', Q2' are world-frame, so ``Q1'', Q2'' = R (a_body + omega x v_body)`
 joint (the slide, a specimen's) has one coordinate, the same in both conventions. The soil's
 resultant enters as an external force on the reaction mass (``fext`` is a spatial force in the
 joint's frame about its origin, which is the centre of gravity); the actuator with the oil
-column (`twin.drive.slide_force`) and any joint forces enter as joint forces.
+column (`twin.force_elements.slide_force`) and any joint forces enter as joint forces.
 """
 from __future__ import annotations
 
@@ -16,11 +16,10 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .drive import slide_force
-from .force_elements import soil_dissipation, soil_wrench
+from ..force_elements import slide_force, soil_dissipation, soil_wrench
 
 __all__ = ["Dynamics", "REACTION_MASS_JOINT", "SLIDE_INDEX", "TABLE_JOINT", "inverse_dynamics",
-           "pinocchio_configuration", "to_body", "to_world"]
+           "pinocchio_configuration", "pinocchio_velocity", "to_body", "to_world"]
 
 # Pinocchio's joint ids of the facility's chain (0 is the universe): the planar joint carries
 # the reaction mass (Q1..Q3 at velocity indices 0..2), the prismatic slide the table (Q4 at

@@ -1,0 +1,79 @@
+"""The soil's vocabulary: the names of its parameters (factors on the springs, dashpots and oil
+column, and the vertical elements' tilt), their ranges, which elements are vertical, and
+`soil_variant`, which turns values of them into a facility. Calibration, sensitivity, sweeps
+and the estimator all read them here.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from .soil import ElementSet
+
+__all__ = ["SOIL_PARAMETERS", "SOIL_PARAMETER_RANGES", "soil_variant", "vertical_elements"]
+
+SOIL_PARAMETERS = {
+    "horizontal_stiffness": "factor on every horizontal spring's stiffness [-]",
+    "vertical_stiffness": "factor on every vertical spring's stiffness [-]",
+    "horizontal_damping": "factor on every horizontal dashpot's damping [-]",
+    "vertical_damping": "factor on every vertical dashpot's damping [-]",
+    "stiffness_tilt": "linear variation of the vertical springs along the base, "
+                      "k_i ~ 1 + tilt x_i / max|x|, their total kept [-], in [-1, 1]",
+    "damping_tilt": "the same for the vertical dashpots [-], in [-1, 1]",
+    "oil_column_stiffness": "factor on the oil column's stiffness k4 [-]",
+    "oil_column_damping": "factor on the oil column's damping d4 [-]",
+}
+# (lower, upper, typical magnitude) of each; typical sets a finite-difference step and the
+# problem's scaling where the starting value is 0
+SOIL_PARAMETER_RANGES = {name: (-1.0, 1.0, 1.0) if name.endswith("_tilt") else (0.0, math.inf, 1.0)
+                         for name in SOIL_PARAMETERS}
+
+
+def soil_variant(facility, values: Mapping[str, float]):
+    """``facility`` with its soil (and oil column) scaled by ``values`` (`SOIL_PARAMETERS`).
+
+    Elements are horizontal where ``|cos angle| >= |sin angle|``, vertical otherwise; a tilt
+    re-weights the vertical elements by ``1 + tilt x_i / max|x_i|`` and rescales them to keep
+    their total. The variant is checked like a new facility.
+    """
+    unknown = sorted(set(values) - set(SOIL_PARAMETERS))
+    if unknown:
+        raise ValueError(f"soil_variant: unknown parameter(s) {unknown}; expected some of "
+                         f"{sorted(SOIL_PARAMETERS)}")
+    for name in ("stiffness_tilt", "damping_tilt"):
+        if not -1.0 <= values.get(name, 0.0) <= 1.0:
+            raise ValueError(f"soil_variant: {name} = {values[name]!r} must be in [-1, 1] "
+                             "(else a coefficient turns negative)")
+    for name, value in values.items():
+        if "tilt" not in name and not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"soil_variant: {name} = {value!r} must be finite and >= 0")
+    springs = _scaled(facility.springs, values.get("horizontal_stiffness", 1.0),
+                      values.get("vertical_stiffness", 1.0), values.get("stiffness_tilt", 0.0))
+    dashpots = _scaled(facility.dashpots, values.get("horizontal_damping", 1.0),
+                       values.get("vertical_damping", 1.0), values.get("damping_tilt", 0.0))
+    return facility.modified(
+        springs=springs, dashpots=dashpots,
+        oil_column_stiffness=facility.oil_column_stiffness * values.get("oil_column_stiffness", 1.0),
+        oil_column_damping=facility.oil_column_damping * values.get("oil_column_damping", 1.0),
+        note=f"twin.force_elements.soil_variant: {dict(values)}")
+
+
+def vertical_elements(elements: ElementSet) -> np.ndarray:
+    """Which elements act closer to the vertical than to the horizontal (n_elements,) bool: those
+    the vertical factors and the tilt scale."""
+    return np.abs(np.sin(elements.angle)) > np.abs(np.cos(elements.angle))
+
+
+def _scaled(elements: ElementSet, horizontal: float, vertical: float, tilt: float) -> ElementSet:
+    is_vertical = vertical_elements(elements)
+    weight = np.where(is_vertical, vertical, horizontal).astype(float)
+    if tilt and is_vertical.any():
+        x = elements.position[is_vertical, 0]
+        k = elements.coefficient[is_vertical]
+        shape = 1.0 + tilt * x / max(np.abs(x).max(), 1e-300)
+        total = k.sum()
+        weight[is_vertical] *= shape * (total / (k * shape).sum() if total > 0 else 1.0)
+    rows = np.column_stack([elements.position, elements.angle, elements.coefficient * weight])
+    return ElementSet.from_rows(rows)
