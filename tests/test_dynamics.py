@@ -287,3 +287,12 @@ def test_soil_potential_closed_form_matches_the_elements(rng):
     per_element = 0.5 * (facility.springs.coefficient * elongation(facility.springs, q) ** 2).sum(axis=1)
     np.testing.assert_allclose(soil_potential(facility.spring_sums, q), per_element, rtol=1e-10,
                                atol=1e-12 * per_element.max())
+
+
+def test_equilibrium_not_reached_is_a_facility_error(eucentre):
+    # the model's equilibrium (twin.dynamics) raises the facility's error, from twin.errors
+    with pytest.raises(twin.FacilityError, match=r": no static equilibrium found \(residual .* N after 1 "
+                                                 r"Newton steps\)"):
+        twin.static_equilibrium(eucentre, max_iterations=1)
+    with pytest.raises(ValueError, match="max_iterations = 0 must be an integer >= 1"):
+        twin.static_equilibrium(eucentre, max_iterations=0)

@@ -7,9 +7,10 @@ from scipy.signal import StateSpace, lsim
 
 import twin
 from conftest import central_difference, column_error
-from twin.analysis.linearize import acceleration_jacobian, linearize
+from twin.analysis.linearize import linearize
 from twin.drive import make_drive
 from twin.dynamics import Dynamics
+from twin.dynamics.linear import acceleration_jacobian, mechanical_linearization
 from twin.records import Record
 from twin.sensors import point_kinematics
 
@@ -95,12 +96,15 @@ def test_linear_model_reproduces_the_nonlinear_twin_in_time(eucentre):
 
 
 def test_bad_arguments_are_named(eucentre):
-    with pytest.raises(ValueError, match="drive = 'hydraulic'"):
-        linearize(eucentre, drive="hydraulic")
     with pytest.raises(ValueError, match=r"q: expected 4 values \(one per Q1, Q2, Q3, Q4\), got shape \(2,\)"):
         linearize(eucentre, q=[0.0, 0.0])
     with pytest.raises(ValueError, match="output 'Z_acc_x'"):
         linearize(eucentre).output_index("Z_acc_x")
+    with pytest.raises(ValueError, match=r"drive = 'hydraulic': expected one of \('force', 'stroke', 'servo'\)"):
+        linearize(eucentre, drive="hydraulic")
+    # the model's own linearisation knows no servo: the dispatcher does
+    with pytest.raises(ValueError, match=r"drive = 'servo': expected one of \('force', 'stroke'\)"):
+        mechanical_linearization(eucentre, drive="servo")
 
 
 def test_joints_below_the_table_from_a_hand_written_urdf(eucentre):

@@ -28,6 +28,8 @@ def static_equilibrium(facility, *, start=None, max_iterations: int = 50) -> np.
     ``start`` (default 0). Raises FacilityError when no equilibrium exists (e.g. a table with
     no oil column on a tilted reaction mass).
     """
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
+        raise ValueError(f"static_equilibrium: max_iterations = {max_iterations!r} must be an integer >= 1")
     dyn = Dynamics(facility)
     elements = facility.resolved_elements
     nv = facility.model.nv

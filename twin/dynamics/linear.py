@@ -4,8 +4,9 @@
 State ``x = (dQ (nv), Q' (nv), z (n_internal))``, laid out as `twin.kernels.StateLayout`: the
 deviation of Q1..Q4 and of any further joint's coordinate (a specimen's) from the operating
 point, their rates, then the joint elements' internal states (a `twin.HystereticSpring`'s
-Bouc-Wen variable z, linearised on the elastic branch where a run starts, z = A u). ``x' = A x + B u``, outputs
-``y = C x + D u``; the states are named per model (`LinearModel.state_names`).
+Bouc-Wen variable z, linearised on the elastic branch where a run starts, z = A u).
+``x' = A x + B u``, outputs ``y = C x + D u``; the states are named per model
+(`LinearModel.state_names`).
 
 Inputs. ``drive="force"``: ``u = F``, the actuator's command force [N] (+F on the table,
 -F on the reaction mass, the oil column -k4 Q4 - d4 Q4' in parallel). ``drive="stroke"``: the
@@ -28,8 +29,8 @@ every further joint has one coordinate, the same in both conventions. The soil e
 planar joint's generalised force ``(R^T f, m_z)``, which equals the local-frame external wrench
 `twin.dynamics.Dynamics` passes.
 
-`mechanical_linearization` builds the model; the servo drive's plant and digital loop build on
-its rows (`twin.analysis.linearize`, which holds the `twin.linearize` dispatcher).
+`mechanical_linearization` builds the model (`twin.linearize` dispatches the force and stroke
+drives to it); the servo drive's plant and digital loop build on its rows.
 """
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ class LinearModel:
     (`twin.force_elements.JointElements.settled`). ``mass_matrix``
     (nv x nv) is the generalised mass on Q at the operating point [kg, kg m, kg m^2], for
     energy shares. ``servo_start``: the servo plant's servo states there (x [-], x' [1/s], p_A,
-    p_B [Pa], `twin.analysis.linearize.servo_plant`), None for the force and stroke drives.
+    p_B [Pa]), None for the force and stroke drives.
     """
 
     A: np.ndarray
@@ -155,8 +156,6 @@ def mechanical_linearization(facility, *, drive: str = "force", q=None, qd=None,
                        output_names=tuple(names), output_units=tuple(units),
                        operating_point=np.concatenate([q, qd]), mass_matrix=jac.mass_matrix,
                        state_names=x_names, state_units=x_units)
-
-
 
 
 def _mechanical_rows(facility, jac, q, qd, n_extra):
