@@ -42,13 +42,12 @@ def soil_variant(facility, values: Mapping[str, float]):
     if unknown:
         raise ValueError(f"soil_variant: unknown parameter(s) {unknown}; expected some of "
                          f"{sorted(SOIL_PARAMETERS)}")
-    for name in ("stiffness_tilt", "damping_tilt"):
-        if not -1.0 <= values.get(name, 0.0) <= 1.0:
-            raise ValueError(f"soil_variant: {name} = {values[name]!r} must be in [-1, 1] "
-                             "(else a coefficient turns negative)")
     for name, value in values.items():
-        if "tilt" not in name and not (math.isfinite(value) and value >= 0):
-            raise ValueError(f"soil_variant: {name} = {value!r} must be finite and >= 0")
+        low, high, _ = SOIL_PARAMETER_RANGES[name]
+        if not (math.isfinite(value) and low <= value <= high):
+            bounds = f"in [{low:g}, {high:g}] (else a coefficient turns negative)" if math.isfinite(high) \
+                else "finite and >= 0"
+            raise ValueError(f"soil_variant: {name} = {value!r} must be {bounds}")
     springs = _scaled(facility.springs, values.get("horizontal_stiffness", 1.0),
                       values.get("vertical_stiffness", 1.0), values.get("stiffness_tilt", 0.0))
     dashpots = _scaled(facility.dashpots, values.get("horizontal_damping", 1.0),
