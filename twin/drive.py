@@ -98,7 +98,7 @@ def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float =
                           f"{MAX_GROUND_ACCELERATION / G:g} g)")
     ref = reference_motion(record, scale=scale, baseline=baseline)
     if kind == "servo":
-        from .servo import ServoDrive
+        from .servo.drive import ServoDrive
 
         return ServoDrive("servo", facility.servo, ref, tuple(float(v) for v in facility.table_offset))
     if kind == "force":

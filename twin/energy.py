@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .force_elements import soil_potential
-from .kernels.state import ENERGY_CHANNELS
+from .kernels.state import ENERGY_CHANNELS, HYDRAULIC_CHANNELS
 
 __all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "HYDRAULIC_ROUND_OFF", "energy_audit"]
 
@@ -135,7 +135,7 @@ def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:
     terms = (kinetic, strain, gravity_work, work["actuator_work"], work["soil_dashpots"], work["joint_dashpots"],
              work["hysteresis"])
     scale = float(max(np.abs(term).max() for term in terms))
-    hydraulic = {name: work[name] for name in ENERGY_CHANNELS[4:]}
+    hydraulic = {name: work[name] for name in HYDRAULIC_CHANNELS}
     hydraulic_residual = np.zeros_like(kinetic)
     if np.any(hydraulic["hydraulic_supply"] != 0.0):  # the servo drive's ledger
         hydraulic_residual = (hydraulic["hydraulic_supply"] - hydraulic["valve_throttling"] - hydraulic["leakage"]

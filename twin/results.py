@@ -20,7 +20,7 @@ from .energy import EnergyAudit, energy_audit
 from .facility import Facility
 from .files import write_atomic, write_together
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
-from .servo import ServoHistory
+from .servo.history import ServoHistory
 from .specimens import SpecimenResponse, specimen_response
 
 __all__ = ["COORDINATES", "LimitCheck", "Peak", "Result", "coordinates", "format_limit_table"]

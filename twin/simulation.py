@@ -23,12 +23,13 @@ import numpy as np
 
 from . import kernels
 from .analysis.equilibrium import static_equilibrium
-from .analysis.linearize import tuned_servo
+from .servo.tuning import tuned_servo
 from .drive import make_drive, slide_force
 from .dynamics import SLIDE_INDEX
 from .records import Record
 from .results import Result
-from .servo import ServoHistory, piston_force
+from .servo.history import ServoHistory
+from .servo.hydraulics import ServoState, piston_force
 
 __all__ = ["DEFAULT_ATOL_SCALE", "simulate"]
 
@@ -123,7 +124,8 @@ def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0
     servo = None
     if layout.n_servo:
         states = run.states[:, layout.servo]
-        actuator_force = piston_force(the_drive.servo, qd[:, SLIDE_INDEX], states[:, 2], states[:, 3])
+        chambers = ServoState(*states.T)
+        actuator_force = piston_force(the_drive.servo, qd[:, SLIDE_INDEX], chambers.pressure_a, chambers.pressure_b)
         servo = ServoHistory.of_run(the_drive.servo, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], states, run.command,
                                     run.peaks)
     else:

@@ -27,47 +27,24 @@ every further joint has one coordinate, the same in both conventions. The soil e
 planar joint's generalised force ``(R^T f, m_z)``, which equals the local-frame external wrench
 `twin.dynamics.Dynamics` passes.
 
-The servo drive (``drive="servo"``, `servo_plant` and `servo_closed_loop`): the servo drive's digital closed loop, linearised: the plant (`twin.analysis.linearize.servo_plant`)
-sampled with the controller's zero-order hold and valve delay, the controller
-(`twin.servo.controller_command` with its pressure high-pass) around it.
-
-At tick ``k`` (``t_k = k T``, ``T = 1 / controller_rate``) the controller reads the plant's
-state ``x_k``: stroke ``d`` (dQ4), rate ``v`` (Q4'), the table's absolute acceleration ``a``
-(the ``table_acc_x`` output, no feedthrough: the command reaches Q'' only through the spool)
-and the differential pressure ``p = p_A - p_B``. The backward-Euler high-pass
-``y_k = alpha (y_(k-1) + p_k - p_(k-1))`` (`twin.servo.highpass_step`) is carried by one state,
-``h_k = y_k - p_k``: ``y_k = alpha (h_(k-1) + p_k)``, ``h_k = alpha h_(k-1) + (alpha - 1) p_k``.
-The command ``u_k`` (`twin.servo.controller_command`, then `twin.servo.flow_compensation`, a
-gain at null: `_compensation_gain`; unsaturated) reaches the spool
-``tau = valve_delay = n T + e`` later (``0 <= e < T``) and is held to the next one's arrival,
-so over ``[t_k, t_(k+1))`` the spool sees ``u_(k-n-1)`` for ``e`` and ``u_(k-n)`` after it:
-
-    x_(k+1) = Phi x_k + Gamma_0 u_(k-n) + Gamma_1 u_(k-n-1),
-    Phi = e^(A T),  Gamma_0 = int_0^(T-e) e^(A s) ds B,  Gamma_1 = e^(A (T-e)) int_0^e e^(A s) ds B
-
-(the split of the zero-order hold's integral; ``Gamma_1 = 0`` when e = 0), the past commands
-``u_(k-1) .. u_(k-L)`` (``L = n``, or ``n + 1`` when e > 0) kept as delay states. The closed loop's
-state is ``(x_k, h_(k-1), u_(k-1), .., u_(k-L))``, its input the reference generator's
-``r_k = (d_r [m], v_r [m/s], a_r [m/s^2], j_r [m/s^3])`` at the tick (`twin.servo.reference_at`),
-its outputs the plant's at the tick and the command ``valve_command`` [-].
+The servo drive (``drive="servo"``): its digital closed loop, linearised, is
+`twin.servo.loop`'s (`twin.servo.tuning.servo_closed_loop`), whose names this module re-exports.
 """
 from __future__ import annotations
 
-import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import expm, matrix_balance
 
 from ..drive import slide_force
 from ..dynamics import SLIDE_INDEX, pinocchio_configuration, pinocchio_velocity
 from ..facility import state_vector
 from ..specimens import ShearFrame, plate_point
 from ..force_elements import JointElements, joint_coordinate, soil_wrench_jacobian
-from ..kernels.state import SERVO_STATES
-from ..servo import ServoGains, analytic_gains, flow_compensation, friction_slope, highpass_alpha, orifice, servo_start
+from ..servo.loop import REFERENCE_INPUTS, SERVO_OUTPUTS, DiscreteLinearModel, reference_vector, sampled_plant, servo_plant
+from ..servo.tuning import TUNING_BAND, default_tuning, servo_closed_loop, tuned_servo
 from .equilibrium import static_equilibrium
 
 __all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "LinearModel", "REFERENCE_INPUTS",
@@ -75,8 +52,6 @@ __all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "Linear
            "sampled_plant", "servo_closed_loop", "servo_plant", "state_names", "tuned_servo"]
 
 INPUT_NAMES = {"force": ("F",), "stroke": ("r", "r_dot")}
-# The servo plant's outputs beside `_output_rows`' (`servo_plant`).
-SERVO_OUTPUTS = ("valve_opening", "pressure_a", "pressure_b", "actuator_force", "flow_a", "flow_b")
 _QUARTER_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 
@@ -197,82 +172,6 @@ def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force
                        output_names=tuple(names), output_units=tuple(units),
                        operating_point=np.concatenate([q, qd]), mass_matrix=jac.mass_matrix,
                        state_names=x_names, state_units=x_units)
-
-
-def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> LinearModel:
-    """The servo drive's continuous plant about the start of a run (`twin.servo.servo_start`:
-    static equilibrium at rest, spool closed, chambers at mid-pressure +- half the holding
-    difference), input the held valve command ``u`` [-] (``drive = "valve"``).
-
-    State: the mechanical one (`linearize`'s, without the oil column k4, d4: the chambers are
-    the servo's) followed by `twin.kernels.state.SERVO_STATES` (spool x [-], x' [1/s], p_A, p_B
-    [Pa]), every one the deviation from the start. Outputs: `linearize`'s, then the spool
-    opening, both pressures, the piston's force on the table (``actuator_force`` [N]) and the
-    valve's flows into the chambers (``flow_a``, ``flow_b`` [m^3/s]), as `twin.Result.channels`.
-
-    The linearised actuator (`twin.servo.servo_rates`):
-
-    - spool ``x'' = w_v^2 (u - x) - 2 zeta_v w_v x'``;
-    - flow gain of each chamber at x = 0: the critically centred valve's two lands meet there
-      with one-sided gains ``K_v phi(P_s - p_A)`` (x > 0) and ``K_v phi(p_A - P_r)`` (x < 0),
-      equal only at symmetric pressures; the model takes their mean, the gain a zero-mean
-      opening sees (the first harmonic of a small oscillation about null, and what a central
-      difference gives); at the holding pressures they differ by ~ holding / (P_s - P_r);
-    - pressure-flow coefficient: the lands pass Q = K_v x phi(dp), so dQ/dp = 0 at x = 0
-      (phi's laminar transition p_t only shapes phi itself); leakage ``C_l``; the relief and
-      anti-cavitation valves are shut (start pressures strictly between P_r and P_s, else a
-      ValueError);
-    - chambers ``p_A' = beta / V_A (Q_A - A Q4' - C_l (p_A - p_B))``, ``V_A = V_0 + A Q4``,
-      with the volume's derivative (the holding difference leaks: ``dp_A'/dQ4 = beta A C_l
-      (p_A - p_B) / V_A^2``), B mirrored;
-    - piston force ``A (p_A - p_B) - c_eq Q4'``, ``c_eq`` = `twin.servo.friction_slope`: the
-      seals' tanh at rest (``c_v + F_c / v_f``), or its statistical linearisation at a stroke
-      rate of standard deviation ``stroke_rate_rms`` [m/s].
-
-    ``servo``: a `twin.Servo` (default the facility's).
-    """
-    servo = facility.servo if servo is None else servo
-    if servo is None:
-        raise ValueError(f"linearize: drive = 'servo': {facility.name} has no [servo] section")
-    nv = facility.model.nv
-    q, qd = static_equilibrium(facility), np.zeros(nv)
-    _, (_, _, pa, pb) = servo_start(facility, servo, q)
-    Ps, Pr, area, V0, beta, Kv, Cl, wv, zv, cv, Fc, vf, pt2, _, _ = servo.numbers()
-    for name, p in (("p_A", pa), ("p_B", pb)):
-        if not Pr < p < Ps:
-            raise ValueError(f"linearize: drive = 'servo': the start's {name} = {p:.6g} Pa lies outside the "
-                             f"return and supply pressures ({Pr:g}, {Ps:g}) Pa (the holding force exceeds the stall force)")
-    jac = acceleration_jacobian(facility, q, qd, area * (pa - pb), oil_column=False)
-    A = _mechanical_rows(facility, jac, q, qd, 4)
-    o = A.shape[0] - 4  # the servo's states
-    force = np.zeros(A.shape[0])  # d(piston force)/d(state)
-    force[nv + SLIDE_INDEX] = -friction_slope(servo, stroke_rate_rms)
-    force[o + 2], force[o + 3] = area, -area
-    A[nv:2 * nv] += np.outer(jac.d_dforce, force)
-    A[o, o + 1] = 1.0
-    A[o + 1, o:o + 2] = -wv * wv, -2.0 * zv * wv
-    stroke, leak = float(q[SLIDE_INDEX]), Cl * (pa - pb)
-    gain_a = 0.5 * Kv * (orifice(Ps - pa, pt2) + orifice(pa - Pr, pt2))
-    gain_b = -0.5 * Kv * (orifice(pb - Pr, pt2) + orifice(Ps - pb, pt2))
-    for row, volume, side, gain in ((o + 2, V0 + area * stroke, 1.0, gain_a), (o + 3, V0 - area * stroke, -1.0, gain_b)):
-        c = beta / volume  # p' = c (Q + side (-A Q4' - leak)), d(1/V)/dQ4 = -side A / V^2
-        A[row, SLIDE_INDEX] = c * area / volume * leak
-        A[row, nv + SLIDE_INDEX] = -side * c * area
-        A[row, o] = c * gain
-        A[row, o + 2:o + 4] = -side * c * Cl, side * c * Cl
-    B = np.zeros((A.shape[0], 1))
-    B[o + 1, 0] = wv * wv
-    names, units, C, D = _outputs(facility, q, qd, jac.qdd, A, np.zeros((nv, 1)))
-    servo_rows = np.zeros((6, A.shape[0]))
-    servo_rows[0, o], servo_rows[1, o + 2], servo_rows[2, o + 3] = 1.0, 1.0, 1.0
-    servo_rows[3] = force
-    servo_rows[4, o], servo_rows[5, o] = gain_a, gain_b
-    x_names, x_units = state_names(facility)
-    return LinearModel(A=A, B=B, C=np.vstack([C, servo_rows]), D=np.vstack([D, np.zeros((4, 1))]), drive="valve",
-                       input_names=("u",), output_names=(*names, *SERVO_OUTPUTS),
-                       output_units=(*units, "1", "Pa", "Pa", "N", "m^3/s", "m^3/s"), operating_point=np.concatenate([q, qd]),
-                       mass_matrix=jac.mass_matrix, state_names=(*x_names, *SERVO_STATES),
-                       state_units=(*x_units, "1", "1/s", "Pa", "Pa"), servo_start=(0.0, 0.0, pa, pb))
 
 
 def _mechanical_rows(facility, jac, q, qd, n_extra):
@@ -508,228 +407,3 @@ def _point_rows(q, qd, qdd, p, riding):
         acc[:, 2 * nv + k] = ex
     value = np.asarray(qdd[:2]) + wd * J @ Rp - w * w * Rp + 2 * w * J @ pd + pdd
     return vel, acc, value
-
-
-# --------------------------------------------------------------------------- the servo's closed loop
-
-# The closed loop's inputs: the reference generator's signals and their units.
-REFERENCE_INPUTS = (("d_r", "m"), ("v_r", "m/s"), ("a_r", "m/s^2"), ("j_r", "m/s^3"))
-
-
-@dataclass(frozen=True)
-class DiscreteLinearModel:
-    """``x_(k+1) = A x_k + B r_k``, ``y_k = C x_k + D r_k`` at the ticks ``t_k = k dt`` [s].
-
-    Inputs `REFERENCE_INPUTS`; states, inputs and outputs named (``state_names`` with
-    ``state_units``, ``output_names`` with ``output_units``), the plant's outputs as
-    `LinearModel`'s (deviations from the start of a run) and ``valve_command`` [-]. ``plant``:
-    the continuous `LinearModel` that was sampled (its ``mass_matrix``, ``operating_point``).
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    dt: float
-    input_names: tuple
-    input_units: tuple
-    output_names: tuple
-    output_units: tuple
-    state_names: tuple
-    state_units: tuple
-    plant: LinearModel
-    drive: str = "servo"
-
-    @property
-    def nv(self) -> int:
-        """Number of coordinates Q."""
-        return self.plant.nv
-
-    @property
-    def mass_matrix(self) -> np.ndarray:
-        return self.plant.mass_matrix
-
-    @property
-    def coordinate_names(self) -> tuple:
-        return self.plant.coordinate_names
-
-    def output_index(self, name: str) -> int:
-        """Row of output ``name`` in C and D; a clear error for an unknown one."""
-        return output_index(self.output_names, name)
-
-    def transfer(self, frequency, outputs) -> np.ndarray:
-        """``C (z I - A)^-1 B + D`` at ``z = exp(i w dt)``, ``frequency`` (n_f,) [Hz]: (n_f x
-        len(outputs) x 4) complex, output unit per reference input unit. Solved on the balanced
-        realisation (`_state_scale`): unbalanced, the pressures' pascals beside the spool's
-        unit opening cost up to 1e-6 of a small response (measured against 40 digits)."""
-        rows = [self.output_index(n) for n in outputs]
-        scale = _state_scale(self.A)
-        A = self.A * scale[None, :] / scale[:, None]
-        B, C, D = self.B / scale[:, None], self.C[rows] * scale[None, :], self.D[rows]
-        n = A.shape[0]
-        out = np.empty((len(frequency), len(rows), B.shape[1]), dtype=complex)
-        for i, f in enumerate(frequency):
-            z = np.exp(2j * math.pi * f * self.dt)
-            out[i] = C @ np.linalg.solve(z * np.eye(n) - A, B) + D
-        return out
-
-
-def reference_vector(frequency) -> np.ndarray:
-    """``(d_r, v_r, a_r, j_r)`` per unit of a sinusoidal reference acceleration ``e^(i w t)``
-    at ``frequency`` (n_f,) [Hz] > 0: ``(1 / (i w)^2, 1 / (i w), 1, i w)`` (n_f x 4)."""
-    s = 2j * math.pi * np.asarray(frequency, dtype=float)
-    return np.column_stack([1 / (s * s), 1 / s, np.ones_like(s), s])
-
-
-def sampled_plant(plant: LinearModel, dt: float, delay: float = 0.0):
-    """``(Phi, Gamma_0, Gamma_1, n)`` of ``plant`` (input: the held command) sampled every ``dt``
-    [s] with the command arriving ``delay = n dt + e`` [s] after its tick (module docstring):
-    each from the exponential of the augmented matrix ``[[A, B], [0, 0]]``; the states are
-    scaled to a common size first (a diagonal similarity: pressures in Pa beside a spool of
-    order 1) and back after."""
-    n_whole = int(math.floor(delay / dt + 1e-9))
-    fraction = max(delay - n_whole * dt, 0.0)
-    if fraction <= 1e-9 * dt:
-        fraction = 0.0
-    n, m = plant.B.shape
-    scale = _state_scale(plant.A)
-    A = plant.A * scale[None, :] / scale[:, None]
-    B = plant.B / scale[:, None]
-
-    def hold(span):
-        block = np.zeros((n + m, n + m))
-        block[:n, :n], block[:n, n:] = A * span, B * span
-        e = expm(block)
-        return e[:n, :n], e[:n, n:]
-
-    late, gamma_late = hold(dt - fraction)  # e^(A (T-e)), int_0^(T-e) e^(A s) ds B
-    phi = late @ hold(fraction)[0] if fraction else late
-    gamma_early = late @ hold(fraction)[1] if fraction else np.zeros((n, m))
-    back = np.diag(scale)
-    inverse = np.diag(1.0 / scale)
-    return back @ phi @ inverse, back @ gamma_late, back @ gamma_early, n_whole
-
-
-def _state_scale(A) -> np.ndarray:
-    """Per-state scale factors balancing ``A``'s rows and columns (scipy's ``matrix_balance``,
-    permutation off): powers of two, so the similarity is exact in floating point."""
-    _, (scale, _) = matrix_balance(A, permute=False, separate=True)
-    return scale
-
-
-def _compensation_gain(servo, plant) -> float:
-    """d u / d u_law of `twin.servo.flow_compensation` at null under the start's holding
-    difference: its two branches' mean (as the lands' gains in `servo_plant`), 1 + O((dp /
-    span)^2); 1 with the compensation off."""
-    if not servo.flow_compensation:
-        return 1.0
-    span = servo.supply_pressure - servo.return_pressure
-    holding = plant.servo_start[2] - plant.servo_start[3]
-    return 0.5 * (flow_compensation(1.0, holding, span) - flow_compensation(-1.0, holding, span))
-
-
-def servo_closed_loop(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> DiscreteLinearModel:
-    """The linearised digital closed loop of ``facility``'s servo drive (module docstring):
-    `servo_plant` sampled at the controller's rate with its valve delay, the controller with
-    ``servo``'s gains (default the facility's `twin.Servo`; `default_tuning`'s when it gives
-    none); the seals' friction linearised at ``stroke_rate_rms`` [m/s] (`servo_plant`)."""
-    servo = tuned_servo(facility, servo)
-    plant = servo_plant(facility, servo, stroke_rate_rms=stroke_rate_rms)
-    dt = 1.0 / servo.controller_rate
-    phi, gamma0, gamma1, n_whole = sampled_plant(plant, dt, servo.valve_delay)
-    n_delay = n_whole + (1 if np.any(gamma1) else 0)
-    nx, nv = plant.A.shape[0], plant.nv
-    Kd, Kv, Ka, Kvf, Kaf, Kjf, Kdp = servo.gains.as_tuple()
-    alpha = highpass_alpha(servo)
-    gain = _compensation_gain(servo, plant)
-    stroke, rate = np.eye(nx)[SLIDE_INDEX], np.eye(nx)[nv + SLIDE_INDEX]
-    acceleration = plant.C[plant.output_index("table_acc_x")]
-    pressure = plant.C[plant.output_index("pressure_a")] - plant.C[plant.output_index("pressure_b")]
-    n = nx + 1 + n_delay
-    h = nx  # the high-pass's state; the past commands u_(k-1) .. follow it
-    # u_k = F X_k + K r_k
-    F = np.zeros(n)
-    F[:nx] = -gain * (Kd * stroke + Kv * rate + Ka * acceleration + Kdp * alpha * pressure)
-    F[h] = -gain * Kdp * alpha
-    K = gain * np.array([Kd, Kv + Kvf, Ka + Kaf, Kjf])
-    # X_(k+1) = A_o X_k + B_o u_k
-    A_open = np.zeros((n, n))
-    B_open = np.zeros(n)
-    A_open[:nx, :nx] = phi
-    A_open[h, :nx] = (alpha - 1.0) * pressure
-    A_open[h, h] = alpha
-    for lag, gamma in ((n_whole, gamma0[:, 0]), (n_whole + 1, gamma1[:, 0])):
-        if lag == 0:
-            B_open[:nx] += gamma
-        elif lag <= n_delay:
-            A_open[:nx, nx + lag] += gamma
-    if n_delay:
-        B_open[nx + 1] = 1.0
-        A_open[nx + 2:n, nx + 1:n - 1] = np.eye(n_delay - 1)
-    C = np.zeros((plant.C.shape[0] + 1, n))
-    C[:-1, :nx] = plant.C
-    C[-1] = F
-    D = np.zeros((C.shape[0], 4))
-    D[-1] = K
-    lags = tuple(f"valve_command_{j}" for j in range(1, n_delay + 1))
-    return DiscreteLinearModel(
-        A=A_open + np.outer(B_open, F), B=np.outer(B_open, K), C=C, D=D, dt=dt,
-        input_names=tuple(name for name, _ in REFERENCE_INPUTS), input_units=tuple(u for _, u in REFERENCE_INPUTS),
-        output_names=(*plant.output_names, "valve_command"), output_units=(*plant.output_units, "1"),
-        state_names=(*plant.state_names, "pressure_highpass", *lags),
-        state_units=(*plant.state_units, "Pa", *("1",) * n_delay), plant=plant)
-
-
-# --------------------------------------------------------------------------- the servo's tuning
-
-TUNING_BAND = (0.5, 15.0)
-"""Band [Hz] over which `default_tuning` fits the feed-forwards: the records' strong band."""
-
-
-def default_tuning(facility, servo=None, *, damping: float = 0.7, displacement_bandwidth: float = 1.0,
-                   band=TUNING_BAND) -> ServoGains:
-    """Gains for ``servo`` on ``facility`` (default its own `twin.Servo`) from the linear model
-    of the loop: the differential-pressure and displacement gains of `twin.servo.analytic_gains`
-    (the oil-column pair at ``damping`` [-], a ``displacement_bandwidth`` [Hz] stroke loop on a
-    rigid model), then the three feed-forwards (velocity, acceleration, jerk) that bring the full
-    closed loop's table acceleration per reference acceleration (`servo_closed_loop`: valve,
-    chambers, soil, the hold and the sampling) closest to 1 over ``band`` [Hz], by linear least
-    squares: they enter the loop's input matrix only, so the response is affine in them. For
-    EUCENTRE |H| stays within 0.91-1.03 over 1-10 Hz (the rigid model's own feed-forwards:
-    1.01-1.16). Run it again for another facility, payload or servo."""
-    servo = facility.servo if servo is None else servo
-    if servo is None:
-        raise ValueError(f"default_tuning: {facility.name} has no [servo]; pass a twin.Servo")
-    start = analytic_gains(facility, servo, damping=damping, displacement_bandwidth=displacement_bandwidth)
-    try:
-        low, high = (float(b) for b in band)
-    except (TypeError, ValueError):
-        raise ValueError(f"default_tuning: band = {band!r} must be (low, high) [Hz]") from None
-    if not 0 < low < high < 0.5 * servo.controller_rate:
-        raise ValueError(f"default_tuning: band = {band!r} must satisfy 0 < low < high < "
-                         f"{0.5 * servo.controller_rate:g} Hz (half the controller's rate)")
-    unit = replace(start, velocity_feedforward=1.0, acceleration_feedforward=1.0, jerk_feedforward=1.0)
-    loop = servo_closed_loop(facility, servo.with_gains(unit))
-    f = np.geomspace(low, high, 120)
-    per_input = loop.transfer(f, ["table_acc_x"])[:, 0, :] * reference_vector(f)  # d_r, v_r, a_r, j_r paths
-    scale = np.array([start.velocity_feedforward, start.acceleration_feedforward, start.jerk_feedforward])
-    basis = per_input[:, 1:] * scale  # per unit of the rigid model's feed-forwards (the velocity and
-    target = 1.0 - per_input[:, 0]    # acceleration feedback gains are 0 in the start)
-    solution = np.linalg.lstsq(np.vstack([basis.real, basis.imag]), np.concatenate([target.real, target.imag]),
-                               rcond=None)[0] * scale
-    return replace(start, velocity_feedforward=float(solution[0]), acceleration_feedforward=float(solution[1]),
-                   jerk_feedforward=float(solution[2]))
-
-
-def tuned_servo(facility, servo=None):
-    """``servo`` (default the facility's) with its gains: its own, or `default_tuning`'s when it
-    gives none (computed once per facility and servo)."""
-    servo = facility.servo if servo is None else servo
-    if servo is None:
-        raise ValueError(f"servo drive: {facility.name} has no [servo] section")
-    return servo if servo.gains is not None else servo.with_gains(_default_gains(facility, servo))
-
-
-@functools.lru_cache(maxsize=32)
-def _default_gains(facility, servo):
-    return default_tuning(facility, servo)

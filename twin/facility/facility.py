@@ -201,7 +201,7 @@ class Facility:
         kwargs["joint_elements"] = elements
         servo = kwargs.get("servo")
         if servo is not None:
-            from ..servo import Servo
+            from ..servo.hydraulics import Servo
 
             if not isinstance(servo, Servo):
                 raise FacilityError(f"{where}: servo = {servo!r} must be a twin.Servo or None")

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from ..force_elements import ElementSet
-from ..servo import SERVO_UNITS, Servo
+from ..servo.hydraulics import SERVO_UNITS, Servo
 from .values import LIMIT_UNITS, FacilityError, Limits, Sensor
 
 if sys.version_info >= (3, 11):

@@ -20,7 +20,8 @@ import functools
 
 import numpy as np
 
-from ..servo import event_grid, reference_at
+from ..servo.controller import event_grid
+from ..servo.reference import reference_at
 from .python import MAX_STEPS_PER_SAMPLE
 from .state import KernelRun, StateLayout
 

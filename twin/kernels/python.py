@@ -16,13 +16,17 @@ import pinocchio as pin
 from scipy.integrate import ode
 
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
-from ..servo import controller_command, event_grid, flow_compensation, highpass_step, reference_at, servo_rates, table_acceleration_x
-from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, KernelRun, StateLayout
+from ..servo.controller import controller_command, event_grid, flow_compensation, highpass_step, table_acceleration_x
+from ..servo.hydraulics import servo_rates
+from ..servo.reference import reference_at
+from .state import DOPRI5_WEIGHTS, ENERGY_CHANNELS, HYDRAULIC_CHANNELS, KernelRun, StateLayout
 
 __all__ = ["MAX_STEPS_PER_SAMPLE", "PythonKernel", "integrate_on_grid"]
 
 # Steps allowed within one sample interval before the run is declared failed (scipy: nsteps).
 MAX_STEPS_PER_SAMPLE = 100_000
+# The hydraulic powers of the open-loop drives, which have no servo.
+_NO_HYDRAULICS = (0.0,) * len(HYDRAULIC_CHANNELS)
 
 
 class PythonKernel:
@@ -49,6 +53,7 @@ class PythonKernel:
         self.q_eq = [float(v) for v in q_eq]
         self.drive = drive
         self._nv = self.layout.nv
+        self._internal, self._servo = self.layout.internal, self.layout.servo  # slices of z, once
         self._has_elements = bool(self.elements)
         self.evaluations = 0
         self.stats = {}
@@ -76,14 +81,13 @@ class PythonKernel:
         qd = z[nv:2 * nv]
         force = self.drive.command_at(t)
         if self._has_elements:
-            external, internal_rates, joint_power, hysteresis = self.elements.forces(
-                q, qd, z[2 * nv:2 * nv + self.layout.n_internal])
+            external, internal_rates, joint_power, hysteresis = self.elements.forces(q, qd, z[self._internal])
         else:
             external, internal_rates, joint_power, hysteresis = None, [], 0.0, 0.0
         dynamics = self.dynamics
         qdd = dynamics.accelerations(q, qd, force, external)
         self._powers.append((dynamics.last_slide_force * qd[SLIDE_INDEX], dynamics.last_soil_power, joint_power,
-                             hysteresis, 0.0, 0.0, 0.0, 0.0, 0.0))
+                             hysteresis, *_NO_HYDRAULICS))
         return qd + qdd + internal_rates
 
     def _servo_rate(self, t, z) -> list:
@@ -92,11 +96,10 @@ class PythonKernel:
         nv = self._nv
         q = [a + b for a, b in zip(self.q_eq, z)]
         qd = z[nv:2 * nv]
-        o = 2 * nv + self.layout.n_internal
-        force, dx, dxd, dpa, dpb, hydraulic, _ = servo_rates(self._numbers, q[SLIDE_INDEX], qd[SLIDE_INDEX], z[o],
-                                                          z[o + 1], z[o + 2], z[o + 3], self.held)
+        force, dx, dxd, dpa, dpb, hydraulic, _ = servo_rates(self._numbers, q[SLIDE_INDEX], qd[SLIDE_INDEX],
+                                                          *z[self._servo], self.held)
         if self._has_elements:
-            external, internal_rates, joint_power, hysteresis = self.elements.forces(q, qd, z[2 * nv:o])
+            external, internal_rates, joint_power, hysteresis = self.elements.forces(q, qd, z[self._internal])
         else:
             external, internal_rates, joint_power, hysteresis = None, [], 0.0, 0.0
         dynamics = self.dynamics
@@ -174,7 +177,7 @@ class PythonKernel:
                 energies[output[i]] = energy
                 commands[output[i]] = self.command_at(float(grid[i])) if control is None else self._u
 
-        first_step = self.drive.controller_numbers()[9] if self.servo else 0.0
+        first_step = self.drive.controller_numbers().period if self.servo else 0.0
         states = integrate_on_grid(scaled, np.asarray(z0, dtype=float) / units, grid, rtol=rtol,
                                    atol=float(np.min(atol)), progress=progress, step_callback=accepted,
                                    sample_callback=sample, first_step=first_step) * units
@@ -207,15 +210,16 @@ class PythonKernel:
         high-pass, computes u) and hands the spool the command of tick ``apply[g]`` (held,
         saturated at +-1)."""
         drive = self.drive
-        gains = drive.servo.gains.as_tuple()
-        alpha, span = drive.controller_numbers()[7:9]
+        numbers = drive.controller_numbers()
+        gains, alpha, span = numbers.gains, numbers.highpass_alpha, numbers.compensation_span
         reference = reference_at(drive.reference, grid[tick >= 0]).tolist()
         commands = [0.0] * len(reference)
-        nv, o = self._nv, 2 * self._nv + self.layout.n_internal
+        nv = self._nv
+        pa, pb = self.layout.servo_index("pressure_a"), self.layout.servo_index("pressure_b")
         px, py = drive.table_point
         stroke_zero = self._stroke_zero
-        memory = {"filtered": 0.0, "previous": z0[o + 2] - z0[o + 3]}
-        middle = 0.5 * (drive.servo.supply_pressure + drive.servo.return_pressure)
+        memory = {"filtered": 0.0, "previous": z0[pa] - z0[pb]}
+        middle = drive.servo.mid_pressure
         self._peaks = [0.0, 0.0]
         self._u = 0.0
 
@@ -226,10 +230,11 @@ class PythonKernel:
                 # run's first; after an interval, its last accepted step's final stage, as the
                 # compiled kernel's first-same-as-last stage), and Q'' does not depend on the command
                 qdd = self._last_rate[nv:2 * nv]
-                th, w, stroke, stroke_rate = self.q_eq[2] + z[2], z[nv + 2], self.q_eq[3] + z[3], z[nv + 3]
+                th, w = self.q_eq[2] + z[2], z[nv + 2]
+                stroke, stroke_rate = self.q_eq[SLIDE_INDEX] + z[SLIDE_INDEX], z[nv + SLIDE_INDEX]
                 a = table_acceleration_x(math.cos(th), math.sin(th), px + stroke, py, qdd[0], w, qdd[2], stroke_rate,
-                                         qdd[3])
-                dp = z[o + 2] - z[o + 3]
+                                         qdd[SLIDE_INDEX])
+                dp = z[pa] - z[pb]
                 memory["filtered"] = highpass_step(alpha, memory["filtered"], dp, memory["previous"])
                 memory["previous"] = dp
                 d_r, v_r, a_r, j_r = reference[k]
@@ -237,7 +242,7 @@ class PythonKernel:
                                        memory["filtered"])
                 commands[k] = self._u = flow_compensation(u, dp, span)
                 self._peaks[0] = max(self._peaks[0], abs(self._u))
-                self._peaks[1] = max(self._peaks[1], abs(z[o + 2] - middle), abs(z[o + 3] - middle))
+                self._peaks[1] = max(self._peaks[1], abs(z[pa] - middle), abs(z[pb] - middle))
             j = int(apply[g])
             if j >= 0:
                 self.held = min(1.0, max(-1.0, commands[j]))

@@ -6,8 +6,9 @@
 joint (world frame), Q4 [m] on the slide, then one coordinate per further joint of the URDF
 (a specimen's), in Pinocchio's joint order. The internal states are the joint elements'
 (one ``z`` per `twin.force_elements.HystereticSpring`, in the facility's element order); with
-the servo drive, its four states follow (`SERVO_STATES`: spool opening [-] and its rate [1/s],
-chamber pressures p_A, p_B [Pa], `twin.servo`).
+the servo drive, its four states follow (`twin.servo.hydraulics.ServoState`: spool opening [-]
+and its rate [1/s], chamber pressures p_A, p_B [Pa]). Offsets into the state come from
+`StateLayout` only.
 
 Beside the state, both kernels integrate the powers of `ENERGY_CHANNELS` [W] along each
 accepted step with the weights of Dormand-Prince's fifth-order solution (`DOPRI5_WEIGHTS`): the
@@ -21,7 +22,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "KernelRun", "SERVO_STATES", "StateLayout"]
+from ..servo.hydraulics import ServoState
+
+__all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "HYDRAULIC_CHANNELS", "KernelRun", "SERVO_STATES", "ServoState",
+           "StateLayout"]
 
 # Integrated powers, in this order in both kernels: the actuator's work on the table (the
 # force along the slide, oil column included, times Q4'), and the energy dissipated by the
@@ -29,12 +33,14 @@ __all__ = ["DOPRI5_WEIGHTS", "ENERGY_CHANNELS", "KernelRun", "SERVO_STATES", "St
 # the servo's (zero with the open-loop drives): the hydraulic power the supply delivers, and
 # what valve throttling (lands, relief and anti-cavitation valves), leakage, the oil's
 # compression and the seals' friction take of it (`twin.servo.servo_rates`).
-ENERGY_CHANNELS = ("actuator_work", "soil_dashpots", "joint_dashpots", "hysteresis", "hydraulic_supply",
-                   "valve_throttling", "leakage", "oil_compression", "seal_friction")
+HYDRAULIC_CHANNELS = ("hydraulic_supply", "valve_throttling", "leakage", "oil_compression", "seal_friction")
+ENERGY_CHANNELS = ("actuator_work", "soil_dashpots", "joint_dashpots", "hysteresis", *HYDRAULIC_CHANNELS)
 
-# The servo drive's states and their absolute tolerances per unit of rtol.
-SERVO_STATES = ("valve_opening", "valve_opening_rate", "pressure_a", "pressure_b")
-SERVO_ATOL = (1e-4, 1e-2, 1e3, 1e3)
+
+# The servo drive's states (`twin.servo.hydraulics.ServoState`) and their absolute tolerances
+# per unit of rtol.
+SERVO_STATES = ServoState._fields
+SERVO_ATOL = ServoState(valve_opening=1e-4, valve_opening_rate=1e-2, pressure_a=1e3, pressure_b=1e3)
 
 # Absolute tolerances per unit of rtol: a micrometre (a tenth of a microradian) on the reaction
 # mass, a tenth of a millimetre (or milliradian) on the slide, any further joint and Bouc-Wen
@@ -85,6 +91,12 @@ class StateLayout:
     @property
     def servo(self) -> slice:
         return slice(2 * self.nv + self.n_internal, self.size)
+
+    def servo_index(self, name: str) -> int:
+        """The index in the state of the servo state ``name`` (a `ServoState` field)."""
+        if not self.n_servo:
+            raise ValueError("StateLayout: this state has no servo states")
+        return self.servo.start + SERVO_STATES.index(name)
 
     def default_atol_scale(self) -> np.ndarray:
         """Absolute tolerances per unit of rtol (size,), see the module's constants."""
