@@ -39,8 +39,9 @@ RANGE_ERRORS = {
     "controller at 10 MHz": (dict(controller_rate=1e7),
                              r"controller_rate = 10000000.0 Hz lies outside the accepted range \(0, 100000\] Hz"),
     "valve past Nyquist": (dict(valve_frequency=600.0),
-                           r"valve_frequency = 600.0 Hz lies outside the accepted range \(0, 512\] Hz: a valve faster "
-                           r"than the controller's Nyquist frequency \(controller_rate / 2, controller_rate = 1024.0 Hz\)"),
+                           r"valve_frequency = 600.0 Hz lies outside the accepted range \(0, 512\] Hz: a valve "
+                           r"faster than the controller's Nyquist frequency \(controller_rate / 2, "
+                           r"controller_rate = 1024.0 Hz\)"),
     "slow controller": (dict(controller_rate=64.0),
                         r"valve_frequency = 50.0 Hz lies outside the accepted range \(0, 32\] Hz"),
     "delay of many periods": (dict(valve_delay=0.5),

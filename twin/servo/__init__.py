@@ -28,9 +28,10 @@ from .loop import (REFERENCE_INPUTS, SERVO_OUTPUTS, DiscreteLinearModel, closed_
 from .reference import reference_at
 from .tuning import TUNING_BAND, analytic_gains, default_tuning, servo_closed_loop, tuned_servo
 
-__all__ = ["ControllerNumbers", "DiscreteLinearModel", "MAX_CONTROLLER_RATE", "MAX_DELAY_PERIODS", "REFERENCE_INPUTS",
-           "SERVO_OUTPUTS", "SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory", "ServoNumbers", "ServoState",
-           "TUNING_BAND", "analytic_gains", "cavitation_factor", "closed_loop", "controller_command", "default_tuning", "event_grid",
-           "flow_compensation", "friction_slope", "highpass_alpha", "highpass_step", "orifice", "piston_force",
-           "reference_at", "reference_vector", "sampled_plant", "seal_friction", "servo_closed_loop", "servo_plant",
-           "servo_rates", "servo_start", "table_acceleration_x", "tuned_servo"]
+__all__ = ["ControllerNumbers", "DiscreteLinearModel", "MAX_CONTROLLER_RATE", "MAX_DELAY_PERIODS",
+           "REFERENCE_INPUTS", "SERVO_OUTPUTS", "SERVO_UNITS", "Servo", "ServoDrive", "ServoGains", "ServoHistory",
+           "ServoNumbers", "ServoState", "TUNING_BAND", "analytic_gains", "cavitation_factor", "closed_loop",
+           "controller_command", "default_tuning", "event_grid", "flow_compensation", "friction_slope",
+           "highpass_alpha", "highpass_step", "orifice", "piston_force", "reference_at", "reference_vector",
+           "sampled_plant", "seal_friction", "servo_closed_loop", "servo_plant", "servo_rates", "servo_start",
+           "table_acceleration_x", "tuned_servo"]

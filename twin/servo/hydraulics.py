@@ -171,7 +171,8 @@ class Servo:
                              f"return_pressure = {self.return_pressure!r} Pa")
         if self.controller_rate > MAX_CONTROLLER_RATE:
             raise ValueError(f"servo: controller_rate = {self.controller_rate!r} Hz lies outside the accepted range "
-                             f"(0, {MAX_CONTROLLER_RATE:g}] Hz (no shaking-table controller ticks faster; a unit slip?)")
+                             f"(0, {MAX_CONTROLLER_RATE:g}] Hz (no shaking-table controller ticks faster; "
+                             "a unit slip?)")
         nyquist = 0.5 * self.controller_rate
         if self.valve_frequency > nyquist:
             raise ValueError(f"servo: valve_frequency = {self.valve_frequency!r} Hz lies outside the accepted range "

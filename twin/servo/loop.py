@@ -103,7 +103,7 @@ def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> Linear
     jac = acceleration_jacobian(facility, q, qd, area * (pa - pb), oil_column=False)
     n_servo = len(ServoState._fields)
     A = _mechanical_rows(facility, jac, q, qd, n_servo)
-    size = A.shape[0]  # the kernels' state (`twin.kernels.state.StateLayout`): the servo's after the mechanical
+    size = A.shape[0]  # the kernels' state (`twin.kernels.state.StateLayout`): the servo's states last
     x, xd, ia, ib = ServoState(*range(size - n_servo, size))
     force = np.zeros(size)  # d(piston force)/d(state)
     force[nv + SLIDE_INDEX] = -friction_slope(servo, stroke_rate_rms)
