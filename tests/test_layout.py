@@ -106,7 +106,6 @@ PENDING = {
     ("twin.facility", "twin.servo"): "servo: the [servo] value types (Servo, SERVO_UNITS) the facility reads",
     ("twin.specimens", "twin.facility"): "specimens: FacilityError from twin.errors",
     ("twin.specimens", "twin.dynamics"): "specimens: the response (SLIDE_INDEX) above the model layer",
-    ("twin.simulation", "twin.analysis"): "servo: tuned_servo from twin.servo.tuning",
     ("twin.results", "twin.viz"): "unassigned: Result.to_html's lazy import of twin.viz",
 }
 
@@ -197,7 +196,7 @@ def test_pending_edges_still_exist():
 def test_the_checks_see_a_cycle_and_an_upward_import():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
     assert ("twin.simulation", "twin.records") in _package_edges()  # a lazy import inside a function too:
-    assert any(line.startswith("twin.drive:") and line.endswith("twin.servo")
+    assert any(line.startswith("twin.drive:") and line.endswith("twin.servo.drive")
                for line in _package_edges()["twin.drive", "twin.servo"])
 
 
