@@ -1,9 +1,10 @@
-"""The README's speed table, from `bench/realtime.py`'s measurement.
+"""The speed table of README.md and docs/generated/speed.md, from `bench/realtime.py`'s measurement.
 
-    python bench/readme.py [--repeat 5]                rewrite the table in README.md
+    python bench/readme.py [--repeat 5]                rewrite the table in both files
     python bench/readme.py --check [--factor 2]        exit 1 when the table has drifted
 
-The table sits between the markers `START` and `END` of README.md. ``--check`` reruns the
+The table sits between the markers `START` and `END` of README.md; docs/generated/speed.md is
+the same table alone (the benchmarks page includes it), and tests/test_docs.py checks the two agree. ``--check`` reruns the
 measurement and compares it with the table: the right-hand-side evaluations exactly (the
 integration is deterministic), the real-time factors and the speed-ups within ``--factor``
 either way. Wall times vary with the machine and its load: on the README's 2-core machine a run
@@ -19,7 +20,9 @@ from pathlib import Path
 import twin
 from realtime import measure, pin_one_core  # bench/ is on sys.path when this file is run
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SPEED = ROOT / "docs" / "generated" / "speed.md"
 START = "<!-- bench/readme.py: speed table (rewritten by `python bench/readme.py`) -->"
 END = "<!-- end of bench/readme.py's speed table -->"
 COLUMNS = ("drive", "kernel", "wall time", "real-time factor", "rhs evaluations", "µs per evaluation",
@@ -116,7 +119,8 @@ def main():
         print(f"{args.readme}: speed table {'drifted' if problems else 'holds'}")
         return 1 if problems else 0
     args.readme.write_text(rewrite(text, measured), encoding="utf-8")
-    print(f"rewrote the speed table of {args.readme}")
+    SPEED.write_text(format_table(measured) + "\n", encoding="utf-8")
+    print(f"rewrote the speed table of {args.readme} and {SPEED}")
     return 0
 
 

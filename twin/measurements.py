@@ -186,9 +186,12 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
         (only the mapped columns are kept).
     units : mapping file column -> unit, for columns whose header gives none (or to override it).
 
-    Returns a `Measurements` in SI units. Raises `MeasurementError` naming the column (unknown
-    unit, a unit of the wrong dimension for the channel, a column without a unit) or the row
-    (uneven or non-increasing sampling, a missing time).
+    Returns
+    -------
+    Measurements
+        In SI units. Raises `MeasurementError` naming the column (unknown unit, a unit of the
+        wrong dimension for the channel, a column without a unit) or the row (uneven or
+        non-increasing sampling, a missing time).
     """
     path = Path(path)
     units = dict(units or {})

@@ -177,8 +177,8 @@ def lagrange_residuals(sym: Symbols, T, V, D, V_spring, D_dashpot):
 def canonical_form(sym: Symbols, residuals):
     """Eq. (43): ``A_k Q1'' + B_k Q2'' + C_k Q3'' + D_k Q4'' = E_k`` from the residuals.
 
-    Returns (M, E): M[k][j] the coefficient of Q_j'' in residual k (so row k is A_k..D_k), and
-    E[k] = -(residual k at Q'' = 0), the right-hand side without the applied forces Q*.
+    Returns (M, E): ``M[k][j]`` the coefficient of Q_j'' in residual k (so row k is A_k..D_k), and
+    ``E[k]`` = -(residual k at Q'' = 0), the right-hand side without the applied forces Q*.
     """
     import sympy as sp
 

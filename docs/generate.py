@@ -1,0 +1,202 @@
+"""The figures the documentation quotes, computed through the public API.
+
+    python docs/generate.py            rewrite docs/generated/figures.json
+
+Each group below returns its figures as the text the pages print (``{{ fig.NAME }}`` in a page,
+filled in by docs/hooks.py), so a figure is rounded once, here. tests/test_docs.py recomputes
+every group and compares it with the file digit for digit: a change of the model that moves a
+printed figure fails there until this script is rerun and the prose around it reread.
+
+Not here: timings (bench/ measures them; the speed table is docs/generated/speed.md, written by
+``python bench/readme.py``), and agreements at round-off or at a tolerance, which the tests of
+each module bound (tests/test_kernel.py, test_linearize.py, test_modes.py, ...).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "generated" / "figures.json"
+
+
+def _f(value, decimals):
+    return f"{value:.{decimals}f}"
+
+
+class Runs:
+    """The runs several groups share, each made once."""
+
+    def __init__(self):
+        import twin
+
+        self.twin = twin
+        self.eucentre = twin.Facility.eucentre()
+        self.record = twin.el_centro()
+        self._runs = {}
+
+    def run(self, drive):
+        if drive not in self._runs:
+            self._runs[drive] = self.twin.simulate(self.eucentre, self.record, drive=drive)
+        return self._runs[drive]
+
+    def rocking(self):
+        if "rocking" not in self._runs:
+            facility = self.twin.Facility.from_files(None, ROOT / "models" / "eucentre_rocking.toml")
+            self._runs["rocking"] = self.twin.simulate(facility, self.record)
+        return self._runs["rocking"]
+
+
+def simulate_output(runs):
+    """`twin simulate`'s limit table (the default run) and the static equilibrium."""
+    from twin.results import format_limit_table
+
+    stroke = runs.run("stroke")
+    q = runs.twin.static_equilibrium(runs.eucentre)
+    return {"limit_table": format_limit_table(stroke.limit_checks()),
+            "settlement_mm": _f(-1e3 * q[1], 2), "tilt_urad": _f(-1e6 * q[2], 0),
+            "record_duration_s": _f(runs.record.duration, 1),
+            "stroke_peak_mm": _f(1e3 * stroke.peaks()["Q4"].abs, 0),
+            "force_drive_q4_mm": _f(1e3 * runs.run("force").peaks()["Q4"].abs, 1),
+            "payload_t": _f(runs.eucentre.specimen.mass / 1e3, 0)}
+
+
+def soil(runs):
+    """The default soil's layout and the table's offset."""
+    from twin.analytic import design_model
+
+    facility = runs.eucentre
+    angles = np.round(np.degrees(facility.springs.angle))
+    lumped = design_model.SoilImpedance.of_facility(facility)
+    return {"soil_horizontal": str(int(np.sum(angles == 0))), "soil_vertical": str(int(np.sum(angles == 90))),
+            "soil_depth_m": _f(abs(lumped.k13) / lumped.k11, 2),
+            "table_height_m": _f(facility.table_offset[1], 1)}
+
+
+def modes(runs):
+    """`twin modes` for EUCENTRE (open loop and servo), the oil column and the first-order hold."""
+    twin, facility = runs.twin, runs.eucentre
+    found = twin.modes(facility)
+    rows = ["| mode | f_n [Hz] | damping | energy share Q1/Q2/Q3/Q4 [%] |", "|---|---|---|---|"]
+    rows += [f"| {m.name} | {m.frequency:.3f} | {100 * m.damping_ratio:.1f} % | "
+             + "/".join(f"{100 * s:.0f}" for s in m.energy_share) + " |" for m in found]
+    oil = next(m for m in found if m.name == "oil column")
+    closed = {m.name: m for m in twin.modes(facility, drive="servo")}
+    f = np.geomspace(1.0, 10.0, 200)
+    servo = np.abs(twin.frequency_response(facility, f, drive="servo", output="table_acceleration"))
+    stroke = np.abs(twin.frequency_response(facility, f, drive="stroke", output="table_acceleration"))
+    return {"modes_table": "\n".join(rows), "oil_hz": _f(oil.frequency, 1), "oil_hz_3": _f(oil.frequency, 2),
+            "oil_damping_pct": _f(100 * oil.damping_ratio, 1),
+            "oil_uncoupled_hz": _f(math.sqrt(facility.oil_column_stiffness / facility.table_mass) / (2 * math.pi), 1),
+            "hold_loss_pct": _f(100 * (2 * math.pi * oil.frequency * runs.record.dt) ** 2 / 12, 1),
+            "record_dt_s": _f(runs.record.dt, 2),
+            "servo_oil_hz": _f(closed["oil column"].frequency, 2),
+            "servo_oil_damping_pct": _f(100 * closed["oil column"].damping_ratio, 1),
+            "servo_valve_hz": _f(closed["valve"].frequency, 1),
+            "servo_frf_range": f"{servo.min():.2f}–{servo.max():.2f}",
+            "stroke_frf_range": f"{stroke.min():.2f}–{stroke.max():.2f}"}
+
+
+def planning(runs):
+    """`twin check` on the default run: the largest admissible scale."""
+    planned = runs.twin.plan(runs.eucentre, runs.record)
+    return {"max_scale": _f(planned.max_scale, 2), "max_scale_governing": planned.governing}
+
+
+def tracking(runs):
+    """Table tracking of the open-loop drives and the servo; Section 4's peaks."""
+    from twin import tracking as paper_tracking
+
+    twin = runs.twin
+    stroke, force, servo = (twin.table_tracking(runs.run(d)) for d in ("stroke", "force", "servo"))
+    gains = twin.default_tuning(runs.eucentre)
+    plain = runs.eucentre.modified(servo=runs.eucentre.servo.with_gains(replace(gains, jerk_feedforward=0.0)),
+                                   note="no jerk feed-forward")
+    without = twin.table_tracking(twin.simulate(plain, runs.record, drive="servo"))
+    rocking = runs.rocking()
+    rows = [row for number in (3, 4) for row in paper_tracking.paper_table(number, rocking).rows]
+    horizontal = [100 * abs(row[-1] - 1) for row in rows if row[0] == "Horizontal"]
+    vertical = [row[-1] for row in rows if row[0] == "Vertical"]
+    peak = {p: np.abs(rocking.sensors[p].acceleration[:, 1]).max() for p in "AB"}
+    return {"stroke_peak_ratio": _f(stroke.peak_ratio, 3), "stroke_nrmse": _f(stroke.nrmse, 3),
+            "stroke_psa_short": _f(stroke.band_ratios[0][2], 2), "stroke_psa_long": _f(stroke.band_ratios[-1][2], 2),
+            "force_psa_long": _f(force.band_ratios[-1][2], 3),
+            "servo_peak_ratio": _f(servo.peak_ratio, 3), "servo_nrmse": _f(servo.nrmse, 3),
+            "nojerk_peak_ratio": _f(without.peak_ratio, 3), "nojerk_nrmse": _f(without.nrmse, 3),
+            "section4_horizontal": f"{min(horizontal):.0f}–{max(horizontal):.0f}",
+            "section4_vertical": f"{min(vertical):.1f}–{max(vertical):.1f}",
+            "section4_ab_horizontal": _f(paper_tracking.paper_table(2, rocking).rows[0][-2], 2),
+            "section4_ab_vertical": _f(peak["A"] / peak["B"], 2)}
+
+
+def servo_numbers(runs):
+    """The servo's derived numbers and the saturated tapered sine of notebooks/06."""
+    twin, servo = runs.twin, runs.eucentre.servo
+    dt, w = 0.002, 1.5 * servo.no_load_velocity / 0.3
+    t = np.arange(0.0, 14.0, dt)
+    ramp = np.clip(np.minimum(t / 3.0, (t[-1] - t) / 3.0), 0.0, 1.0)
+    stroke = 0.3 * ramp ** 2 * (3 - 2 * ramp) * np.sin(w * t)
+    sine = twin.Record(dt=dt, acc=np.gradient(np.gradient(stroke, dt), dt), name="tapered sine")
+    achieved = np.abs(twin.simulate(runs.eucentre, sine, drive="servo", baseline=None).qd[:, 3]).max()
+    return {"servo_oil_stiffness": f"{servo.oil_column_stiffness:.2e}".replace("e+0", "e"),
+            "servo_oil_ratio": _f(servo.oil_column_stiffness / runs.eucentre.oil_column_stiffness, 2),
+            "no_load_velocity": _f(servo.no_load_velocity, 3), "max_force_mn": _f(servo.max_force / 1e6, 3),
+            "saturated_rate": _f(achieved, 3), "saturated_share": _f(achieved / servo.no_load_velocity, 2)}
+
+
+def design(runs):
+    """The design model (Eqs. (47)-(48)) under the table's load of the default run."""
+    from twin.analytic import design_model
+
+    facility = runs.eucentre
+    excitation = design_model.design_excitation(runs.run("stroke"))
+    args = dict(mass=facility.reaction_mass_mass, inertia=facility.reaction_mass_inertia)
+    average = design_model.TABLE_1["average"]
+    loads = (excitation.t, excitation.force, excitation.moment)
+    peak = np.abs(design_model.solve_time_domain(*loads, soil=average, **args).q).max(axis=0)
+    constant = np.abs(design_model.solve_frequency_domain(*loads, impedance=average, **args).q).max(axis=0)
+    ratio = np.abs(design_model.solve_frequency_domain(*loads, **args).q).max(axis=0) / peak
+    spectrum = np.abs(np.fft.rfft(excitation.force)) ** 2
+    frequencies = np.fft.rfftfreq(excitation.t.size, excitation.t[1] - excitation.t[0])
+    centroid = (frequencies * spectrum).sum() / spectrum.sum()
+    damping = design_model.table_1_impedance([centroid])[1][0, 0, 0]
+    return {"design_force_kn": _f(np.abs(excitation.force).max() / 1e3, 1),
+            "design_moment_knm": _f(np.abs(excitation.moment).max() / 1e3, 0),
+            "design_constant_pct": _f(100 * np.abs(constant / peak - 1).max(), 0),
+            "design_fft_q1": _f(ratio[0], 2), "design_fft_q3": _f(ratio[1], 2),
+            "design_centroid_hz": _f(centroid, 1), "design_c11_ratio": _f(damping / average.c11, 1)}
+
+
+def compensation(runs):
+    """`twin.compensate` on El Centro with the servo drive (the defaults)."""
+    comp = runs.twin.compensate(runs.eucentre, runs.record, drive="servo")
+    return {"compensation_history": " → ".join(f"{e:.4f}" for e in comp.history),
+            "compensation_peak_ratio": _f(comp.peak_ratios[-1], 4)}
+
+
+GROUPS = (simulate_output, soil, modes, planning, tracking, servo_numbers, design, compensation)
+
+
+def compute(groups=GROUPS, runs=None) -> dict:
+    """Every figure of `groups`, by name, as printed."""
+    runs = runs or Runs()
+    figures = {}
+    for group in groups:
+        figures.update(group(runs))
+    return figures
+
+
+def main() -> int:
+    FIGURES.parent.mkdir(parents=True, exist_ok=True)
+    FIGURES.write_text(json.dumps(compute(), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+    print(f"wrote {FIGURES}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

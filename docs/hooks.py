@@ -1,0 +1,114 @@
+"""MkDocs hooks: the pages' generated parts, so that they cannot go stale.
+
+- ``<!-- twin:cli -->`` becomes the reference of every ``twin`` command and option, read from
+  the argparse parser of `twin.cli` (`cli_reference`).
+- ``<!-- twin:layout -->`` becomes the tree of the package ``twin/``, each module with the first
+  line of its docstring, read from the source without importing it (`layout_tree`).
+- ``{{ fig.NAME }}`` becomes the figure NAME of ``docs/generated/figures.json``, written by
+  ``python docs/generate.py`` and recomputed by tests/test_docs.py; an unknown name fails the build.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "generated" / "figures.json"
+FIGURE = re.compile(r"\{\{ fig\.([A-Za-z0-9_]+) \}\}")
+
+
+def _subcommands(parser: argparse.ArgumentParser):
+    """(name, help, subparser) of each command of `parser`, in the parser's order."""
+    for action in parser._actions:  # argparse keeps its sub-commands only here
+        if isinstance(action, argparse._SubParsersAction):
+            helps = {choice.dest: choice.help for choice in action._choices_actions}
+            for name, sub in action.choices.items():
+                yield name, helps.get(name, ""), sub
+
+
+def _option_row(action) -> str:
+    """One Markdown table row: the option's flags and metavar, its help, its default and choices."""
+    if action.option_strings:
+        flags = ", ".join(action.option_strings)
+        if action.nargs != 0:
+            metavar = action.metavar or action.dest.upper()
+            metavar = " ".join(metavar) if isinstance(metavar, tuple) else metavar
+            flags += f" {metavar}"
+    else:
+        flags = action.metavar or action.dest
+    notes = []
+    if action.choices:
+        notes.append("one of " + ", ".join(f"`{c}`" for c in action.choices))
+    if action.option_strings and action.nargs != 0 and action.default not in (None, argparse.SUPPRESS):
+        notes.append(f"default `{action.default}`")
+    text = (action.help or "").replace("|", "\\|")
+    if notes:
+        text += " (" + "; ".join(notes) + ")"
+    return f"| `{flags}` | {text} |"
+
+
+def cli_reference() -> str:
+    """Markdown: each ``twin`` command with its options, from `twin.cli.build_parser`."""
+    from twin.cli import build_parser
+
+    parser = build_parser()
+    lines = ["| option | meaning |", "|---|---|"]
+    lines += [_option_row(a) for a in parser._actions if not isinstance(a, argparse._SubParsersAction)]
+    for name, help_text, sub in _subcommands(parser):
+        lines += ["", f"## `twin {name}`", "", f"{help_text[:1].upper()}{help_text[1:]}.", "",
+                  "```text", sub.format_usage().strip(), "```", "",
+                  "| option | meaning |", "|---|---|"]
+        lines += [_option_row(a) for a in sub._actions if a.dest != "help"]
+    return "\n".join(lines)
+
+
+def _first_line(path: Path) -> str:
+    """The first sentence of the module docstring of `path` (its first paragraph, joined)."""
+    doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
+    paragraph = " ".join(doc.strip().split("\n\n")[0].split())
+    sentence, stop, _ = paragraph.partition(". ")
+    return sentence + ("." if stop else "")
+
+
+def layout_tree(package: Path = ROOT / "twin") -> str:
+    """A text tree of `package`: each module and package with its docstring's first line."""
+    lines = []
+
+    def walk(folder: Path, depth: int):
+        for path in sorted(folder.iterdir()):
+            if path.name.startswith(("_", ".")) and path.name != "__main__.py":
+                continue
+            if path.is_dir() and (path / "__init__.py").exists():
+                lines.append((depth, f"{path.name}/", _first_line(path / "__init__.py")))
+                walk(path, depth + 1)
+            elif path.suffix == ".py":
+                lines.append((depth, path.name, _first_line(path)))
+
+    lines.append((0, f"{package.name}/", _first_line(package / "__init__.py")))
+    walk(package, 1)
+    width = max(2 * depth + len(name) for depth, name, _ in lines) + 2
+    return "\n".join(f"{'  ' * depth + name:<{width}}{doc}".rstrip() for depth, name, doc in lines)
+
+
+def figures() -> dict:
+    return json.loads(FIGURES.read_text(encoding="utf-8"))
+
+
+def render(markdown: str, where: str = "page") -> str:
+    """`markdown` with the generated parts filled in (see the module's docstring)."""
+    if "<!-- twin:cli -->" in markdown:
+        markdown = markdown.replace("<!-- twin:cli -->", cli_reference())
+    if "<!-- twin:layout -->" in markdown:
+        markdown = markdown.replace("<!-- twin:layout -->", "```text\n" + layout_tree() + "\n```")
+    values = figures()
+    unknown = sorted({name for name in FIGURE.findall(markdown) if name not in values})
+    if unknown:
+        raise ValueError(f"{where}: figures {unknown} are not in {FIGURES} (run python docs/generate.py)")
+    return FIGURE.sub(lambda m: str(values[m.group(1)]), markdown)
+
+
+def on_page_markdown(markdown, page, config, files):
+    return render(markdown, page.file.src_path)
