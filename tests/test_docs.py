@@ -16,6 +16,7 @@ The rules:
   recomputed: the speed table is docs/generated/speed.md, written by bench/readme.py; here only
   its consistency and the README's copy of it are checked.
 """
+import functools
 import importlib.util
 import json
 import os
@@ -52,6 +53,7 @@ finally:
     sys.path.remove(str(ROOT / "bench"))
 
 
+@functools.cache
 def blocks(path):
     """(language, code, reason it is not run or None) of each fenced block of `path`, in order."""
     text = path.read_text(encoding="utf-8")
