@@ -4,6 +4,8 @@
   the argparse parser of `twin.cli` (`cli_reference`).
 - ``<!-- twin:layout -->`` becomes the tree of the package ``twin/``, each module with the first
   line of its docstring, read from the source without importing it (`layout_tree`).
+- ``<!-- twin:public -->`` becomes the table of `twin`'s public names (``twin.__all__``), each
+  linked to its documentation where it is defined.
 - ``{{ fig.NAME }}`` becomes the figure NAME of ``docs/generated/figures.json``, written by
   ``python docs/generate.py`` and recomputed by tests/test_docs.py; an unknown name fails the build.
 """
@@ -65,6 +67,22 @@ def cli_reference() -> str:
     return "\n".join(lines)
 
 
+def public_names() -> str:
+    """Markdown: each name of ``twin.__all__``, its kind and a link to where it is documented."""
+    import inspect
+
+    import twin
+
+    lines = ["| name | what | defined in |", "|---|---|---|"]
+    for name in twin.__all__:
+        obj = getattr(twin, name)
+        home = f"{obj.__module__}.{obj.__qualname__}"
+        summary = (inspect.getdoc(obj) or "").split("\n\n")[0].replace("\n", " ").replace("|", "\\|")
+        summary = summary.partition(". ")[0].rstrip(".")
+        lines.append(f"| [`twin.{name}`][{home}] | {summary} | `{obj.__module__}` |")
+    return "\n".join(lines)
+
+
 def _first_line(path: Path) -> str:
     """The first sentence of the module docstring of `path` (its first paragraph, joined)."""
     doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
@@ -103,6 +121,8 @@ def render(markdown: str, where: str = "page") -> str:
         markdown = markdown.replace("<!-- twin:cli -->", cli_reference())
     if "<!-- twin:layout -->" in markdown:
         markdown = markdown.replace("<!-- twin:layout -->", "```text\n" + layout_tree() + "\n```")
+    if "<!-- twin:public -->" in markdown:
+        markdown = markdown.replace("<!-- twin:public -->", public_names())
     values = figures()
     unknown = sorted({name for name in FIGURE.findall(markdown) if name not in values})
     if unknown:
