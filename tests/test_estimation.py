@@ -3,13 +3,15 @@ soil and equilibrium maps against soil_variant and static_equilibrium, the filte
 synthetic campaign (parameters within 3 standard errors, innovations with unit variance, the
 smoother better than the filter) and the CLI."""
 import dataclasses
+import re
+import warnings
 
 import numpy as np
 import pytest
 
 import twin
 from twin.analysis.calibration import soil_variant
-from twin.estimation import _SOIL, Estimator, SoilMap, estimate, measurement_noise
+from twin.estimation import SOIL_ORDER, Estimator, SoilMap, estimate, measurement_noise
 from twin.kernels import load
 from twin.measurements import MeasurementError, Measurements, read_measurements
 
@@ -69,7 +71,7 @@ def test_soil_map_is_soil_variants():
     f = twin.Facility.bundled("eucentre_rocking")
     values = {"horizontal_stiffness": 1.1, "vertical_stiffness": 0.8, "horizontal_damping": 1.3,
               "vertical_damping": 0.7, "stiffness_tilt": 0.4, "damping_tilt": -0.3}
-    K, C = SoilMap(f).sums(np.array([[values[n] for n in _SOIL]]))
+    K, C = SoilMap(f).sums(np.array([[values[n] for n in SOIL_ORDER]]))
     g = soil_variant(f, values)
     np.testing.assert_allclose(K[0], dataclasses.astuple(g.spring_sums), rtol=1e-12, atol=1e-6)
     np.testing.assert_allclose(C[0], dataclasses.astuple(g.dashpot_sums), rtol=1e-12, atol=1e-8)
@@ -81,7 +83,7 @@ def test_equilibrium_map_is_static_equilibrium():
     e = Estimator(f, ["vertical_stiffness", "stiffness_tilt"], record=twin.el_centro())
     values = {"vertical_stiffness": 0.8, "stiffness_tilt": 0.4}
     row = e._base.copy()
-    row[[_SOIL.index(n) for n in values]] = list(values.values())
+    row[[SOIL_ORDER.index(n) for n in values]] = list(values.values())
     offsets = e.equilibrium_map.offsets(row[None], e._base)[0]
     exact = twin.static_equilibrium(soil_variant(f, values)) - e.q_eq
     np.testing.assert_allclose(offsets, exact, atol=1e-10)
@@ -103,7 +105,10 @@ def test_estimate_recovers_the_soil_consistently(campaign, tmp_path):
     m = read_measurements(m.to_csv(tmp_path / "measured.csv"))
     # the noise the campaign added (the estimate from the data is checked below)
     sigma = {n: 0.02 * float(np.sqrt(np.mean(truth.channels()[n][0] ** 2))) for n in CHANNELS}
-    found = estimate(f, record, m, parameters=list(TRUTH), drive="stroke", noise=sigma)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a well-specified campaign: no warning (consistency, channels, times)
+        found = estimate(f, record, m, parameters=list(TRUTH), drive="stroke", noise=sigma)
+    assert found.model_consistent and found.consistency.expected[0] < found.nis_mean < found.consistency.expected[1]
     for name, value in TRUTH.items():
         assert abs(found.parameters[name] / value - 1) < 0.01, (name, found.parameters[name])
         assert abs(found.parameters[name] - value) < 3 * found.standard_errors[name], name
@@ -123,6 +128,68 @@ def test_estimate_recovers_the_soil_consistently(campaign, tmp_path):
     estimated = measurement_noise(m)
     for n in CHANNELS:
         assert 0.9 < estimated[n] / sigma[n] < 1.4, (n, estimated[n] / sigma[n])
+
+
+@needs_kernel
+def test_consistency_is_the_chi_square_band_or_the_adequate_bound(campaign):
+    f, record, truth, m = campaign
+    short = Measurements(m.t[:201], {k: v[:201] for k, v in m.channels.items()}, m.units)
+    found = estimate(f, record, short, parameters=list(TRUTH), tune=False, smoother=False)
+    rng = np.random.default_rng(5)
+    dof = np.full(short.t.size, len(CHANNELS))
+    # the band against Wilson-Hilferty's chi-square(N) / N ~ (1 - 2 / (9 N) + z sqrt(2 / (9 N)))^3
+    # (z of 99.95 %: 3.2905), good to ~1e-4 at N = 1407 (the plain normal 1 +- z sqrt(2 / N) is
+    # 5e-3 off, the skew)
+    N = int(dof.sum())
+    band = dataclasses.replace(found, nis=rng.chisquare(len(CHANNELS), dof.size), nis_dof=dof).consistency
+    c = 2 / (9 * N)
+    np.testing.assert_allclose(band.expected, [(1 - c + z * np.sqrt(c)) ** 3 for z in (-3.2905, 3.2905)], rtol=1e-3)
+    assert band.consistent and band.bound == twin.estimation.ADEQUATE_NIS and band.dof == N
+    off = dataclasses.replace(found, nis=1.5 * rng.chisquare(len(CHANNELS), dof.size), nis_dof=dof)
+    assert not off.model_consistent and "the model does not explain the measurements" in off.format()
+
+
+def _shifted(m, by):
+    return Measurements(m.t + by, dict(m.channels), m.units, source="shifted.csv")
+
+
+@needs_kernel
+def test_measurements_that_miss_the_record_are_refused_with_both_spans(campaign):
+    f, record, truth, m = campaign
+    late = _shifted(m, 100.0)
+    expected = (f"estimate: measurements span 100.0-{late.t[-1]:.1f} s, record 0.0-{record.duration:.1f} s: "
+                "no overlap")
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        estimate(f, record, late, parameters=["horizontal_stiffness"])
+    with pytest.raises(ValueError, match=r"estimate: measurements span -200\.0--188\.0 s, .*: no overlap"):
+        estimate(f, record, _shifted(m, -200.0), parameters=["horizontal_stiffness"])
+    with pytest.raises(ValueError, match=rf"Estimator: t0 = 60 s is outside the record's span 0\.0-{record.duration:.1f} s"):
+        Estimator(f, ["horizontal_stiffness"], record=record, t0=60.0)
+
+
+@needs_kernel
+def test_samples_before_the_record_are_left_out_and_unpredicted_channels_named(campaign):
+    f, record, truth, m = campaign
+    keep = slice(0, 151)
+    early = Measurements(m.t[keep] - 0.5, {**{k: v[keep] for k, v in m.channels.items()},
+                                           "reference_acc": np.zeros(151)}, {**m.units, "reference_acc": "m/s^2"})
+    with pytest.warns(UserWarning) as caught:
+        found = estimate(f, record, early, parameters=["horizontal_stiffness"], tune=False, smoother=False)
+    messages = [str(w.message) for w in caught]
+    assert (f"estimate: measurements span -0.5-1.0 s, record 0.0-{record.duration:.1f} s: the 50 samples before the record's start "
+            "are left out") in messages
+    assert "estimate: channel(s) ['reference_acc'] are not used: the filter does not predict them" in messages
+    assert found.t[0] == pytest.approx(0.0) and found.t.size == 101 and "reference_acc" not in found.innovations
+
+
+@needs_kernel
+@pytest.mark.parametrize("column", ["A_acc_z", "E_acc_x", "Q5"])
+def test_a_column_that_is_no_channel_is_refused_by_name(campaign, column):
+    f, record, truth, m = campaign
+    typo = Measurements(m.t, {**m.channels, column: m.channels["A_acc_x"]}, {**m.units, column: "m/s^2"},
+                        source="typo.csv")
+    with pytest.raises(ValueError, match=rf"estimate: column\(s\) \['{column}'\] of typo.csv are no channel of "):
+        estimate(f, record, typo, parameters=["horizontal_stiffness"])
 
 
 @needs_kernel
@@ -147,22 +214,34 @@ def test_update_names_a_channel_it_cannot_predict():
 
 @needs_kernel
 def test_cli_estimate(campaign, tmp_path):
+    import json
+
     from twin.cli import main
 
     f, record, truth, m = campaign
     short = Measurements(m.t[:801], {k: v[:801] for k, v in m.channels.items()}, m.units)
     path = short.to_csv(tmp_path / "measured.csv")
-    code = main(["estimate", str(path), "--parameters", "horizontal_stiffness,vertical_stiffness",
-                 "--out", str(tmp_path / "out"), "--plots"])
+    # the campaign's soil has its vertical stiffness and dampings off the nominal too (TRUTH):
+    # estimating the horizontal stiffness alone leaves a model that does not explain the data
+    # (measured: NIS per degree of freedom 1.54 over 5607, the bound 1.3; with the vertical
+    # stiffness estimated too, 0.51), which the run says and its summary records
+    with pytest.warns(UserWarning, match=r"the model does not explain the measurements: NIS per degree of "
+                                         r"freedom 1\.\d+ over 5607 degrees of freedom, expected 0\.9\d+-1\.0\d+"):
+        code = main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(tmp_path / "out"),
+                     "--plots"])
     assert code == 0
     assert (tmp_path / "out" / "response.csv").exists() and (tmp_path / "out" / "estimate.json").exists()
     assert (tmp_path / "out" / "plots" / "parameters.png").exists()
+    summary = json.loads((tmp_path / "out" / "estimate.json").read_text())
+    assert summary["model_consistent"] is False
+    assert summary["consistency"]["nis_per_dof"] > summary["consistency"]["bound"] == 1.3
     # a run that cannot write one of its files writes none of them
     failing = tmp_path / "failing"
     failing.mkdir()
     (failing / "plots").write_text("a file where the plots' folder would go")
-    assert main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(failing),
-                 "--plots"]) != 0
+    with pytest.warns(UserWarning, match="does not explain"):
+        assert main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(failing),
+                     "--plots"]) != 0
     assert sorted(p.name for p in failing.iterdir()) == ["plots"]
 
 
@@ -197,7 +276,7 @@ LINEAR_PROCESS = {"Q1": 1e-3, "Q2": 1e-3, "Q3": 1e-4, "Q4": 1e-2}  # white accel
 def linear_problem():
     from scipy.linalg import expm
 
-    from twin.estimation import _filtered, _run, _smooth
+    from twin.estimation import filtered_states, rts_smooth
 
     f, record, scale, duration = twin.Facility.eucentre(), twin.el_centro(), 1e-3, 3.0
     truth = twin.simulate(f, record, scale=scale, t_end=duration)
@@ -205,10 +284,10 @@ def linear_problem():
     sigma = {c: 0.02 * float(np.sqrt(np.mean(truth.channels()[c][0] ** 2))) for c in LINEAR_CHANNELS}
     est = Estimator(f, [], record=record, scale=scale, noise=sigma, process_noise=LINEAR_PROCESS)
     P0 = est.cov * np.outer(est.D, est.D)  # the filter's prior (zero mean), unscaled
-    _run(est, m, LINEAR_CHANNELS)
+    est.run(m, LINEAR_CHANNELS)
     scaling = np.outer(est.D, est.D)
-    Xf, Pf = _filtered(est)
-    Xs, Ps = _smooth(est)
+    Xf, Pf = filtered_states(est)
+    Xs, Ps = rts_smooth(est)
     # the linear model, discretised exactly over one sample: the input u = (r, r') is linear
     # between the record's samples (the drive's command k4 r + d4 r' is, `twin.drive.Drive`), so
     # the augmented matrix [[A h, B h, 0], [0, 0, I], [0, 0, 0]] gives e^(A h) and the input's
@@ -416,7 +495,7 @@ def test_force_driven_equilibria_hold_the_slide():
     e = Estimator(f, ["vertical_stiffness", "stiffness_tilt"], record=record, input="actuator_force",
                   force=(t, np.full(t.size, static)))
     row = e._base.copy()
-    row[[_SOIL.index("vertical_stiffness"), _SOIL.index("stiffness_tilt")]] = (0.8, 0.4)
+    row[[SOIL_ORDER.index("vertical_stiffness"), SOIL_ORDER.index("stiffness_tilt")]] = (0.8, 0.4)
     offsets = e.equilibrium_map.offsets(row[None], e._base)
     assert offsets[0, 3] == 0.0 and np.abs(offsets[0, :3]).max() > 1e-4
     K, C = e.soil.sums(row[None])

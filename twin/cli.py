@@ -176,7 +176,8 @@ def _estimate(args) -> int:
                      smoother=not args.no_smoother, input=args.input)
     out = Path(args.out)
     summary = {"parameters": found.parameters, "standard_errors": found.standard_errors,
-               "nis_per_dof": found.nis_mean, "noise": found.noise, "stats": found.stats}
+               "nis_per_dof": found.nis_mean, "model_consistent": found.model_consistent,
+               "consistency": found.consistency._asdict(), "noise": found.noise, "stats": found.stats}
     writers = {out / "response.csv": found.result._write_csv, out / "summary.json": found.result._write_json,
                out / "estimate.json": lambda f: json.dump(summary, f, indent=2, allow_nan=False, default=str)}
     if args.plots:

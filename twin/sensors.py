@@ -1,7 +1,7 @@
 """Kinematics of points carried by the reaction mass: virtual sensors, table, specimen.
 
 A point at ``p(t)`` in the reaction-mass frame (fixed for a sensor, ``p0 + (Q4, 0)`` for a point
-of the table) is at ``r = Q + R p`` in the world, and, with ``S`` the quarter turn,
+riding the slide: the table's, a specimen's, `riding_point_kinematics`) is at ``r = Q + R p`` in the world, and, with ``S`` the quarter turn,
 
     r'  = Q' + Q3' S R p + R p'
     r'' = Q'' + Q3'' S R p - Q3'^2 R p + 2 Q3' S R p' + R p''     (cf. the paper's Eq. (12)).
@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SensorHistory", "moment_about", "point_kinematics", "sensor_histories"]
+from .dynamics import SLIDE_INDEX
+
+__all__ = ["SensorHistory", "moment_about", "point_kinematics", "riding_point_kinematics", "sensor_histories"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,19 @@ def point_kinematics(q, qd, qdd, p, pd=0.0, pdd=0.0):
     velocity = qd[:, :2] + w * quarter(Rp) + Rpd
     acceleration = qdd[:, :2] + wd * quarter(Rp) - w * w * Rp + 2 * w * quarter(Rpd) + Rpdd
     return position, velocity, acceleration
+
+
+def riding_point_kinematics(q, qd, qdd, p, pd=0.0, pdd=0.0):
+    """`point_kinematics` of a point riding the slide: at ``p + (Q4, 0)`` in the reaction-mass
+    frame, ``p`` [m] (2,) or (n_times x 2) its place at Q4 = 0 (a table's point, a specimen's),
+    ``pd, pdd`` its own rates in the table's frame (a storey's sway); the slide's rates add to
+    theirs."""
+    q, qd, qdd = (np.atleast_2d(a) for a in (q, qd, qdd))
+
+    def along(x):
+        return np.column_stack([x[:, SLIDE_INDEX], np.zeros(x.shape[0])])
+
+    return point_kinematics(q, qd, qdd, along(q) + p, along(qd) + pd, along(qdd) + pdd)
 
 
 def moment_about(arm, mass, inertia, acceleration, angular_acceleration, gravity) -> np.ndarray:

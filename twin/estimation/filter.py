@@ -1,0 +1,485 @@
+"""The estimator's filter: a cubature (sigma-point) Kalman filter of a facility's state and soil
+parameters, `Estimator`, with its per-step records (`Step`, `Update`) named."""
+from __future__ import annotations
+
+import math
+from typing import Mapping, NamedTuple
+
+import numpy as np
+import scipy.linalg
+
+from ..analysis.equilibrium import static_equilibrium
+from ..drive import Drive, make_drive, slide_force
+from ..dynamics import SLIDE_INDEX, Dynamics
+from ..kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
+from ..kernels.compiled import load
+from ..measurements import Measurements
+from ..results import coordinates
+from ..sensors import point_kinematics, riding_point_kinematics
+from .force_input import FORCE_UPSAMPLING, INPUTS, measured_force_drive
+from .maps import ESTIMATED_PARAMETERS, SOIL_ORDER, SOIL_START, EquilibriumMap, SoilMap
+
+__all__ = ["PARAMETER_RANDOM_WALK", "PRIOR_SIGMA", "ChannelPlan", "Estimator", "SigmaStates", "Step", "Update",
+           "record_span"]
+
+# prior standard deviation of a parameter: a factor within about +-50 %, a tilt within +-0.6
+PRIOR_SIGMA = {n: (0.3 if "tilt" in n else 0.25) for n in SOIL_ORDER}
+# default random-walk intensities [1/sqrt(s)] of the parameters: drift of ~0.2 % over 30 s
+PARAMETER_RANDOM_WALK = 3e-4
+
+
+def record_span(record) -> tuple[float, float]:
+    """The times [s] of a record's first and last samples."""
+    return float(record.t[0]), float(record.t[0] + record.duration)
+
+
+class Step(NamedTuple):
+    """One prediction, from ``t`` [s]: the filtered ``mean`` and ``cov`` there, the ``predicted_mean``
+    and ``predicted_cov`` at the next sample and the ``cross`` covariance between them (scaled
+    coordinates; what the smoother needs)."""
+
+    t: float
+    mean: np.ndarray
+    cov: np.ndarray
+    predicted_mean: np.ndarray
+    predicted_cov: np.ndarray
+    cross: np.ndarray
+
+
+class Update(NamedTuple):
+    """One correction at ``t`` [s]: the ``channels`` used, their ``normalised`` innovations, the
+    ``nis`` (normalised innovation squared, NaN without channels), the raw ``innovation`` (SI) and
+    the ``predicted_variance`` of each channel's prediction (the innovation variance less the noise)."""
+
+    t: float
+    channels: tuple
+    normalised: np.ndarray
+    nis: float
+    innovation: np.ndarray
+    predicted_variance: np.ndarray
+
+
+class SigmaStates(NamedTuple):
+    """Filter points mapped to the kernel: its ``states`` (N x size), the soil's ``springs`` and
+    ``dashpots`` sums (N x 10 each) and the points' equilibrium ``offsets`` (N x nv)."""
+
+    states: np.ndarray
+    springs: np.ndarray
+    dashpots: np.ndarray
+    offsets: np.ndarray
+
+
+class ChannelPlan(NamedTuple):
+    """How the filter predicts a channel: ``kind`` ("acc_x", "vel_y", "q", "qd", "qdd",
+    "actuator_force", "table_acc_x", ...) and ``where`` (a sensor's point (x, y) [m], a coordinate's
+    index, or None)."""
+
+    kind: str
+    where: object
+
+
+class Estimator:
+    """A cubature (sigma-point) Kalman filter of ``facility``'s state and soil ``parameters``.
+
+    Parameters
+    ----------
+    facility : Facility
+        The nominal model (closed-form linear soil; no Bouc-Wen elements, no servo drive).
+    parameters : sequence of names, or mapping name -> start value, or name -> (start, prior sigma)
+        Some of `ESTIMATED_PARAMETERS`; a factor starts at 1, a tilt at 0, by default.
+    drive : "stroke" or "force"
+        The drive of ``record`` (its command is the filter's input).
+    record : Record
+        The record the facility is driven with.
+    noise : mapping channel -> standard deviation (SI)
+        Measurement noise of each channel the updates will bring.
+    process_noise : mapping, optional
+        ``"Q1".."Q4"`` (and further coordinates): white acceleration noise density [unit/s^2/sqrt(Hz)]
+        on that coordinate (model error as a random force); a parameter name: its random walk
+        [1/sqrt(s)] (default `PARAMETER_RANDOM_WALK`). Coordinates default to 0.
+    rtol : tolerance of the kernel's Dormand-Prince [-].
+    input : "drive" (default) or "actuator_force"
+        What drives the model. "drive": the command of the record's ``drive``. "actuator_force":
+        the measured total force on the table along the slide, ``force`` = (t, values) [s, N] on
+        an even grid without gaps (the channel ``actuator_force`` of `twin.Result.channels`, oil
+        column included): the model then runs without its oil column (k4 = d4 = 0, the oil column
+        is inside the measured force) under a force drive whose command is that force, linear
+        between its samples or (``force_upsampling`` > 1, the default) the cubic spline through
+        them, `measured_force_drive`. The compiled kernel's command table is fixed
+        when the filter is made, so the force history is given up front (online use: make the
+        filter over the horizon known). ``noise["actuator_force"]`` (SI), when given, is the
+        force's noise, taken as process noise (`input_noise_covariance`); the force is then an
+        input, not a channel of `update`. ``record`` still gives the reference motion (the
+        filter's scaling of the slide, `twin.Result`'s reference channels).
+    """
+
+    def __init__(self, facility, parameters, *, drive: str = "stroke", record=None, noise=None,
+                 process_noise=None, disturbance=None, rtol: float = 1e-6, scale: float = 1.0,
+                 t0: float | None = None, input: str = "drive", force=None, force_upsampling: int = FORCE_UPSAMPLING):
+        if record is None:
+            raise ValueError("Estimator: record is needed (the drive's input is the record's stroke or force)")
+        if drive not in ("stroke", "force"):
+            raise ValueError(f"Estimator: drive = {drive!r}: the estimator runs the open-loop drives 'stroke' or 'force'")
+        if input not in INPUTS:
+            raise ValueError(f"Estimator: input = {input!r}: expected one of {INPUTS}")
+        if input == "actuator_force" and force is None:
+            raise ValueError("Estimator: input = 'actuator_force' needs force = (t, values), the measured "
+                             "actuator_force history [s, N]")
+        module, reason = load()
+        if module is None:
+            raise RuntimeError(f"Estimator: the compiled kernel is needed ({reason})")
+        if facility.resolved_elements.n_internal:
+            raise ValueError("Estimator: facilities with Bouc-Wen elements (internal states) are not supported")
+        if isinstance(parameters, str):
+            parameters = [p.strip() for p in parameters.split(",") if p.strip()]
+        spec = dict(parameters) if isinstance(parameters, Mapping) else {n: None for n in parameters}
+        unknown = [n for n in spec if n not in ESTIMATED_PARAMETERS]
+        if unknown:
+            raise ValueError(f"Estimator: parameter(s) {unknown} cannot be estimated; expected some of "
+                             f"{list(ESTIMATED_PARAMETERS)} (names of twin.analysis.calibration.soil_variant)")
+        self.names = tuple(spec)
+        start, prior = [], []
+        for n, v in spec.items():
+            s0, p0 = SOIL_START.get(n, 1.0), PRIOR_SIGMA[n]
+            if isinstance(v, (tuple, list)):
+                s0, p0 = float(v[0]), float(v[1])
+            elif v is not None:
+                s0 = float(v)
+            start.append(s0)
+            prior.append(p0)
+        self.facility = facility
+        self.record = record
+        self.input = input
+        # the static equilibrium is the nominal facility's, oil column included, for either input:
+        # at rest the measured force is the static force -k4 Q4_eq (the record's command is 0 at
+        # t = 0), the force the oil column holds the table with, so Q_eq is also where the model
+        # without oil column rests under that force (it has no static stiffness along the slide
+        # of its own; Q4 is held there, below)
+        self.q_eq = static_equilibrium(facility)
+        if input == "actuator_force":
+            self.model = facility.modified(oil_column_stiffness=0.0, oil_column_damping=0.0,
+                                           note="estimation: driven by the measured actuator force (oil column inside it)")
+            reference = make_drive(facility, record, "force", scale=scale).reference
+            force_t = np.asarray(force[0], dtype=float)
+            self.force_dt = float(force_t[1] - force_t[0])
+            self.drive = measured_force_drive(force_t, force[1], reference=reference, upsampling=force_upsampling)
+            kind = "force"
+        else:
+            self.model = facility
+            self.drive = make_drive(facility, record, drive, scale=scale)
+            kind = drive
+        self.kernel = CompiledKernel(self.model, self.drive, self.q_eq)
+        self._k = self.kernel._kernel
+        self.layout = StateLayout.of(self.model, kind)
+        nv = self.nv = facility.model.nv
+        self.rtol = float(rtol)
+        self.atol = self.rtol * self.layout.default_atol_scale()
+        self.soil = SoilMap(facility)
+        self._index = [SOIL_ORDER.index(n) for n in self.names]
+        self._base = np.array([SOIL_START.get(n, 1.0) for n in SOIL_ORDER])
+        t_start = float(self.drive.t[0] if t0 is None else t0)
+        first, last = record_span(record)
+        if not first <= t_start <= last:
+            raise ValueError(f"Estimator: t0 = {t_start:g} s is outside the record's span {first:.1f}-{last:.1f} s "
+                             "(the filter starts within the record that drives the model)")
+        if input == "actuator_force":
+            # each parameter point's equilibrium with Q4 held at the nominal Q4_eq (offset 0): on
+            # the nominal facility (its oil column in place, a zero command) the rows Q1..Q3 at
+            # dQ4 = 0 are those of the force-driven model under the static force, since the oil
+            # column's force -k4 (Q4_eq + dQ4) is then exactly it; the slide's own row is left out
+            # (without oil column the slide has no static stiffness: a table held by a force on a
+            # reaction mass the soil tilts otherwise is a genuine, slow drift of the model, which
+            # the measured force's static part, the true facility's, balances at the true soil)
+            still = Drive("force", np.array([t_start, t_start + 1.0]), np.zeros(2), 0.0, reference)
+            self._nominal_kernel = CompiledKernel(facility, still, self.q_eq)._kernel
+            self.equilibrium_map = EquilibriumMap(self._nominal_kernel, self.soil, nv, self.layout.size, t_start,
+                                                  held=(SLIDE_INDEX,))
+        else:
+            self.equilibrium_map = EquilibriumMap(self._k, self.soil, nv, self.layout.size, t_start)
+        self.p = len(self.names)
+        # disturbance states: an unknown generalised acceleration on a coordinate (model error
+        # as a force the model lacks), random walks of the intensities given [unit/s^2/sqrt(s)]
+        coordinate_names = [n for n, _ in coordinates(facility)]
+        disturbance = dict(disturbance or {})
+        bad = [k for k in disturbance if k not in coordinate_names]
+        if bad:
+            raise ValueError(f"Estimator: disturbance on {bad}: expected coordinates {coordinate_names}")
+        self.disturbed = [coordinate_names.index(k) for k in disturbance]
+        self.nd = len(self.disturbed)
+        self.n = 2 * nv + self.p + self.nd
+        self._th = slice(2 * nv, 2 * nv + self.p)
+        self._d = slice(2 * nv + self.p, self.n)
+        # scaling of the filter's coordinates (conditioning only): reaction mass ~0.1 mm, 10 urad,
+        # the slide the reference stroke's RMS, rates x 2 pi 5 Hz, parameters 1
+        stroke = max(float(np.sqrt(np.mean(self.drive.reference.disp ** 2))), 1e-3)
+        position = np.full(nv, 1e-4)
+        position[2] = 1e-5
+        position[SLIDE_INDEX] = stroke
+        acc_scale = np.where(np.arange(nv) == 2, 1e-4, 1e-3)[self.disturbed]
+        self.D = np.concatenate([position, 2 * math.pi * 5 * position, np.ones(self.p), acc_scale])
+        self.t = t_start
+        self.mean = np.zeros(self.n)
+        self.mean[self._th] = start
+        sigma0 = np.concatenate([1e-3 * position, 1e-3 * 2 * math.pi * 5 * position, np.array(prior), 1e-2 * acc_scale])
+        self.cov = np.diag((sigma0 / self.D) ** 2)
+        self.noise = dict(noise or {})
+        self._process = self._process_density(process_noise or {})
+        self._process[self._d] = np.array([float(v) for v in disturbance.values()]) ** 2
+        # white accelerations' covariance density on Q (nv x nv): the coordinates' own (diagonal)
+        # plus the measured force's noise when it is the input
+        self.acceleration_density = np.diag(self._process[nv:2 * nv])
+        if input == "actuator_force" and "actuator_force" in self.noise:
+            force_noise = float(self.noise["actuator_force"])
+            self.acceleration_density = self.acceleration_density + self.input_noise_covariance(force_noise)
+        self._q_cache = {}
+        self._plans = {}
+        self.sensors = {name: tuple(map(float, s.position)) for name, s in facility.sensors.items()}
+        self.table_point = np.asarray(facility.table_offset, dtype=float)
+        self.history: list[Step] = []      # per prediction
+        self.records: list[Update] = []    # per update
+        self.keep_history = True
+        self._clip = np.array([0.0 if "tilt" in n else 1e-3 for n in self.names])
+
+    # --- model ------------------------------------------------------------------------------
+    def _process_density(self, spec) -> np.ndarray:
+        names = [name for name, _ in coordinates(self.facility)]
+        q = np.zeros(self.n)
+        unknown = [k for k in spec if k not in names and k not in self.names]
+        if unknown:
+            raise ValueError(f"Estimator: process_noise for {unknown}: expected coordinates {names} or "
+                             f"parameters {list(self.names)}")
+        for i, name in enumerate(names):
+            q[self.nv + i] = float(spec.get(name, 0.0)) ** 2
+        for j, name in enumerate(self.names):
+            q[2 * self.nv + j] = float(spec.get(name, PARAMETER_RANDOM_WALK)) ** 2
+        return q
+
+    def input_noise_covariance(self, sigma: float) -> np.ndarray:
+        """The white-acceleration density on Q (nv x nv) [unit^2/s^3] of a white noise of
+        standard deviation ``sigma`` [N] on each sample of the measured force.
+
+        The force acts on Q4 alone (the slide is the relative coordinate: F on the table, -F on
+        the reaction mass), so an error dF accelerates Q by b dF, b = M^-1 e4 (`Dynamics` at the
+        equilibrium: the slide and, through the reaction, Q1..Q3). Between samples the command is
+        linear in two independent errors; the velocity error it leaves over a long run is that of
+        a white acceleration of density h sigma^2 b b^T (h the force's sample interval: the sum of
+        h (e_k + e_k+1) / 2 over N samples has variance N h^2 sigma^2). That is the estimator's
+        model of process noise (white accelerations over each sample, `_process_covariance`),
+        exact at low frequencies; the approximation: the per-sample error is in fact correlated
+        over two neighbouring intervals and its one-interval variance is half the model's, and b is
+        frozen at the equilibrium (the rotation of ~1e-5 rad changes it by as little)."""
+        dyn = Dynamics(self.model)
+        q, qd = self.q_eq.tolist(), [0.0] * self.nv
+        b = np.array(dyn.accelerations(q, qd, 1.0)) - np.array(dyn.accelerations(q, qd, 0.0))
+        return self.force_dt * sigma ** 2 * np.outer(b, b)
+
+    def process_covariance(self, dt: float) -> np.ndarray:
+        key = round(dt, 12)
+        if key not in self._q_cache:
+            self._q_cache[key] = self._process_covariance(dt)
+        return self._q_cache[key]
+
+    def _process_covariance(self, dt: float) -> np.ndarray:
+        """The process noise over ``dt`` [s] in the filter's scaled coordinates: white acceleration
+        on each coordinate (dt^3/3, dt^2/2, dt), random walks on the parameters."""
+        nv, Q = self.nv, np.zeros((self.n, self.n))
+        a = self.acceleration_density
+        Q[:nv, :nv] = a * dt ** 3 / 3
+        Q[:nv, nv:2 * nv] = Q[nv:2 * nv, :nv] = a * dt ** 2 / 2
+        Q[nv:2 * nv, nv:2 * nv] = a * dt
+        j = np.arange(2 * nv, self.n)
+        Q[j, j] = self._process[j] * dt
+        return Q / np.outer(self.D, self.D)
+
+    def _split(self, X) -> SigmaStates:
+        """Filter points (N x n, unscaled) -> `SigmaStates`."""
+        nv = self.nv
+        theta = np.maximum(X[:, self._th], self._clip)
+        values = np.tile(self._base, (X.shape[0], 1))
+        values[:, self._index] = theta
+        K, C = self.soil.sums(values)
+        offsets = self.equilibrium_map.offsets(values, self._base, K)
+        z = np.zeros((X.shape[0], self.layout.size))
+        z[:, :2 * nv] = X[:, :2 * nv]
+        z[:, :nv] += offsets
+        return SigmaStates(z, K, C, offsets)
+
+    def _sigma(self, mean, cov):
+        L = _cholesky(cov)
+        spread = math.sqrt(self.n) * L
+        return np.concatenate([mean + spread.T, mean - spread.T])  # (2n x n), scaled
+
+    def predict(self, t: float):
+        """Move the filter from its time to ``t`` [s] (through the record's samples in between)."""
+        if not t > self.t:
+            raise ValueError(f"Estimator.predict: t = {t!r} s is not after the filter's {self.t!r} s")
+        Xi = self._sigma(self.mean, self.cov)
+        z, K, C, offsets = self._split(Xi * self.D)
+        times = self._substeps(self.t, t)
+        for a, b in zip(times[:-1], times[1:]):
+            z, _ = self._k.propagate_batch(a, b, z, K, C, self.rtol, self.atol, MAX_STEPS_PER_SAMPLE)
+        Y = np.empty_like(Xi)
+        Y[:, :2 * self.nv] = z[:, :2 * self.nv]
+        Y[:, :self.nv] -= offsets
+        Y[:, 2 * self.nv:] = Xi[:, 2 * self.nv:] * self.D[2 * self.nv:]
+        if self.nd:  # a constant disturbing acceleration over the interval
+            h = t - self.t
+            d = Y[:, self._d]
+            Y[:, self.disturbed] += 0.5 * h * h * d
+            Y[:, [self.nv + i for i in self.disturbed]] += h * d
+        Y /= self.D
+        mean = Y.mean(axis=0)
+        dy = Y - mean
+        cov = dy.T @ dy / Y.shape[0] + self.process_covariance(t - self.t)
+        cross = (Xi - self.mean).T @ dy / Y.shape[0]
+        if self.keep_history:
+            self.history.append(Step(self.t, self.mean, self.cov, mean, cov, cross))
+        self.mean, self.cov, self.t = mean, 0.5 * (cov + cov.T), t
+
+    def _substeps(self, a, b):
+        t = self.drive.t
+        inner = t[(t > a + 1e-9 * self.drive_dt) & (t < b - 1e-9 * self.drive_dt)]
+        return np.concatenate([[a], inner, [b]])
+
+    @property
+    def drive_dt(self) -> float:
+        return float(self.drive.t[1] - self.drive.t[0])
+
+    def predicted_channels(self, t: float, X, names) -> np.ndarray:
+        """The channels ``names`` (N x m) at ``t`` of the filter points X (N x n, unscaled)."""
+        z, K, C, offsets = self._split(X)
+        rate = self._k.rhs_batch(float(t), z, K, C)
+        nv = self.nv
+        q = self.q_eq + z[:, :nv]
+        qd = z[:, nv:2 * nv]
+        qdd = rate[:, nv:2 * nv]
+        if self.nd:
+            qdd[:, self.disturbed] += X[:, self._d]
+        return self._channels(t, q, qd, qdd, X, names)
+
+    def channel_plan(self, names) -> list[ChannelPlan]:
+        """How each channel is computed (`ChannelPlan`); refuses a channel the filter
+        cannot predict, naming it."""
+        key = tuple(names)
+        if key in self._plans:
+            return self._plans[key]
+        coordinate_names = [n for n, _ in coordinates(self.facility)]
+        plan = []
+        for name in names:
+            sensor, _, rest = name.partition("_")
+            if sensor in self.sensors and rest in ("acc_x", "acc_y", "vel_x", "vel_y"):
+                plan.append(ChannelPlan(rest, self.sensors[sensor]))
+            elif name in coordinate_names:
+                plan.append(ChannelPlan("q", coordinate_names.index(name)))
+            elif name.endswith("_ddot") and name[:-5] in coordinate_names:
+                plan.append(ChannelPlan("qdd", coordinate_names.index(name[:-5])))
+            elif name.endswith("_dot") and name[:-4] in coordinate_names:
+                plan.append(ChannelPlan("qd", coordinate_names.index(name[:-4])))
+            elif name == "actuator_force" and self.input == "actuator_force":
+                raise ValueError("Estimator: channel 'actuator_force' is the filter's input (input='actuator_force'), "
+                                 "not a measurement of its update")
+            elif name in ("table_acc_x", "table_acc_y", "actuator_force"):
+                plan.append(ChannelPlan(name, None))
+            else:
+                raise ValueError(f"Estimator: channel {name!r} is not one the filter can predict (the sensors' "
+                                 f"accelerations and velocities {sorted(self.sensors)}, {coordinate_names} and "
+                                 "their rates, table_acc_x/y, actuator_force)")
+        self._plans[key] = plan
+        return plan
+
+    def _channels(self, t, q, qd, qdd, X, names):
+        """The channels from absolute Q, Q', Q'' (N x nv) and the filter points X (N x n)."""
+        out = np.empty((q.shape[0], len(names)))
+        points = {}  # the kinematics of each point once (twin.sensors.point_kinematics)
+
+        def kinematics(where):
+            if where not in points:
+                if where == "table":  # the table's point, as twin.Result.of_run
+                    points[where] = riding_point_kinematics(q, qd, qdd, self.table_point)
+                else:
+                    points[where] = point_kinematics(q, qd, qdd, where)
+            return points[where]
+
+        for j, (kind, where) in enumerate(self.channel_plan(names)):
+            if kind in ("acc_x", "acc_y", "vel_x", "vel_y"):
+                _, velocity, acceleration = kinematics(where)
+                v = (acceleration if kind.startswith("acc") else velocity)[:, 0 if kind.endswith("x") else 1]
+            elif kind == "q":
+                v = X[:, where]  # about the equilibrium, as Result.channels
+            elif kind == "qd":
+                v = qd[:, where]
+            elif kind == "qdd":
+                v = qdd[:, where]
+            elif kind == "actuator_force":
+                f = self.model
+                v = slide_force(self.drive.command_at(float(t)), q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
+                                f.oil_column_stiffness, f.oil_column_damping)
+            else:  # table_acc_x, table_acc_y
+                v = kinematics("table")[2][:, 0 if kind == "table_acc_x" else 1]
+            out[:, j] = v
+        return out
+
+    def update(self, t: float, values: Mapping[str, float]):
+        """Take the measurements ``values`` (channel -> value, SI; NaN skipped) at ``t`` [s]:
+        predict to ``t`` if the filter is behind, then correct. Returns the normalised
+        innovations (channel -> value)."""
+        if t > self.t + 1e-12:
+            self.predict(t)
+        names = [k for k, v in values.items() if v is not None and math.isfinite(v)]
+        if not names:
+            self.records.append(Update(t, (), np.zeros(0), math.nan, np.zeros(0), np.zeros(0)))
+            return {}
+        missing = [k for k in names if k not in self.noise]
+        if missing:
+            raise ValueError(f"Estimator.update: no measurement noise for {missing}; give noise={{...}}")
+        y = np.array([values[k] for k in names], dtype=float)
+        r = np.array([self.noise[k] for k in names], dtype=float) ** 2
+        Xi = self._sigma(self.mean, self.cov)
+        Z = self.predicted_channels(t, Xi * self.D, names)
+        zm = Z.mean(axis=0)
+        dz = Z - zm
+        dx = Xi - self.mean
+        S = dz.T @ dz / Z.shape[0] + np.diag(r)
+        Cxz = dx.T @ dz / Z.shape[0]
+        L = _cholesky(S)
+        nu = y - zm
+        gain = scipy.linalg.cho_solve((L, True), Cxz.T).T  # S's factor, once
+        self.mean = self.mean + gain @ nu
+        cov = self.cov - gain @ S @ gain.T
+        self.cov = 0.5 * (cov + cov.T)
+        white = np.linalg.solve(L, nu)
+        nis = float(white @ white)
+        normalised = nu / np.sqrt(np.diag(S))
+        self.records.append(Update(t, tuple(names), normalised, nis, nu, np.diag(S) - r))
+        return dict(zip(names, normalised.tolist()))
+
+    def run(self, measurements: Measurements, names):
+        """`update` with the channels ``names`` of every sample of ``measurements``, in order (no
+        prediction at the first sample when the filter starts there)."""
+        columns = np.column_stack([measurements.channels[n] for n in names])
+        for k in range(measurements.t.size):
+            self.update(float(measurements.t[k]), dict(zip(names, columns[k].tolist())))
+
+    # --- what it says -------------------------------------------------------------------------
+    @property
+    def parameters(self) -> dict:
+        return dict(zip(self.names, (self.mean[self._th] * self.D[self._th]).tolist()))
+
+    @property
+    def standard_errors(self) -> dict:
+        j = self._th
+        return dict(zip(self.names, (np.sqrt(np.diag(self.cov)[j]) * self.D[j]).tolist()))
+
+    def state(self) -> np.ndarray:
+        """The mean (unscaled): [Q - Q_eq(theta), Q', theta]."""
+        return self.mean * self.D
+
+
+def _cholesky(A):
+    try:
+        return np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(0.5 * (A + A.T))
+        w = np.maximum(w, 1e-15 * max(w.max(), 1e-300))
+        return np.linalg.cholesky((V * w) @ V.T)
+
