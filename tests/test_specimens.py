@@ -232,7 +232,7 @@ def test_the_flexible_specimen_loads_the_overturning_limit(eucentre, record):
     c, sn = np.cos(result.q[:, 2:3]), np.sin(result.q[:, 2:3])
     g, h, m = eucentre.gravity, np.asarray(FRAME.heights), np.asarray(FRAME.masses)
     along = s.floor_acceleration + g * sn
-    rotational = sum(m_i * twin.specimens._FLOOR_GYRATION ** 2 for m_i in FRAME.masses)
+    rotational = sum(m_i * twin.specimens.FLOOR_GYRATION ** 2 for m_i in FRAME.masses)
     expected = (m * (g * c * s.displacement - h * along)).sum(axis=1) + rotational * result.qdd[:, 2]
     np.testing.assert_allclose(s.overturning_moment, expected, rtol=0, atol=1e-3 * check.demand)
 

@@ -1,0 +1,83 @@
+"""Specimen files: the ``[specimen]`` table of a TOML file (``{value, unit}`` quantities in SI)
+read into a `ShearFrame` or a `Cantilever`; errors name the file and the field."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..facility.values import FacilityError
+from ..force_elements import BoucWen
+from .types import Cantilever, ShearFrame
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["read_specimen", "specimen_from_table"]
+
+# The specimen file's quantities ({value, unit, source} tables, SI) and their units, per kind;
+# the optional ones (None: absent is the default).
+_KINDS = {"shear_frame": (ShearFrame, {"masses": "kg", "stiffnesses": "N/m", "damping_ratio": "-", "heights": "m"},
+                          "m", {"heights"}),
+          "cantilever": (Cantilever, {"mass": "kg", "height": "m", "stiffness": "N m/rad", "damping_ratio": "-",
+                                      "inertia": "kg m^2"}, "rad", {"inertia"})}
+
+
+def read_specimen(path):
+    """The specimen of a TOML file's ``[specimen]`` table (`specimen_from_table`); errors name
+    the file and the field."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            config = tomllib.load(f)
+    except OSError as err:
+        raise FacilityError(f"{path}: cannot read the specimen file ({err.strerror})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise FacilityError(f"{path}: malformed TOML ({err})") from None
+    if not isinstance(config.get("specimen"), dict):
+        raise FacilityError(f"{path}: no [specimen] table")
+    return specimen_from_table(config["specimen"], str(path))
+
+
+def specimen_from_table(table: dict, where: str):
+    """A `ShearFrame` or `Cantilever` from a ``[specimen]`` table: ``kind`` ("shear_frame" or
+    "cantilever"), ``source``, and ``{value, unit}`` tables in SI: for a frame masses [kg],
+    stiffnesses [N/m], damping_ratio [-], optional heights [m]; for a pier mass [kg], height
+    [m], stiffness [N m/rad], damping_ratio [-], optional inertia [kg m^2]; and an optional
+    ``[specimen.hysteresis]`` (alpha, n [-], beta, gamma [1/m^n or 1/rad^n], optional A [-])."""
+    kind = table.get("kind")
+    if not isinstance(kind, str) or kind not in _KINDS:
+        raise FacilityError(f"{where}: field 'specimen.kind' = {kind!r}: expected one of {sorted(_KINDS)}")
+    cls, units, length, optional = _KINDS[kind]
+    allowed = {"kind", "source", "hysteresis", *units}
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise FacilityError(f"{where}: unknown field(s) {', '.join(f'specimen.{k}' for k in unknown)} "
+                            f"(expected some of {sorted(allowed)})")
+    values = {name: _specimen_quantity(table, name, unit, where, required=name not in optional)
+              for name, unit in units.items()}
+    law = table.get("hysteresis")
+    law_units = {"alpha": "-", "n": "-", "beta": f"1/{length}^n", "gamma": f"1/{length}^n", "A": "-"}
+    if law is not None and (not isinstance(law, dict) or sorted(set(law) - set(law_units) - {"source"})):
+        raise FacilityError(f"{where}: field 'specimen.hysteresis' must be a table of {sorted(law_units)}")
+    try:
+        if law is not None:
+            values["hysteresis"] = BoucWen(**{name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis")
+                                              for name, unit in law_units.items() if name in law or name != "A"})
+        return cls(**values)
+    except ValueError as err:
+        raise FacilityError(f"{where}: {err}") from None
+
+
+def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=True):
+    node = table.get(name)
+    if node is None:
+        if required:
+            raise FacilityError(f"{where}: missing field '{prefix}.{name}'")
+        return None
+    if not isinstance(node, dict) or "value" not in node:
+        raise FacilityError(f"{where}: field '{prefix}.{name}' must be a table with 'value' and 'unit'")
+    if node.get("unit") != unit:
+        raise FacilityError(f"{where}: field '{prefix}.{name}.unit' = {node.get('unit')!r}: expected {unit!r}")
+    return node["value"]

@@ -1,0 +1,87 @@
+"""URDF surgery for specimens: the ``<link>`` and ``<joint>`` elements a specimen adds, the rigid
+payload's inertial and visual put into the ``specimen`` link, and a specimen mounted on the top
+plate in place of that link. Functions of URDF text; the facility is rebuilt by `twin.specimens.mounting`.
+"""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+from ..facility.values import FacilityError
+
+__all__ = ["joint_element", "link_element", "mounted_urdf", "payload_urdf"]
+
+
+def link_element(name, mass, inertia, com, box, box_centre):
+    """A URDF link: ``mass`` [kg] at ``com`` (x, y) [m] with ``inertia`` [kg m^2], a box visual."""
+    link = ET.Element("link", name=name)
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "origin", xyz=f"{com[0]!r} {com[1]!r} 0", rpy="0 0 0")
+    ET.SubElement(inertial, "mass", value=repr(float(mass)))
+    value = repr(float(inertia))
+    ET.SubElement(inertial, "inertia", ixx=value, iyy=value, izz=value, ixy="0", ixz="0", iyz="0")
+    visual = ET.SubElement(link, "visual")
+    ET.SubElement(visual, "origin", xyz=f"{box_centre[0]!r} {box_centre[1]!r} 0", rpy="0 0 0")
+    ET.SubElement(ET.SubElement(visual, "geometry"), "box", size=box)
+    ET.SubElement(ET.SubElement(visual, "material", name=name), "color", rgba="0.85 0.55 0.25 1")
+    return link
+
+
+def joint_element(name, kind, parent, child, origin, *, axis, limit):
+    """A URDF joint from ``parent`` to ``child`` at ``origin`` (x, y) [m]."""
+    joint = ET.Element("joint", name=name, type=kind)
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=child)
+    ET.SubElement(joint, "origin", xyz=f"{origin[0]!r} {origin[1]!r} 0", rpy="0 0 0")
+    ET.SubElement(joint, "axis", xyz=axis)
+    ET.SubElement(joint, "limit", **limit)
+    return joint
+
+def payload_urdf(urdf: str, payload, where: str) -> str:
+    """The URDF text with the ``specimen`` link's inertial and visual set to ``payload`` (a
+    `twin.RigidBlock`)."""
+    root = ET.fromstring(urdf)
+    link = next((ln for ln in root.findall("link") if ln.get("name") == "specimen"), None)
+    if link is None or link.find("inertial") is None:
+        raise FacilityError(f"{where}: the URDF has no 'specimen' link with an <inertial> to "
+                            "replace (add one, fixed to the table, to plan with a payload)")
+    centre = f"0 {payload.height!r} 0"
+    inertial = link.find("inertial")
+    for tag in ("origin", "mass", "inertia"):
+        if inertial.find(tag) is None:
+            ET.SubElement(inertial, tag)
+    inertial.find("origin").attrib = {"xyz": centre, "rpy": "0 0 0"}
+    inertial.find("mass").attrib = {"value": repr(float(payload.mass))}
+    ixx, iyy, izz = payload.inertia()
+    inertial.find("inertia").attrib = {"ixx": repr(ixx), "iyy": repr(iyy), "izz": repr(izz),
+                                       "ixy": "0", "ixz": "0", "iyz": "0"}
+    size = f"{payload.footprint[0]!r} {2.0 * payload.height!r} {payload.footprint[1]!r}"
+    for visual in link.findall("visual"):
+        if visual.find("origin") is not None:
+            visual.find("origin").attrib = {"xyz": centre, "rpy": "0 0 0"}
+        box = visual.find("geometry/box")
+        if box is not None:
+            box.set("size", size)
+    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
+
+
+def mounted_urdf(urdf: str, specimen, where: str) -> str:
+    """The URDF text with ``specimen``'s elements (its ``urdf_elements(parent, point)``) on the
+    ``table`` link in place of the ``specimen`` link fixed to it, at that link's (x, y) (its z and
+    orientation are not used); ``where`` names the facility in errors."""
+    root = ET.fromstring(urdf)
+    payload = next((j for j in root.findall("joint") if j.find("child") is not None
+                    and j.find("child").get("link") == "specimen" and j.get("type") == "fixed"), None)
+    if payload is None or payload.find("parent").get("link") != "table":
+        raise FacilityError(f"{where}: with_specimen needs the URDF's 'specimen' link fixed to "
+                            "'table' (its frame marks the top plate)")
+    names = {e.get("name") for e in root if e.tag in ("link", "joint")}
+    clash = sorted(names & {e.get("name") for e in specimen.urdf_elements("table", (0, 0))})
+    if clash:
+        raise FacilityError(f"{where}: with_specimen: the URDF already has {clash}")
+    origin = payload.find("origin")
+    xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+    root.remove(next(link for link in root.findall("link") if link.get("name") == "specimen"))
+    root.remove(payload)
+    for element in specimen.urdf_elements("table", xyz[:2]):
+        root.append(element)
+    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
