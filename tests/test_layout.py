@@ -93,7 +93,7 @@ def test_no_import_cycle():
 
     cycles = [c for c in map(cycle_from, sorted(graph)) if c]
     assert cycles == []
-    assert "twin.results" in graph["twin.viz.plots"]  # the graph does see imports
+    assert "twin.results" in graph["twin.viz.plots.histories"]  # the graph does see imports
 
 
 def test_import_twin_loads_no_viewer_plotter_or_sympy():

@@ -3,7 +3,7 @@
 A CSV whose header names the twin's channels as its own ``response.csv`` does
 (``t [s], A_acc_x [m/s^2], Q4 [m], ...``), or any header with a mapping from the file's
 column names to the twin's channels; units are converted to SI on reading (``mm``, ``cm``,
-``g``, ``cm/s^2``, ``mm/s``, ``kN``, ``deg`` ...) or refused with the column named. Gaps (NaN,
+``g``, ``cm/s^2``, ``mm/s``, ``kN``, ``deg`` ...: `twin.units`) or refused with the column named. Gaps (NaN,
 empty fields) stay NaN (the estimator skips them, nothing is interpolated); uneven sampling
 is refused with the row named.
 """
@@ -18,33 +18,11 @@ from typing import Mapping
 import numpy as np
 
 from .files import write_atomic
-from .records.readers import G
+from .units import SI, UNITS, unit as lookup_unit
 
 __all__ = ["Measurements", "MeasurementError", "UNITS", "channel_dimension", "read_measurements"]
 
 
-# unit -> (dimension, factor to SI)
-UNITS = {
-    "s": ("time", 1.0), "ms": ("time", 1e-3),
-    "m": ("length", 1.0), "mm": ("length", 1e-3), "cm": ("length", 1e-2), "um": ("length", 1e-6),
-    "m/s": ("velocity", 1.0), "mm/s": ("velocity", 1e-3), "cm/s": ("velocity", 1e-2),
-    "m/s^2": ("acceleration", 1.0), "mm/s^2": ("acceleration", 1e-3), "cm/s^2": ("acceleration", 1e-2),
-    "gal": ("acceleration", 1e-2), "g": ("acceleration", G),
-    "rad": ("angle", 1.0), "mrad": ("angle", 1e-3), "urad": ("angle", 1e-6), "deg": ("angle", math.pi / 180),
-    "rad/s": ("angular velocity", 1.0), "mrad/s": ("angular velocity", 1e-3), "deg/s": ("angular velocity", math.pi / 180),
-    "rad/s^2": ("angular acceleration", 1.0), "mrad/s^2": ("angular acceleration", 1e-3),
-    "deg/s^2": ("angular acceleration", math.pi / 180),
-    "N": ("force", 1.0), "kN": ("force", 1e3), "MN": ("force", 1e6),
-    "N m": ("moment", 1.0), "kN m": ("moment", 1e3), "MN m": ("moment", 1e6),
-    "Pa": ("pressure", 1.0), "kPa": ("pressure", 1e3), "MPa": ("pressure", 1e6), "bar": ("pressure", 1e5),
-    "1": ("dimensionless", 1.0), "-": ("dimensionless", 1.0),
-    "m^3/s": ("flow", 1.0), "l/min": ("flow", 1e-3 / 60),
-}
-_SI = {"time": "s", "length": "m", "velocity": "m/s", "acceleration": "m/s^2", "angle": "rad",
-       "angular velocity": "rad/s", "angular acceleration": "rad/s^2", "force": "N", "moment": "N m",
-       "pressure": "Pa", "dimensionless": "1", "flow": "m^3/s"}
-_ALIASES = {"m/s2": "m/s^2", "cm/s2": "cm/s^2", "mm/s2": "mm/s^2", "Nm": "N m", "kNm": "kN m", "MNm": "MN m",
-            "rad/s2": "rad/s^2", "µm": "um", "μm": "um"}
 _HEADER = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
 
 
@@ -218,15 +196,16 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
         if unit is None:
             raise MeasurementError(f"{path}: column {name!r} gives no unit (write it as '{name} [unit]' or pass "
                                    f"units={{{name!r}: ...}})")
-        unit = _ALIASES.get(unit.strip(), unit.strip())
-        if unit not in UNITS:
-            raise MeasurementError(f"{path}: column {name!r}: unknown unit {unit!r}; known units are {sorted(UNITS)}")
-        dimension, factor = UNITS[unit]
+        found = lookup_unit(unit)
+        if found is None:
+            raise MeasurementError(f"{path}: column {name!r}: unknown unit {unit.strip()!r}; known units are "
+                                   f"{sorted(UNITS)}")
+        dimension, factor = found
         target = "t" if i == time_index else mapping[name]
         expected = channel_dimension(target)
         if expected is not None and expected != dimension:
             raise MeasurementError(f"{path}: column {name!r} ({target}) is in {unit!r} ({dimension}); the channel "
-                                   f"is a {expected} ({_SI[expected]})")
+                                   f"is a {expected} ({SI[expected]})")
         values = data[:, i] * factor
         if i == time_index:
             t = values
@@ -234,7 +213,7 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
             if target in out:
                 raise MeasurementError(f"{path}: column {name!r}: channel {target!r} given twice")
             out[target] = values
-            out_units[target] = _SI[dimension]
+            out_units[target] = SI[dimension]
     _check_times(t, path)
     return Measurements(t, out, out_units, source=str(path))
 

@@ -18,7 +18,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .records import response_spectrum
+from .records import SPECTRUM_DAMPING, response_spectrum
+from .units import SI, UNITS, unit
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -68,7 +69,7 @@ class Tracking:
 
 
 def tracking_of(achieved, reference, dt, *, periods=DEFAULT_PERIODS, bands=PERIOD_BANDS,
-                damping=0.05) -> Tracking:
+                damping=SPECTRUM_DAMPING) -> Tracking:
     """Fidelity figures of an achieved acceleration history against its reference.
 
     Parameters
@@ -117,7 +118,6 @@ def table_tracking(result, **options) -> Tracking:
 
 # --------------------------------------------------------------------------- paper's peaks
 
-_UNIT_TO_SI = {"m/s^2": 1.0, "mm/s": 1e-3, "m/s": 1.0}
 _COMPONENTS = ("horizontal", "vertical")
 _AXIS = {"horizontal": 0, "vertical": 1}
 
@@ -134,12 +134,16 @@ def paper_peaks():
     tables = {"source": data["source"]}
     for name in ("table_2", "table_3", "table_4"):
         table = dict(data[name])
-        factor = _UNIT_TO_SI[table["unit"]]
+        found = unit(table["unit"])
+        if found is None:
+            raise ValueError(f"twin/data/paper_peaks.toml [{name}]: unknown unit {table['unit']!r}; known units are "
+                             f"{sorted(UNITS)}")
+        dimension, factor = found
         for component in _COMPONENTS:
             table[component] = MappingProxyType({
                 column: tuple(v if column.startswith("ratio") else v * factor for v in values)
                 for column, values in table[component].items()})
-        table["unit"] = "m/s" if table["quantity"] == "velocity" else "m/s^2"
+        table["unit"] = SI[dimension]
         tables[name] = MappingProxyType(table)
     return MappingProxyType(tables)
 

@@ -4,6 +4,7 @@ reference motion the drives follow (`twin.records.processing`), and writing them
 """
 from .processing import (
     BASELINES,
+    SPECTRUM_DAMPING,
     ReferenceMotion,
     bandpass,
     baseline_correct,
@@ -26,7 +27,7 @@ from .readers import (
 from .writers import at2_text, csv_text, write_at2, write_csv
 
 __all__ = [
-    "BASELINES", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
+    "BASELINES", "SPECTRUM_DAMPING", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
     "RecordError", "ReferenceMotion", "bandpass", "baseline_correct", "el_centro", "integrate",
     "read_record", "reference_motion", "resample", "response_spectrum", "scaled_to_pga",
     "at2_text", "csv_text", "write_at2", "write_csv",

@@ -16,8 +16,8 @@ from scipy.integrate import cumulative_trapezoid
 
 from .readers import Record, RecordError
 
-__all__ = ["BASELINES", "ReferenceMotion", "bandpass", "baseline_correct", "integrate", "reference_motion",
-           "resample", "response_spectrum", "scaled_to_pga"]
+__all__ = ["BASELINES", "SPECTRUM_DAMPING", "ReferenceMotion", "bandpass", "baseline_correct", "integrate",
+           "reference_motion", "resample", "response_spectrum", "scaled_to_pga"]
 
 BASELINES = ("polynomial", None)
 """The baseline corrections `reference_motion` offers (see there)."""
@@ -332,7 +332,11 @@ def scaled_to_pga(record, pga) -> Record:
     return record.scaled(pga / record.pga)
 
 
-def response_spectrum(acc, dt, periods, *, damping=0.05) -> np.ndarray:
+SPECTRUM_DAMPING = 0.05
+"""Damping ratio of the response spectra [-] (`response_spectrum`'s, the plots', the tracking's)."""
+
+
+def response_spectrum(acc, dt, periods, *, damping=SPECTRUM_DAMPING) -> np.ndarray:
     """Pseudo-acceleration response spectrum ``PSA(T) = w^2 max_t |u(t)|``, w = 2 pi / T.
 
     u is the relative displacement of a linear oscillator ``u'' + 2 z w u' + w^2 u = -a_g(t)``

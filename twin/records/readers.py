@@ -37,11 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..units import G, unit
+
 __all__ = ["DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
            "RecordError", "el_centro", "read_record"]
-
-G = 9.80665
-"""Standard gravity [m/s^2] (CGPM 1901), used to convert records given in g."""
 
 EL_CENTRO_FILE = "RSN6_IMPVALL.I_I-ELC180-hor1.AT2"
 """File name of the bundled El Centro 1940 record inside ``twin/data``."""
@@ -59,25 +58,6 @@ DEFAULT_RECORD_NOTE = (
 
 # Relative tolerance on the spacing of a two-column file's time column.
 _DT_RTOL = 1e-6
-
-# Acceleration units a PEER header may state -> factor to [m/s^2]. Keys are upper case
-# with the blanks removed and Fortran's ** written ^.
-_UNIT_FACTORS = {
-    "G": G,
-    "GAL": 0.01,
-    "CM/S/S": 0.01,
-    "CM/S^2": 0.01,
-    "CM/S2": 0.01,
-    "CM/SEC/SEC": 0.01,
-    "CM/SEC^2": 0.01,
-    "CM/SEC2": 0.01,
-    "M/S/S": 1.0,
-    "M/S^2": 1.0,
-    "M/S2": 1.0,
-    "M/SEC/SEC": 1.0,
-    "M/SEC^2": 1.0,
-    "M/SEC2": 1.0,
-}
 
 _UNITS_RE = re.compile(r"UNITS\s+OF\s+(.*?)\s*$", re.IGNORECASE)
 _WEST1_RE = re.compile(r"^\s*(\S+)\s+(\S+)\s+NPTS\s*,\s*DT\b", re.IGNORECASE)
@@ -364,14 +344,15 @@ def _peer_units(line, src):
             f"{src}, line 3: expected the units, e.g. 'ACCELERATION TIME SERIES IN UNITS OF G', "
             f"got {text!r}"
         )
-    unit = re.sub(r"\s+", "", match.group(1)).upper().rstrip(".").replace("**", "^")
-    try:
-        return _UNIT_FACTORS[unit]
-    except KeyError:
+    # the header's spelling (any case, no blanks, SEC for S, ** for ^) as `twin.units` writes it
+    spelled = re.sub(r"\s+", "", match.group(1)).lower().rstrip(".").replace("**", "^").replace("sec", "s")
+    found = unit(spelled)
+    if found is None or found.dimension != "acceleration":
         raise RecordError(
             f"{src}, line 3: unknown units {match.group(1)!r} in {text!r} "
             f"(known: G, GAL, CM/S/S, CM/S^2, M/S/S, M/S^2)"
-        ) from None
+        )
+    return found.factor
 
 
 def _peer_npts_dt(line, src):
