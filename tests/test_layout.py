@@ -166,7 +166,7 @@ def test_no_import_cycle():
     # lazy imports count: a cycle held together by one is still a cycle (results -> viz ->
     # results was one until write_atomic left results)
     assert _cycles(GRAPH) == []
-    assert "twin.results" in GRAPH["twin.viz.plots"]  # the graph does see imports
+    assert "twin.results" in GRAPH["twin.viz.plots.histories"]  # the graph does see imports
 
 
 def test_no_import_cycle_between_packages():
