@@ -51,5 +51,7 @@ def test_dimension_of_names_no_channel_has():
 
 def test_coordinates_name_the_specimen_joints_with_their_units(eucentre):
     pier = eucentre.with_specimen(Cantilever(mass=5e3, height=3.0, stiffness=2e8, damping_ratio=0.02))
-    assert [(c.name, c.unit) for c in registry.coordinates(pier)] == [
+    assert [(c.name, c.unit) for c in registry.channels(pier).values()][:6] == [
+        ("Q1", "m"), ("Q1_dot", "m/s"), ("Q1_ddot", "m/s^2"), ("Q2", "m"), ("Q2_dot", "m/s"), ("Q2_ddot", "m/s^2")]
+    assert [(n, u) for n, u in twin.coordinates.coordinates(pier)] == [
         ("Q1", "m"), ("Q2", "m"), ("Q3", "rad"), ("Q4", "m"), ("rocking", "rad")]

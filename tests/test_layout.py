@@ -19,7 +19,7 @@ PUBLIC_MODULES = [
     "twin.analysis.sensitivity", "twin.analysis.sweep", "twin.analysis.modes", "twin.analytic",
     "twin.analytic.paper", "twin.analytic.rigid_body", "twin.analytic.design_model", "twin.viz",
     "twin.viz.plots", "twin.viz.scene", "twin.viz.server", "twin.viz.viewer", "twin.errors", "twin.dynamics",
-    "twin.dynamics.engine", "twin.dynamics.coordinates", "twin.dynamics.equilibrium", "twin.dynamics.linear",
+    "twin.dynamics.engine", "twin.coordinates", "twin.channels", "twin.dynamics.equilibrium", "twin.dynamics.linear",
     "twin.force_elements", "twin.force_elements.soil", "twin.force_elements.soil_parameters",
     "twin.force_elements.joints", "twin.force_elements.hysteresis", "twin.force_elements.slide",
     "twin.analysis.linearize",
@@ -61,11 +61,11 @@ def test_records_reexports_readers_processing_and_writers():
 
 @pytest.mark.parametrize("package, modules", [
     ("twin.force_elements", ("soil", "soil_parameters", "joints", "hysteresis", "slide")),
-    ("twin.dynamics", ("engine", "coordinates", "equilibrium")),
+    ("twin.dynamics", ("engine", "equilibrium", "twin.coordinates")),
 ])
 def test_packages_reexport_their_modules(package, modules):
     outer = importlib.import_module(package)
-    inner = [importlib.import_module(f"{package}.{m}") for m in modules]
+    inner = [importlib.import_module(m if m.startswith("twin.") else f"{package}.{m}") for m in modules]
     assert set(outer.__all__) == set().union(*(m.__all__ for m in inner))
     for module in inner:
         for name in module.__all__:
@@ -92,9 +92,12 @@ MODULES = {".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removes
 # twin's packages from the bottom up (a top-level module is its own package): a package imports
 # only from its own layer (without a cycle) or from a lower one, lazily inside a function or not.
 LAYERS = (
-    ("twin.records", "twin.files", "twin.errors", "twin.measurements"),  # data
-    ("twin.force_elements", "twin.sensors", "twin.specimens", "twin.dynamics", "twin.facility"),  # the model
-    ("twin.drive", "twin.servo", "twin.kernels"),  # inputs and integration
+    ("twin.units", "twin.coordinates", "twin.channels", "twin.records", "twin.files", "twin.errors",
+     "twin.measurements"),  # data and vocabulary
+    # the model; the servo package is the actuator's model (hydraulics, controller law, its
+    # linear loop), whose parameters the facility file's [servo] is read into
+    ("twin.force_elements", "twin.sensors", "twin.specimens", "twin.dynamics", "twin.servo", "twin.facility"),
+    ("twin.drive", "twin.kernels"),  # inputs and integration
     ("twin.simulation", "twin.results", "twin.energy"),  # runs
     ("twin.analysis", "twin.analytic", "twin.estimation", "twin.planning", "twin.tracking"),  # studies
     ("twin.viz",),
@@ -103,9 +106,6 @@ LAYERS = (
 # Imports the other branches of issue 18 remove (package edge -> owner); each must still exist,
 # so the list can only shrink. Empty once those branches are merged.
 PENDING = {
-    ("twin.facility", "twin.servo"): "servo: the [servo] value types (Servo, SERVO_UNITS) the facility reads",
-    ("twin.specimens", "twin.facility"): "specimens: FacilityError from twin.errors",
-    ("twin.specimens", "twin.dynamics"): "specimens: the response (SLIDE_INDEX) above the model layer",
     ("twin.results", "twin.viz"): "unassigned: Result.to_html's lazy import of twin.viz",
 }
 
@@ -166,7 +166,7 @@ def test_no_import_cycle():
     # lazy imports count: a cycle held together by one is still a cycle (results -> viz ->
     # results was one until write_atomic left results)
     assert _cycles(GRAPH) == []
-    assert "twin.results" in GRAPH["twin.viz.plots.histories"]  # the graph does see imports
+    assert "twin.coordinates" in GRAPH["twin.viz.plots.histories"]  # the graph does see imports
 
 
 def test_no_import_cycle_between_packages():

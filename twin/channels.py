@@ -20,12 +20,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-__all__ = ["COORDINATES", "Channel", "SI_UNITS", "channels", "coordinates", "dimension"]
+from .coordinates import COORDINATES, coordinates
 
-# The paper's generalised coordinates and their units: the reaction mass's centre of gravity
-# (Q1, Q2) [m], its rotation (Q3) [rad], the table along the slide (Q4) [m].
-COORDINATES = ("Q1", "Q2", "Q3", "Q4")
-_COORDINATE_UNITS = {"Q1": "m", "Q2": "m", "Q3": "rad", "Q4": "m"}
+__all__ = ["Channel", "SI_UNITS", "channels", "dimension"]
 
 # dimension -> its SI unit (every channel's unit is one of these)
 SI_UNITS = {"time": "s", "length": "m", "velocity": "m/s", "acceleration": "m/s^2", "angle": "rad",
@@ -83,29 +80,17 @@ _PATTERNS = tuple((re.compile(p), unit) for p, unit in (
     (r"t|time", "s")))
 
 
-def coordinates(facility) -> tuple:
-    """The `Channel` of each coordinate of ``facility``'s Q: Q1..Q4, then each joint below the
-    table by its URDF name, [m] for a prismatic joint, [rad] for a revolute one."""
-    from .dynamics import TABLE_JOINT
-
-    model = facility.model
-    extra = [(model.names[j], "m" if model.joints[j].shortname().startswith("JointModelP") else "rad")
-             for j in range(TABLE_JOINT + 1, model.njoints)]
-    described = [(name, _COORDINATE_UNITS[name], f"the paper's {name}") for name in COORDINATES]
-    described += [(name, unit, f"joint {name}'s coordinate") for name, unit in extra]
-    return tuple(Channel(*c) for c in described)
-
-
 def channels(facility, *, servo: bool = False) -> dict:
     """name -> `Channel` of every history a run of ``facility`` has, in `twin.Result.channels`'
     order; ``servo``: the run is driven by the closed-loop servo (its valve and chamber channels)."""
     out = []
     coords = coordinates(facility)
-    for c in coords:
-        rate, acceleration = _RATES[c.unit]
-        out += [c, Channel(f"{c.name}_dot", rate, f"rate of {c.name}"),
-                Channel(f"{c.name}_ddot", acceleration, f"acceleration of {c.name}")]
-    units = [c.unit for c in coords]
+    for name, unit in coords:
+        rate, acceleration = _RATES[unit]
+        what = f"the paper's {name}" if name in COORDINATES else f"joint {name}'s coordinate"
+        out += [Channel(name, unit, what), Channel(f"{name}_dot", rate, f"rate of {what}"),
+                Channel(f"{name}_ddot", acceleration, f"acceleration of {what}")]
+    units = [unit for _, unit in coords]
     for index, element in facility.resolved_elements.hysteretic:
         out.append(Channel(f"{element.joint}_z", units[index], f"Bouc-Wen variable of joint {element.joint}"))
     floors = _floors(facility.structure)

@@ -15,7 +15,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .dynamics import COORDINATES, SLIDE_INDEX, TABLE_JOINT, coordinates
+from .coordinates import COORDINATES, SLIDE_INDEX, TABLE_JOINT, coordinates
 from .energy import EnergyAudit, energy_audit
 from .facility import Facility
 from .files import write_atomic, write_together

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dynamics import SLIDE_INDEX
+from .coordinates import SLIDE_INDEX
 
 __all__ = ["SensorHistory", "moment_about", "point_kinematics", "riding_point_kinematics", "sensor_histories"]
 

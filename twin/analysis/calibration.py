@@ -27,6 +27,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from ..coordinates import COORDINATES
 from ..force_elements.soil_parameters import SOIL_PARAMETER_RANGES, SOIL_PARAMETERS, soil_variant, vertical_elements
 from ..simulation import simulate
 
@@ -39,16 +40,15 @@ SPECIMEN_PARAMETERS = {
     "specimen_stiffness": "factor on the specimen's stiffnesses (every storey's, or the pier's) [-]",
     "specimen_damping_ratio": "the specimen's damping ratio [-], in [0, 1)",
 }
-_COORDINATES = ("Q1", "Q2", "Q3", "Q4")
-RUN_PARAMETERS = ("scale",) + tuple(f"initial_{c}" for c in _COORDINATES) \
-    + tuple(f"initial_{c}_dot" for c in _COORDINATES)
+RUN_PARAMETERS = ("scale",) + tuple(f"initial_{c}" for c in COORDINATES) \
+    + tuple(f"initial_{c}_dot" for c in COORDINATES)
 
 # (lower, upper, typical magnitude) of the known parameters; typical sets the finite-difference
 # step and the scaling of the problem where the starting value is 0
 PARAMETER_RANGES = dict(SOIL_PARAMETER_RANGES, scale=(0.0, math.inf, 1.0), specimen_stiffness=(0.0, math.inf, 1.0),
                         specimen_damping_ratio=(0.0, 0.99, 0.02))
-PARAMETER_RANGES.update({f"initial_{c}": (-math.inf, math.inf, 1e-4 if c == "Q3" else 1e-3) for c in _COORDINATES})
-PARAMETER_RANGES.update({f"initial_{c}_dot": (-math.inf, math.inf, 1e-3 if c == "Q3" else 1e-2) for c in _COORDINATES})
+PARAMETER_RANGES.update({f"initial_{c}": (-math.inf, math.inf, 1e-4 if c == "Q3" else 1e-3) for c in COORDINATES})
+PARAMETER_RANGES.update({f"initial_{c}_dot": (-math.inf, math.inf, 1e-3 if c == "Q3" else 1e-2) for c in COORDINATES})
 
 
 def specimen_variant(facility, values: Mapping[str, float]):
@@ -87,9 +87,9 @@ def run_with(facility, record, values: Mapping[str, float], *, variant: Callable
     run = {k: float(v) for k, v in values.items() if k in RUN_PARAMETERS}
     rest = {k: float(v) for k, v in values.items() if k not in RUN_PARAMETERS}
     built = variant(facility, rest) if rest else facility
-    extra = [0.0] * (built.model.nv - len(_COORDINATES))  # a specimen's coordinates start at rest
-    initial = {"q": [run.get(f"initial_{c}", 0.0) for c in _COORDINATES] + extra,
-               "qd": [run.get(f"initial_{c}_dot", 0.0) for c in _COORDINATES] + extra}
+    extra = [0.0] * (built.model.nv - len(COORDINATES))  # a specimen's coordinates start at rest
+    initial = {"q": [run.get(f"initial_{c}", 0.0) for c in COORDINATES] + extra,
+               "qd": [run.get(f"initial_{c}_dot", 0.0) for c in COORDINATES] + extra}
     return simulate(built, record, drive=drive, scale=scale * run.get("scale", 1.0), rtol=rtol,
                     t_end=t_end, initial=initial)
 

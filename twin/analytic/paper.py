@@ -24,7 +24,7 @@ import functools
 
 import numpy as np
 
-from ..facility import state_vector
+from ..coordinates import state_vector
 from .rigid_body import (TwoBodyParameters, compile_model, forces_for, lagrange_residuals,
                          solve_canonical, split_canonical, symbols)
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..facility import state_vector
+from ..coordinates import state_vector
 from ..force_elements import ElementSet
 
 __all__ = [

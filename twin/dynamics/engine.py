@@ -16,17 +16,16 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from ..coordinates import REACTION_MASS_JOINT, SLIDE_INDEX, TABLE_JOINT
+
 from ..force_elements import slide_force, soil_dissipation, soil_wrench
 
-__all__ = ["Dynamics", "REACTION_MASS_JOINT", "SLIDE_INDEX", "TABLE_JOINT", "inverse_dynamics",
+__all__ = ["Dynamics", "inverse_dynamics",
            "pinocchio_configuration", "pinocchio_velocity", "to_body", "to_world"]
 
-# Pinocchio's joint ids of the facility's chain (0 is the universe): the planar joint carries
-# the reaction mass (Q1..Q3 at velocity indices 0..2), the prismatic slide the table (Q4 at
-# velocity index 3). Any further joints (a specimen's) come after them.
-REACTION_MASS_JOINT = 1
-TABLE_JOINT = 2
-SLIDE_INDEX = 3
+# Pinocchio's joint ids of the facility's chain (0 is the universe; `twin.coordinates`): the
+# planar joint carries the reaction mass (Q1..Q3 at velocity indices 0..2), the prismatic slide
+# the table (Q4 at velocity index 3). Any further joints (a specimen's) come after them.
 
 
 def to_body(c, s, x, y):

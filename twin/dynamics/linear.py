@@ -42,8 +42,8 @@ import pinocchio as pin
 
 from ..force_elements import JointElements, joint_coordinate, slide_force, soil_wrench_jacobian
 from ..specimens import ShearFrame, plate_point
-from .coordinates import coordinates, state_vector
-from .engine import SLIDE_INDEX, pinocchio_configuration, pinocchio_velocity
+from ..coordinates import SLIDE_INDEX, coordinates, state_vector
+from .engine import pinocchio_configuration, pinocchio_velocity
 from .equilibrium import static_equilibrium
 
 __all__ = ["AccelerationJacobian", "INPUT_NAMES", "LinearModel", "acceleration_jacobian", "mechanical_linearization",

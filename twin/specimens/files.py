@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..facility.values import FacilityError
+from ..errors import FacilityError
 from ..force_elements import BoucWen
 from .types import Cantilever, ShearFrame
 

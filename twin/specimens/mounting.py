@@ -2,7 +2,7 @@
 with its joint elements) and `facility_with_payload` (another rigid payload)."""
 from __future__ import annotations
 
-from ..facility.values import FacilityError
+from ..errors import FacilityError
 from .types import Cantilever, RigidBlock, ShearFrame
 from .urdf import mounted_urdf, payload_urdf
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..facility.values import FacilityError
+from ..errors import FacilityError
 from ..force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot
 from .urdf import joint_element, link_element
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from ..facility.values import FacilityError
+from ..errors import FacilityError
 
 __all__ = ["joint_element", "link_element", "mounted_urdf", "payload_urdf"]
 

@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ...results import COORDINATES
+from ...coordinates import COORDINATES
 from .figures import new_figure, save_figure, _caption, _columns, _draw_curves, _series, _title, _xy
 from .servo import servo_figure
 from .spectra import spectra_figure

@@ -1,14 +1,27 @@
-"""The coordinates Q of a facility: their names and units, and the check of a vector of them."""
+"""The generalised coordinates Q of a facility: the paper's Q1..Q4 and any joint below the table,
+their names, units and indices, the URDF joints they belong to, and the check of a vector of them.
+
+Q1, Q2: the reaction mass's centre of gravity in the world [m]; Q3 its rotation,
+counter-clockwise [rad]; Q4 the table along the reaction mass's x axis (the slide) [m]; then one
+coordinate per joint below the table (a specimen's), [m] prismatic or [rad] revolute. In the
+URDF chain (`twin.dynamics`): joint 1 the reaction mass's planar joint (Q1..Q3), joint 2 the
+table's prismatic joint (Q4), then the specimen's.
+"""
 from __future__ import annotations
 
 import numpy as np
 
-from .engine import TABLE_JOINT
-
-__all__ = ["COORDINATES", "coordinates", "state_vector"]
+__all__ = ["COORDINATES", "REACTION_MASS_JOINT", "ROTATION_INDEX", "SLIDE_INDEX", "TABLE_JOINT", "coordinates",
+           "state_vector"]
 
 COORDINATES = ("Q1", "Q2", "Q3", "Q4")
 _UNITS = {"Q1": "m", "Q2": "m", "Q3": "rad", "Q4": "m"}
+# Pinocchio joint ids of the reaction mass's planar joint and the table's prismatic joint
+REACTION_MASS_JOINT = 1
+TABLE_JOINT = 2
+# indices in Q (and Q', Q''): the reaction mass's rotation Q3, the table's stroke Q4
+ROTATION_INDEX = 2
+SLIDE_INDEX = 3
 
 
 def coordinates(facility) -> list:
