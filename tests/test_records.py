@@ -381,9 +381,9 @@ def test_integrate_against_naive_loop():
     rng = np.random.default_rng(3)
     acc, dt = rng.normal(size=257), 0.013
     vel_ref, disp_ref = np.zeros_like(acc), np.zeros_like(acc)
-    for i in range(1, acc.size):
+    for i in range(1, acc.size):  # the exact integrals of the acceleration linear between samples
         vel_ref[i] = vel_ref[i - 1] + 0.5 * dt * (acc[i - 1] + acc[i])
-        disp_ref[i] = disp_ref[i - 1] + 0.5 * dt * (vel_ref[i - 1] + vel_ref[i])
+        disp_ref[i] = disp_ref[i - 1] + dt * vel_ref[i - 1] + dt * dt * (2 * acc[i - 1] + acc[i]) / 6
     vel, disp = integrate(acc, dt)
     # same sums in a possibly different order: round-off only (~1e-16 * n)
     np.testing.assert_allclose(vel, vel_ref, rtol=0, atol=1e-12)
@@ -399,15 +399,15 @@ def sine_errors(dt, A=2.0, freq=1.5, duration=10.0):
     return t, vel - vel_exact, disp - disp_exact, A, w
 
 
-def test_integrate_sine_within_trapezoid_bound():
+def test_integrate_sine_within_its_bounds():
     dt = 0.01
     t, e_vel, e_disp, A, w = sine_errors(dt)
     # Composite trapezoid on [0, t]: |error| <= t dt^2 / 12 max|f''|.
     # vel: f = A sin(wt), |f''| <= A w^2.
     bound_vel = t * dt**2 / 12 * A * w**2
-    # disp = trapezoid of the computed vel: the propagated vel error (<= t * max e_vel)
-    # plus the rule's own error on the exact vel (|vel''| <= A w).
-    bound_disp = t * dt**2 / 12 * A * w * (w * t + 1)
+    # disp = the exact double integral of the linear interpolant, off a by at most
+    # dt^2 / 8 max|a''| everywhere: |error| <= t^2 / 2 * dt^2 / 8 * A w^2.
+    bound_disp = t**2 * dt**2 / 16 * A * w**2
     assert np.all(np.abs(e_vel) <= bound_vel + 1e-15)
     assert np.all(np.abs(e_disp) <= bound_disp + 1e-15)
     assert e_vel[0] == 0.0 and e_disp[0] == 0.0
@@ -508,8 +508,9 @@ def test_baseline_agrees_with_naive_recipe():
     rec = el_centro()
     ours = baseline_correct(rec.acc, rec.dt)
     naive = naive_baseline_correct(rec.acc, rec.dt)
-    # The two fits differ only by the trapezoid error of the basis, O((dt/T)^2) ~ 3.5e-8
-    # relative per column; measured 6e-10 of the PGA. 1e-6 keeps a margin and still catches
+    # The two fits differ only by `integrate`'s error on the basis, O((dt/T)^2) ~ 3.5e-8
+    # relative per column; measured 1.1e-11 of the PGA (6e-10 when `integrate` took the
+    # trapezoid of the trapezoid). 1e-6 keeps a margin and still catches
     # a wrong derivative (factor or power), which shows at the 1e-2 level.
     assert np.max(np.abs(ours - naive)) <= 1e-6 * rec.pga
     assert np.max(np.abs(ours - rec.acc)) > 1e-5 * rec.pga  # the correction is not nil (7e-5 m/s^2)
@@ -567,11 +568,12 @@ def test_reference_motion_bad_input():
 
 
 def test_reference_motion_polynomial_unchanged_on_el_centro():
-    # printed by reference_motion(el_centro()) of twin 0.1.0 (before `baseline` existed):
-    # (index, value) of the peak and of sample 1000 of each channel
-    today = {"acc": [(218, -2.753646700967606), (1000, 0.06000490379220923)],
-             "vel": [(442, -0.30920605649340954), (1000, -0.06250553473823582)],
-             "disp": [(514, -0.08628574383089006), (1000, 0.02341256025354376)]}
+    # printed by reference_motion(el_centro()) once the displacement became the exact integral
+    # (issue 18; twin 0.1.0's trapezoid of the trapezoid gave a disp peak of -0.08628574383089006,
+    # 6.7e-6 m less): (index, value) of the peak and of sample 1000 of each channel
+    today = {"acc": [(218, -2.7536467029709617), (1000, 0.0600049047894227)],
+             "vel": [(442, -0.3092060656644846), (1000, -0.06250554176506039)],
+             "disp": [(514, -0.08629243205177964), (1000, 0.02341206730083536)]}
     for ref in (reference_motion(el_centro()), reference_motion(el_centro(), baseline="polynomial")):
         assert ref.baseline == "polynomial"
         for channel, samples in today.items():
@@ -592,11 +594,12 @@ def test_reference_motion_without_baseline_is_the_record():
 
 
 def test_reference_motion_without_baseline_closed_forms():
-    # The trapezoid rule is exact on linear integrands and over-estimates a quadratic by
-    # h^3 f'' / 12 per step, so a constant and a ramp have closed forms for `integrate`:
+    # `integrate` is exact for an acceleration linear between samples, so a constant and a
+    # ramp are integrated to their closed forms:
     #   a = a0:    v = a0 t,       d = a0 t^2 / 2
-    #   a = c t:   v = c t^2 / 2,  d = c t^3 / 6 + c h^2 t / 12
-    # and the only difference left is round-off.
+    #   a = c t:   v = c t^2 / 2,  d = c t^3 / 6
+    # and the only difference left is round-off (the trapezoid of the trapezoid would add
+    # c h^2 t / 12 to the ramp's d, 1.25e-7 of it at the end).
     h, n = 0.01, 2001
     t = np.arange(n) * h
     a0, c = 0.3, 0.05  # [m/s^2], [m/s^3]
@@ -605,17 +608,17 @@ def test_reference_motion_without_baseline_closed_forms():
     np.testing.assert_allclose(const.disp, a0 * t**2 / 2, rtol=1e-12, atol=1e-15)
     ramp = reference_motion(Record(h, c * t), baseline=None)
     np.testing.assert_allclose(ramp.vel, c * t**2 / 2, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(ramp.disp, c * t**3 / 6 + c * h**2 * t / 12, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(ramp.disp, c * t**3 / 6, rtol=1e-12, atol=1e-15)
 
 
 def test_reference_motion_without_baseline_keeps_a_mean_stroke():
-    # d = D (1 - cos w t) from rest: a = D w^2 cos w t. The trapezoid velocity is off by at
-    # most t h^2 max|a''| / 12 = t h^2 D w^4 / 12, and the displacement by the integral of
-    # that plus its own t h^2 max|v''| / 12: together below t^2 h^2 D w^4 / 12 + t h^2 D w^3 / 12.
+    # d = D (1 - cos w t) from rest: a = D w^2 cos w t. The displacement is the exact double
+    # integral of a's linear interpolant, off a by at most h^2 max|a''| / 8 = h^2 D w^4 / 8
+    # everywhere, so it is off d by at most t^2 h^2 D w^4 / 16.
     D, w, h = 0.05, 2 * np.pi, 0.005  # [m], [rad/s], [s]
     t = np.arange(2001) * h
     ref = reference_motion(Record(h, D * w**2 * np.cos(w * t)), baseline=None)
-    bound = t**2 * h**2 * D * w**4 / 12 + t * h**2 * D * w**3 / 12
+    bound = t**2 * h**2 * D * w**4 / 16
     assert np.all(np.abs(ref.disp - D * (1 - np.cos(w * t))) <= bound + 1e-15)
     assert ref.disp.mean() == pytest.approx(D, rel=1e-3)  # the stroke is not re-centred
     corrected = reference_motion(Record(h, D * w**2 * np.cos(w * t)))

@@ -7,7 +7,10 @@ Both drives reduce to a piecewise-linear command force ``F_cmd(t)`` [N] on the t
 - ``"force"``: the paper's follower load, ``F_cmd = m_II a_ref(t)`` (Eq. (35)'s ``Q4*``, signed,
   not its absolute value; see ERRATA);
 - ``"stroke"``: the piston follows the reference stroke ``r(t)`` and the oil column sits in
-  series, ``F = k4 (r - Q4) + d4 (r' - Q4')``, i.e. ``F_cmd = k4 r + d4 r'``.
+  series, ``F = k4 (r - Q4) + d4 (r' - Q4')``, i.e. ``F_cmd = k4 r + d4 r'``; at the samples
+  r and r' are the reference's ``disp`` and ``vel`` (the exact integrals of its piecewise-linear
+  acceleration, `twin.records.integrate`), between them F_cmd is linear (a first-order hold:
+  the kernels take the command at the samples only).
 
 The reference motion is the scaled record, baseline-corrected (``baseline="polynomial"``, the
 default) or exactly as given (``baseline=None``: records already processed, test signals with a

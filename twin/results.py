@@ -82,7 +82,8 @@ class Result:
     internal : (n_times x n_internal) the joint elements' internal states (a Bouc-Wen z [m or rad])
     actuator_force : (n_times,) total force on the table along the slide, oil column included [N]
     reference_acceleration, reference_stroke : (n_times,) the motion the table was told to
-        reproduce (scaled, baseline-corrected record) [m/s^2], [m]
+        reproduce, `twin.reference_motion`'s ``acc`` and ``disp`` (scaled, baseline-corrected
+        record and its exact double integral, the stroke every drive is given) [m/s^2], [m]
     table_acceleration : (n_times x 2) world-frame absolute acceleration of the table + specimen
         centre of gravity [m/s^2]
     overturning_moment : (n_times,) the moment the top plate exerts on the specimen about the

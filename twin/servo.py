@@ -385,16 +385,15 @@ def reference_at(reference, times) -> np.ndarray:
     """The reference generator: ``(d_r [m], v_r [m/s], a_r [m/s^2], j_r [m/s^3])`` at ``times``
     (n,) [s] -> (n x 4), from a `twin.ReferenceMotion`: its acceleration linear between samples,
     ``a_r`` that interpolation, ``j_r`` its slope, ``v_r`` and ``d_r`` its exact integrals from
-    rest (``v_r`` is the reference's trapezoid velocity at the samples). At a sample, where
-    the slope jumps, ``j_r`` is the mean of the two (a slope is the derivative at its
-    interval's middle: a tick on every sample would otherwise always read it half a sample
-    ahead, a phase lead of w dt / 2). After the last sample the table holds its last position
-    (a, j, v = 0)."""
+    rest (at the samples the reference's ``vel`` and ``disp``, `twin.records.integrate`'s;
+    between them the interval's polynomials from there). At a sample, where the slope jumps,
+    ``j_r`` is the mean of the two (a slope is the derivative at its interval's middle: a tick
+    on every sample would otherwise always read it half a sample ahead, a phase lead of
+    w dt / 2). After the last sample the table holds its last position (a, j, v = 0)."""
     t0, dt = float(reference.t[0]), float(reference.t[1] - reference.t[0])
     acc = np.asarray(reference.acc, dtype=float)
     slope = np.diff(acc) / dt
-    vel = np.concatenate([[0.0], np.cumsum(dt * (acc[:-1] + acc[1:]) / 2)])
-    disp = np.concatenate([[0.0], np.cumsum(dt * vel[:-1] + dt * dt * (2 * acc[:-1] + acc[1:]) / 6)])
+    vel, disp = np.asarray(reference.vel, dtype=float), np.asarray(reference.disp, dtype=float)
     times = np.asarray(times, dtype=float)
     last = acc.size - 1
     k = np.clip(np.floor((times - t0) / dt + 1e-9).astype(int), 0, last - 1)

@@ -42,9 +42,18 @@ def _history(acc, dt, where, *, min_samples=1):
 
 
 def integrate(acc, dt):
-    """Velocity and displacement of an acceleration history by the cumulative trapezoid rule.
+    """Velocity and displacement of an acceleration history, exactly, with the acceleration
+    linear between samples: the one definition of the reference motion's integrals.
 
-    Both start from 0 at the first sample. The error is O(dt^2).
+    On each interval ``[t_i, t_i + h]``, ``h = dt``, the acceleration is linear from a_i to
+    a_(i+1), so
+
+        v_(i+1) = v_i + h (a_i + a_(i+1)) / 2,
+        d_(i+1) = d_i + h v_i + h^2 (2 a_i + a_(i+1)) / 6,
+
+    both from 0 at the first sample. The velocity is the trapezoid rule's; the displacement is
+    not the trapezoid of the velocity, which would add ``h^2 (a_i - a_0) / 12`` at sample i.
+    Against a smooth acceleration the error is O(dt^2), that of the interpolation.
 
     Parameters
     ----------
@@ -65,25 +74,29 @@ def integrate(acc, dt):
     if a.ndim < 1 or a.shape[0] < 1:
         raise RecordError(f"integrate: acc needs at least 1 sample on axis 0, got shape {a.shape}")
     vel = cumulative_trapezoid(a, dx=step, axis=0, initial=0.0)
-    disp = cumulative_trapezoid(vel, dx=step, axis=0, initial=0.0)
+    steps = step * vel[:-1] + step * step * (2.0 * a[:-1] + a[1:]) / 6.0
+    disp = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(steps, axis=0)])
     return vel, disp
 
 
 def baseline_correct(acc, dt, *, degree=6) -> np.ndarray:
     """Remove a polynomial baseline drift from an acceleration record.
 
-    The record is integrated twice (`integrate`) to the displacement d(t). A polynomial
+    The record is integrated twice (`integrate`: exactly, the acceleration linear between
+    samples) to the displacement d(t). A polynomial
 
         p(t) = sum_{k=2..degree} a_k (t/T)^k,     T = (n - 1) dt,
 
     is fitted to d by least squares, subject to the corrected record ending at rest where it
-    started (displacement and velocity 0 at T), and ``acc - p''(t)`` is returned. p has no
-    constant or linear term, so p(0) = p'(0) = 0: the correction does not change the initial
-    displacement and velocity, both 0. A reference stroke built from it therefore starts and
-    ends at the table's centre. Time is scaled by T to keep the fit well conditioned.
+    started, and ``acc - p''(t)`` is returned. The end conditions are stated on that exact
+    integral: the `integrate` velocity and displacement of the corrected record are 0 at T (to
+    round-off). p has no constant or linear term, so p(0) = p'(0) = 0: the correction does not
+    change the initial displacement and velocity, both 0. A reference stroke built from it
+    therefore starts and ends at the table's centre. Time is scaled by T to keep the fit well
+    conditioned.
 
-    The fit compares d with the trapezoid double integral of each p_k'' (which is (t/T)^k up
-    to O(dt^2)) rather than with (t/T)^k itself. The corrected record's displacement by
+    The fit compares d with the `integrate` of each sampled p_k'' (which is (t/T)^k up to
+    O(dt^2)) rather than with (t/T)^k itself. The corrected record's displacement by
     `integrate` is then exactly the least-squares residual, so the correction is idempotent
     to round-off, and an acceleration that is a sampled p''(t) is corrected to 0.
 
@@ -139,9 +152,10 @@ class ReferenceMotion:
     acc : numpy.ndarray, shape (n,)
         Acceleration [m/s^2], the scaled record after the correction `baseline`.
     vel : numpy.ndarray, shape (n,)
-        Velocity [m/s], trapezoid integral of `acc` from 0.
+        Velocity [m/s], the `integrate` of `acc` from 0.
     disp : numpy.ndarray, shape (n,)
-        Displacement [m], trapezoid integral of `vel` from 0.
+        Displacement [m], the `integrate` of `acc` from 0 (exact for `acc` linear between
+        samples, the reference acceleration every drive follows).
     name : str
         Label of the record it was made from, with its scale.
     baseline : str or None
