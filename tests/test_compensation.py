@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import twin
+from test_reference_motion import exact_integrals
 from twin.analysis.compensation import (CompensationError, IdentifiedFRF, band_limited_noise, compensate,
                                         identify_frf)
 from twin.records import baseline_correct, resample, write_at2
@@ -88,6 +89,9 @@ def test_replay_reproduces_the_final_fidelity(eucentre, excerpt, tmp_path):
     np.testing.assert_allclose(baseline_correct(drive.acc, drive.dt), drive.acc, rtol=0, atol=1e-12 * drive.pga)
     target = twin.reference_motion(excerpt).acc
     np.testing.assert_array_equal(comp.target, target)
+    # the final run's reference stroke is the exact double integral of its reference acceleration
+    stroke, _, _ = exact_integrals(drive.dt, comp.result.reference_acceleration, comp.result.t)
+    np.testing.assert_allclose(comp.result.reference_stroke, stroke, rtol=0, atol=1e-12 * np.abs(stroke).max())
     write_at2(drive, tmp_path / "drive.AT2")
     from_file = twin.read_record(tmp_path / "drive.AT2")
     for replay in (twin.simulate(eucentre, drive, drive="servo"),

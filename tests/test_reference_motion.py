@@ -3,21 +3,23 @@
 Every route the twin has to the reference stroke (`twin.reference_motion`, the stroke drive's
 command, `Result.reference_stroke` of the stroke, force and servo drives, the servo
 controller's reference generator at its ticks) is checked against integrals computed without
-twin code: the antiderivatives of scipy's degree-1 interpolating B-spline of the acceleration
-(exact polynomials, evaluated anywhere), and on a short record Cauchy's formula for the double
-integral, ``d(T) = int_0^T (T - s) a(s) ds``, in exact rational arithmetic. The baseline
-correction's end-at-rest conditions are checked on the same integrals.
+twin code and without its round-off: Cauchy's formula for the double integral,
+``d(t) = int_0^t (t - s) a(s) ds = t v(t) - int_0^t s a(s) ds``, with ``a`` linear between the
+samples, in 50-digit decimal arithmetic (the samples, dt and the times are floats, which
+convert exactly), rounded to a float once at the end. The baseline correction's end-at-rest conditions are
+checked on the same integrals.
 
-Tolerance: 1e-12 of each channel's peak, the bar's. The integrals are cumulative sums over a
-few thousand samples, so round-off reaches n eps ~ 1e-13 of the peak (measured below 2e-13);
-the trapezoid of the trapezoid, which these replace, is off by dt^2 (a - a_0) / 12, 2.7e-4 of
-El Centro's peak stroke.
+Tolerance: 1e-12 of each channel's peak, the bar's. The twin's integrals are cumulative sums
+over a few thousand samples, so their round-off reaches n eps ~ 1e-13 of the peak (measured
+below 1e-13 here, 4e-14 on the shared records); the trapezoid of the trapezoid, which they
+replace, is off by dt^2 (a - a_0) / 12, 2.7e-4 of El Centro's peak stroke.
 """
-from fractions import Fraction
+import decimal
+import functools
+from decimal import Decimal
 
 import numpy as np
 import pytest
-from scipy.interpolate import make_interp_spline
 
 import twin
 from conftest import record_head
@@ -26,13 +28,42 @@ from twin.records import baseline_correct, integrate, resample
 from twin.servo import reference_at
 
 TOL = 1e-12  # of the peak
+EPS = np.finfo(float).eps
 
 
-def exact_integrals(t, acc, times):
-    """(d, v, a) at ``times`` [s] of the acceleration ``acc`` linear between the samples ``t``,
-    from rest at t[0]: scipy's linear spline and its antiderivatives."""
-    spline = make_interp_spline(t, acc, k=1)
-    return spline.antiderivative(2)(times), spline.antiderivative(1)(times), spline(times)
+def exact_integrals(dt, acc, times):
+    """(d [m], v [m/s], a [m/s^2]) at ``times`` [s] of the acceleration ``acc`` [m/s^2] sampled
+    every ``dt`` [s] from t = 0 and linear between the samples, from rest at t = 0: Cauchy's
+    formula in 50-digit decimals, each value rounded to a float once."""
+    with decimal.localcontext(PRECISE):
+        h, a, v_at, moment_at = _prefix(float(dt), np.asarray(acc, dtype=float).tobytes())
+        n = len(a)
+        out = np.empty((len(times), 3))
+        for row, time in enumerate(np.asarray(times, dtype=float).tolist()):
+            t = Decimal(time)
+            k = min(max(int(t / h), 0), n - 2)
+            tau, slope = t - k * h, (a[k + 1] - a[k]) / h
+            v = v_at[k] + a[k] * tau + slope * tau * tau / 2
+            moment = (moment_at[k] + k * h * (a[k] * tau + slope * tau * tau / 2) + a[k] * tau * tau / 2
+                      + slope * tau * tau * tau / 3)
+            out[row] = float(t * v - moment), float(v), float(a[k] + slope * tau)
+    return out.T
+
+
+PRECISE = decimal.Context(prec=50)  # the cancellation t v - int s a loses ~3 digits of them
+
+
+@functools.lru_cache(maxsize=16)
+def _prefix(dt, acc_bytes):
+    """h, the samples, int_0^t_k a ds and int_0^t_k s a ds at the samples, in `PRECISE`."""
+    h = Decimal(dt)
+    a = [Decimal(x) for x in np.frombuffer(acc_bytes).tolist()]  # floats convert exactly
+    v_at, moment_at = [Decimal(0)], [Decimal(0)]
+    for i in range(len(a) - 1):
+        area = h * (a[i] + a[i + 1]) / 2
+        v_at.append(v_at[-1] + area)
+        moment_at.append(moment_at[-1] + i * h * area + h * h * (a[i] + 2 * a[i + 1]) / 6)
+    return h, a, v_at, moment_at
 
 
 def assert_close(got, expected, what):
@@ -54,43 +85,34 @@ RECORDS = records()
 @pytest.mark.parametrize("record", [twin.el_centro(), *RECORDS.values()], ids=["el_centro", *RECORDS])
 def test_reference_motion_is_the_exact_integral(record, baseline):
     ref = twin.reference_motion(record, baseline=baseline)
-    d, v, a = exact_integrals(ref.t, ref.acc, ref.t)
+    d, v, a = exact_integrals(ref.dt, ref.acc, ref.t)
     assert_close(ref.disp, d, "disp")
     assert_close(ref.vel, v, "vel")
-
-
-def test_integrate_against_cauchys_formula_in_rationals(rng):
-    # d(T) = sum over intervals of int (T - s) a(s) ds, a linear on each: per interval
-    # (T - t_i) h (a_i + a_(i+1)) / 2 - h^2 (a_i + 2 a_(i+1)) / 6, summed exactly
-    n, h = 40, Fraction(1, 100)
-    acc = [Fraction(x).limit_denominator(10**6) for x in rng.normal(0.0, 2.0, n)]
-    vel, disp = integrate([float(x) for x in acc], float(h))
-    for m in range(n):
-        T = m * h
-        d = sum((T - i * h) * h * (acc[i] + acc[i + 1]) / 2 - h * h * (acc[i] + 2 * acc[i + 1]) / 6
-                for i in range(m))
-        v = sum(h * (acc[i] + acc[i + 1]) / 2 for i in range(m))
-        assert abs(disp[m] - float(d)) <= 1e-15 * max(1.0, abs(float(d))) + 1e-16
-        assert abs(vel[m] - float(v)) <= 1e-15 * max(1.0, abs(float(v))) + 1e-16
 
 
 @pytest.mark.parametrize("record", [twin.el_centro(), *RECORDS.values()], ids=["el_centro", *RECORDS])
 def test_baseline_correction_ends_at_rest_on_the_exact_integral(record):
     corrected = baseline_correct(record.acc, record.dt)
-    d, v, _ = exact_integrals(record.t, corrected, record.t)
-    # both end conditions, on the independent integral and on `integrate`'s, to round-off
-    assert abs(d[-1]) <= TOL * np.abs(d).max()
-    assert abs(v[-1]) <= TOL * np.abs(v).max()
+    d, v, _ = exact_integrals(record.dt, corrected, record.t)
+    # Both end conditions to round-off. The fit cancels the uncorrected record's integrals,
+    # sums over n samples, so what is left is n eps of their scale (measured 0.1 to 0.25 n eps,
+    # 5e-13 of the peak stroke at 1/1024 s); 10 n eps leaves room. The trapezoid's correction
+    # ended the exact integral 1e-6 (El Centro) to 3e-4 (its first 3 s) of the peak off rest.
+    raw_vel, raw_disp = integrate(record.acc, record.dt)
+    round_off = 10 * record.n * EPS
+    assert abs(d[-1]) <= round_off * max(np.abs(raw_disp).max(), np.abs(d).max())
+    assert abs(v[-1]) <= round_off * max(np.abs(raw_vel).max(), np.abs(v).max())
+    # and `integrate`'s integral of the corrected record is the exact one there
     vel, disp = integrate(corrected, record.dt)
-    assert abs(disp[-1]) <= TOL * np.abs(disp).max()
-    assert abs(vel[-1]) <= TOL * np.abs(vel).max()
+    assert abs(disp[-1] - d[-1]) <= TOL * np.abs(d).max()
+    assert abs(vel[-1] - v[-1]) <= TOL * np.abs(v).max()
 
 
 @pytest.mark.parametrize("kind", ["stroke", "force", "servo"])
 def test_result_reference_stroke_is_the_exact_integral(eucentre, kind):
     record = RECORDS["0.01"]
     result = twin.simulate(eucentre, record, drive=kind)
-    d, _, _ = exact_integrals(result.t, result.reference_acceleration, result.t)
+    d, _, _ = exact_integrals(record.dt, result.reference_acceleration, result.t)
     assert_close(result.reference_stroke, d, f"{kind} run's reference_stroke")
     assert_close(result.reference_stroke, twin.reference_motion(record).disp, "against reference_motion")
 
@@ -98,7 +120,7 @@ def test_result_reference_stroke_is_the_exact_integral(eucentre, kind):
 def test_stroke_drive_commands_the_exact_stroke_at_the_samples(eucentre):
     record = RECORDS["0.01"]
     drive = make_drive(eucentre, record, "stroke")
-    d, v, _ = exact_integrals(drive.t, drive.reference.acc, drive.t)
+    d, v, _ = exact_integrals(record.dt, drive.reference.acc, drive.t)
     expected = eucentre.oil_column_stiffness * d + eucentre.oil_column_damping * v
     assert_close(drive.command, expected, "F_cmd at the samples")
     assert_close([drive.command_at(t) for t in drive.t], expected, "command_at at the samples")
@@ -113,14 +135,14 @@ def test_servo_reference_generator_is_the_exact_integral(eucentre, name):
     ticks = np.arange(int(np.floor(ref.t[-1] * rate + 1e-9)) + 1) / rate
     for times in (ticks, ref.t[:-1] + ref.dt / 2, ref.t):
         got = reference_at(ref, times)
-        for column, expected, what in zip(got.T, exact_integrals(ref.t, ref.acc, times), ("d_r", "v_r", "a_r")):
+        for column, expected, what in zip(got.T, exact_integrals(ref.dt, ref.acc, times), ("d_r", "v_r", "a_r")):
             assert_close(column, expected, f"{what} at dt = {name}")
 
 
 @pytest.mark.parametrize("name", list(RECORDS))
 def test_servo_run_gives_its_controller_the_exact_reference(eucentre, name, monkeypatch):
     # what the kernel receives: the reference generator's values at the event grid's ticks
-    from twin.kernels import compiled
+    from twin.kernels import compiled, python
 
     seen = []
 
@@ -129,27 +151,32 @@ def test_servo_run_gives_its_controller_the_exact_reference(eucentre, name, monk
         seen.append((np.array(times), out))
         return out
 
-    monkeypatch.setattr(compiled, "reference_at", spy)
+    for kernel in (compiled, python):  # the Python kernel runs where the compiled one is missing
+        monkeypatch.setattr(kernel, "reference_at", spy)
     record = RECORDS[name]
     result = twin.simulate(eucentre, record, drive="servo")
     times, told = seen[-1]  # the run's (a tuning of the servo before it may run the kernel too)
     rate = eucentre.servo.controller_rate
     np.testing.assert_allclose(times * rate, np.round(times * rate), rtol=0, atol=1e-6)  # ticks k / rate
     ref = twin.reference_motion(record)
-    d, v, a = exact_integrals(ref.t, ref.acc, times)
+    d, v, a = exact_integrals(ref.dt, ref.acc, times)
     assert_close(told[:, 0], d, "the controller's d_r")
     assert_close(told[:, 1], v, "the controller's v_r")
     assert_close(told[:, 2], a, "the controller's a_r")
     # and what the result reports at the samples the controller was told there too
-    on_sample = np.isin(np.round(times / record.dt, 6), np.arange(record.n))
-    told_there = told[on_sample, 0]
-    at = np.round(times[on_sample] / record.dt).astype(int)
-    assert_close(result.reference_stroke[at], told_there, "reference_stroke against the controller's d_r")
+    index = times / record.dt
+    on_sample = np.abs(index - np.round(index)) < 1e-6
+    assert on_sample.sum() >= 13  # every 0.25 s at least (1/1024 s and 1/100 s meet there)
+    at = np.round(index[on_sample]).astype(int)
+    assert_close(result.reference_stroke[at], told[on_sample, 0], "reference_stroke against the controller's d_r")
 
 
 def test_the_independent_route_is_exact_on_a_ramp():
-    # the route itself: a = c t (linear, so its own interpolant) integrates to c t^3 / 6
-    t = np.arange(101) * 0.01
-    d, v, a = exact_integrals(t, 0.7 * t, t)
-    np.testing.assert_allclose(d, 0.7 * t**3 / 6, rtol=1e-13, atol=1e-17)
-    np.testing.assert_allclose(v, 0.7 * t**2 / 2, rtol=1e-13, atol=1e-17)
+    # the route itself against a closed form: a = c t is linear, so equal to its interpolant,
+    # with d = c t^3 / 6 and v = c t^2 / 2, at the samples and between them
+    dt, c = 0.01, 0.7
+    times = np.linspace(0.0, 1.0, 37)
+    d, v, a = exact_integrals(dt, c * np.arange(101) * dt, times)
+    np.testing.assert_allclose(d, c * times**3 / 6, rtol=1e-15, atol=1e-18)
+    np.testing.assert_allclose(v, c * times**2 / 2, rtol=1e-15, atol=1e-18)
+    np.testing.assert_allclose(a, c * times, rtol=1e-15, atol=1e-18)
