@@ -180,3 +180,22 @@ def test_the_independent_route_is_exact_on_a_ramp():
     np.testing.assert_allclose(d, c * times**3 / 6, rtol=1e-15, atol=1e-18)
     np.testing.assert_allclose(v, c * times**2 / 2, rtol=1e-15, atol=1e-18)
     np.testing.assert_allclose(a, c * times, rtol=1e-15, atol=1e-18)
+
+
+@pytest.mark.parametrize("frequency", [0.3, 4.0, 21.0, 49.0])
+def test_integrate_transfer_is_the_steady_state_of_integrate(frequency):
+    # integrate of a sampled e^(i w t) from rest: the steady state H e^(i w t) plus the start's
+    # transient, a constant in v and a constant and a ramp in d; what is left after removing
+    # those by least squares is the round-off of the sums, 10 n eps of t_end times the size of
+    # the increments per unit time (|a| for v; |v| + dt |a| for d)
+    dt = 0.01
+    t = np.arange(400) * dt
+    signal = np.exp(2j * np.pi * frequency * t)
+    vel, disp = (re + 1j * im for re, im in zip(integrate(signal.real, dt), integrate(signal.imag, dt)))
+    rate, stroke = twin.records.processing.integrate_transfer(frequency, dt)
+    for got, increments, steady, transient in ((vel, 1.0, rate * signal, [np.ones_like(t)]),
+                                               (disp, np.abs(vel).max() + dt, stroke * signal, [np.ones_like(t), t])):
+        rest = got - steady
+        basis = np.column_stack(transient).astype(complex)
+        left = rest - basis @ np.linalg.lstsq(basis, rest, rcond=None)[0]
+        assert np.abs(left).max() <= 10 * t.size * EPS * t[-1] * increments

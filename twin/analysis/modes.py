@@ -24,6 +24,7 @@ import scipy.linalg
 import scipy.optimize
 
 from ..dynamics import SLIDE_INDEX
+from ..records.processing import integrate_transfer
 from .linearize import DiscreteLinearModel, LinearModel, linearize, reference_vector
 
 __all__ = ["FrequencyResponse", "HOLD_ALIASES", "Mode", "OUTPUT_ALIASES", "format_frequency_response", "format_modes", "free_decay", "frequency_response", "modes", "sampled_frequency_response"]
@@ -436,10 +437,11 @@ def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = "
     of the interpolated input: for the force drive the force ``m_II a`` (so sum_m sinc^2 = 1 makes
     a mass-like plant's response flat, where sinc^2 alone would droop); for the stroke drive the
     two inputs the drive interpolates, the stroke ``r`` and its rate ``r'``, whose samples are the
-    trapezoid integrals of the acceleration's, ``TR(z) = (dt / 2)(1 + 1/z) / (1 - 1/z)`` once and
-    twice (periodic in f, the same for every alias): ``H_d = sum_m (H_r(f_m) TR^2 + H_r'(f_m) TR)
-    sinc^2(f_m dt)``. For the servo drive, whose reference generator integrates the interpolated
-    acceleration exactly, ``H_c`` is `frequency_response`'s per reference acceleration (the
+    exact integrals of the interpolated acceleration, ``I_r`` and ``I_r'`` per acceleration sample
+    (`twin.records.processing.integrate_transfer`; periodic in f, the same for every alias):
+    ``H_d = sum_m (H_r(f_m) I_r + H_r'(f_m) I_r') sinc^2(f_m dt)``. For the servo drive, whose
+    reference generator integrates the interpolated acceleration exactly between the samples
+    too, ``H_c`` is `frequency_response`'s per reference acceleration (the
     digital loop, `twin.analysis.linearize.servo_closed_loop`), summed over the aliases below the
     controller's Nyquist frequency.
     """
@@ -468,7 +470,6 @@ def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = "
         columns[:, j] = model.C[row] @ x + model.D[row]
     if drive == "force":
         return facility.table_mass * np.sum(columns[:, :, 0] * hold, axis=1)
-    z = np.exp(-2j * np.pi * f * dt)
-    trapezoid = 0.5 * dt * (1 + z) / (1 - z)
-    per_input = columns[:, :, 0] * (trapezoid ** 2)[:, None] + columns[:, :, 1] * trapezoid[:, None]
+    rate, stroke = integrate_transfer(f, dt)
+    per_input = columns[:, :, 0] * stroke[:, None] + columns[:, :, 1] * rate[:, None]
     return np.sum(per_input * hold, axis=1)

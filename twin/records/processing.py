@@ -16,8 +16,8 @@ from scipy.integrate import cumulative_trapezoid
 
 from .readers import Record, RecordError
 
-__all__ = ["BASELINES", "ReferenceMotion", "bandpass", "baseline_correct", "integrate", "reference_motion",
-           "resample", "response_spectrum", "scaled_to_pga"]
+__all__ = ["BASELINES", "ReferenceMotion", "bandpass", "baseline_correct", "integrate", "integrate_transfer",
+           "reference_motion", "resample", "response_spectrum", "scaled_to_pga"]
 
 BASELINES = ("polynomial", None)
 """The baseline corrections `reference_motion` offers (see there)."""
@@ -77,6 +77,17 @@ def integrate(acc, dt):
     steps = step * vel[:-1] + step * step * (2.0 * a[:-1] + a[1:]) / 6.0
     disp = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(steps, axis=0)])
     return vel, disp
+
+
+def integrate_transfer(frequency, dt):
+    """`integrate`'s response in steady state, from acceleration samples to velocity and
+    displacement samples, at ``frequency`` [Hz] with sample interval ``dt`` [s]: with the delay
+    ``z = exp(-2 pi i f dt)``, ``(dt / 2)(1 + z) / (1 - z)`` [s] and
+    ``dt^2 (1 + 4 z + z^2) / (6 (1 - z)^2)`` [s^2] (the recurrences of `integrate`, z-transformed;
+    periodic in f, infinite at multiples of 1 / dt)."""
+    step = _check_dt(dt, "integrate_transfer")
+    z = np.exp(-2j * np.pi * np.asarray(frequency, dtype=float) * step)
+    return 0.5 * step * (1 + z) / (1 - z), step * step * (1 + 4 * z + z * z) / (6 * (1 - z) ** 2)
 
 
 def baseline_correct(acc, dt, *, degree=6) -> np.ndarray:
