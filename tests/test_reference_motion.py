@@ -24,7 +24,7 @@ import pytest
 import twin
 from conftest import record_head
 from twin.drive import make_drive
-from twin.records import baseline_correct, integrate, resample
+from twin.records import baseline_correct, integrate, integrate_transfer, resample
 from twin.servo import reference_at
 
 TOL = 1e-12  # of the peak
@@ -192,7 +192,7 @@ def test_integrate_transfer_is_the_steady_state_of_integrate(frequency):
     t = np.arange(400) * dt
     signal = np.exp(2j * np.pi * frequency * t)
     vel, disp = (re + 1j * im for re, im in zip(integrate(signal.real, dt), integrate(signal.imag, dt)))
-    rate, stroke = twin.records.processing.integrate_transfer(frequency, dt)
+    rate, stroke = integrate_transfer(frequency, dt)
     for got, increments, steady, transient in ((vel, 1.0, rate * signal, [np.ones_like(t)]),
                                                (disp, np.abs(vel).max() + dt, stroke * signal, [np.ones_like(t), t])):
         rest = got - steady

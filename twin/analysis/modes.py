@@ -24,7 +24,7 @@ import scipy.linalg
 import scipy.optimize
 
 from ..dynamics import SLIDE_INDEX
-from ..records.processing import integrate_transfer
+from ..records import integrate_transfer
 from .linearize import DiscreteLinearModel, LinearModel, linearize, reference_vector
 
 __all__ = ["FrequencyResponse", "HOLD_ALIASES", "Mode", "OUTPUT_ALIASES", "format_frequency_response", "format_modes", "free_decay", "frequency_response", "modes", "sampled_frequency_response"]
@@ -438,7 +438,7 @@ def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = "
     a mass-like plant's response flat, where sinc^2 alone would droop); for the stroke drive the
     two inputs the drive interpolates, the stroke ``r`` and its rate ``r'``, whose samples are the
     exact integrals of the interpolated acceleration, ``I_r`` and ``I_r'`` per acceleration sample
-    (`twin.records.processing.integrate_transfer`; periodic in f, the same for every alias):
+    (`twin.records.integrate_transfer`; periodic in f, the same for every alias):
     ``H_d = sum_m (H_r(f_m) I_r + H_r'(f_m) I_r') sinc^2(f_m dt)``. For the servo drive, whose
     reference generator integrates the interpolated acceleration exactly between the samples
     too, ``H_c`` is `frequency_response`'s per reference acceleration (the

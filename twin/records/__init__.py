@@ -9,6 +9,7 @@ from .processing import (
     bandpass,
     baseline_correct,
     integrate,
+    integrate_transfer,
     reference_motion,
     resample,
     response_spectrum,
@@ -29,6 +30,6 @@ from .writers import at2_text, csv_text, write_at2, write_csv
 __all__ = [
     "BASELINES", "SPECTRUM_DAMPING", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
     "RecordError", "ReferenceMotion", "bandpass", "baseline_correct", "el_centro", "integrate",
-    "read_record", "reference_motion", "resample", "response_spectrum", "scaled_to_pga",
+    "integrate_transfer", "read_record", "reference_motion", "resample", "response_spectrum", "scaled_to_pga",
     "at2_text", "csv_text", "write_at2", "write_csv",
 ]
