@@ -6,13 +6,13 @@ controller's reference generator at its ticks) is checked against integrals comp
 twin code and without its round-off: Cauchy's formula for the double integral,
 ``d(t) = int_0^t (t - s) a(s) ds = t v(t) - int_0^t s a(s) ds``, with ``a`` linear between the
 samples, in 50-digit decimal arithmetic (the samples, dt and the times are floats, which
-convert exactly), rounded to a float once at the end. The baseline correction's end-at-rest conditions are
-checked on the same integrals.
+convert exactly), rounded to a float once at the end. The baseline correction's end-at-rest
+conditions are checked on the same integrals.
 
 Tolerance: 1e-12 of each channel's peak, the bar's. The twin's integrals are cumulative sums
-over a few thousand samples, so their round-off reaches n eps ~ 1e-13 of the peak (measured
-below 1e-13 here, 4e-14 on the shared records); the trapezoid of the trapezoid, which they
-replace, is off by dt^2 (a - a_0) / 12, 2.7e-4 of El Centro's peak stroke.
+over a few thousand samples: their round-off grows like sqrt(n) eps, n eps ~ 1e-12 at worst
+(measured at most 1.3e-13 here, 4e-14 on the shared records); the trapezoid of the trapezoid,
+which they replace, is off by dt^2 (a - a_0) / 12, 2.7e-4 of El Centro's peak stroke.
 """
 import decimal
 import functools
@@ -85,7 +85,7 @@ RECORDS = records()
 @pytest.mark.parametrize("record", [twin.el_centro(), *RECORDS.values()], ids=["el_centro", *RECORDS])
 def test_reference_motion_is_the_exact_integral(record, baseline):
     ref = twin.reference_motion(record, baseline=baseline)
-    d, v, a = exact_integrals(ref.dt, ref.acc, ref.t)
+    d, v, _ = exact_integrals(ref.dt, ref.acc, ref.t)
     assert_close(ref.disp, d, "disp")
     assert_close(ref.vel, v, "vel")
 
