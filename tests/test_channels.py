@@ -1,6 +1,7 @@
 """The channel registry (`twin.channels`) against the histories runs really have: every
 channel a run of a facility writes is in the registry with the unit it is written in, and
 nothing else is; the name-only lookup agrees with the per-facility registry."""
+import numpy as np
 import pytest
 
 import twin
@@ -26,12 +27,35 @@ def runs(eucentre):
 
 
 @pytest.mark.parametrize("case", ["stroke", "servo", "frame", "pier"])
-def test_registry_lists_exactly_the_channels_a_run_writes(runs, case):
+def test_every_channel_of_a_run_is_its_history(runs, case):
+    # the registry's sources against the run's own arrays, read here without the registry
     facility, result, servo = runs[case]
-    written = {name: unit for name, (_, unit) in result.channels().items()}
-    listed = registry.channels(facility, servo=servo)
-    assert list(listed) == list(written)
-    assert {n: c.unit for n, c in listed.items()} == written
+    channels = result.channels()
+    assert list(channels) == list(registry.channels(facility, servo=servo))
+    n = result.t.size
+    assert all(values.shape == (n,) for values, _ in channels.values())
+    np.testing.assert_array_equal(channels["Q4"][0], result.q[:, 3] - result.equilibrium[3])
+    np.testing.assert_array_equal(channels["Q3_ddot"][0], result.qdd[:, 2])
+    np.testing.assert_array_equal(channels["B_acc_y"][0], result.sensors["B"].acceleration[:, 1])
+    np.testing.assert_array_equal(channels["table_acc_x"][0], result.table_acceleration[:, 0])
+    assert channels["Q3_dot"][1] == "rad/s" and channels["reference_stroke"][1] == "m"
+    if servo:
+        np.testing.assert_array_equal(channels["valve_command"][0], result.servo.command)
+    if facility.structure is not None:
+        last = len(facility.structure.joints)
+        np.testing.assert_array_equal(channels[f"floor_{last}_acc"][0], result.specimen.floor_acceleration[:, -1])
+        assert channels["specimen_moment"][1] == "N m"
+
+
+def test_a_run_written_as_csv_reads_back_through_the_names_alone(runs, tmp_path):
+    # read_measurements knows no facility: each column's dimension comes from its name
+    facility, result, _ = runs["frame"]
+    path = result.to_csv(tmp_path / "response.csv")
+    data = twin.read_measurements(path)
+    for name, (values, unit) in result.channels().items():
+        if registry.dimension(name) is not None:
+            np.testing.assert_allclose(data.channels[name], values, rtol=1e-9, atol=1e-300)
+            assert data.units[name] == unit
 
 
 @pytest.mark.parametrize("case", ["stroke", "servo", "frame", "pier"])

@@ -41,13 +41,15 @@ def naive_outputs(facility, x, u, drive):
     q, qd = x[:4], x[4:]
     force = u[0] if drive == "force" else facility.oil_column_stiffness * u[0] + facility.oil_column_damping * u[1]
     qdd = facility.accelerations(q, qd, force)
-    out = list(q)
-    for sensor in facility.sensors.values():
+    out = dict(zip(("Q1", "Q2", "Q3", "Q4"), q))
+    for name, sensor in facility.sensors.items():
         _, v, a = point_kinematics(q, qd, qdd, sensor.position)
-        out += [*v[0], *a[0]]
+        out.update({f"{name}_vel_x": v[0, 0], f"{name}_vel_y": v[0, 1], f"{name}_acc_x": a[0, 0],
+                    f"{name}_acc_y": a[0, 1]})
     a_, b_ = facility.table_offset
     _, _, a = point_kinematics(q, qd, qdd, (a_ + q[3], b_), (qd[3], 0.0), (qdd[3], 0.0))
-    return np.array(out + list(a[0])), np.concatenate([qd, qdd])
+    out.update(table_acc_x=a[0, 0], table_acc_y=a[0, 1])
+    return out, np.concatenate([qd, qdd])
 
 
 @pytest.mark.parametrize("drive", ["force", "stroke"])
@@ -68,14 +70,15 @@ def test_state_space_matches_finite_differences(eucentre, drive, at_equilibrium)
         return naive_outputs(eucentre, z[:8], z[8:], drive)[1]
 
     def outputs(z):
-        return naive_outputs(eucentre, z[:8], z[8:], drive)[0]
+        named = naive_outputs(eucentre, z[:8], z[8:], drive)[0]
+        return np.array([named[name] for name in model.output_names])
 
     steps = np.concatenate([STEPS, u_steps])
     AB = np.hstack([model.A, model.B])
     CD = np.hstack([model.C, model.D])
     assert column_error(AB, central_difference(rhs, z0, steps)).max() < TOLERANCE
     assert column_error(CD, central_difference(outputs, z0, steps)).max() < TOLERANCE
-    assert len(model.output_names) == CD.shape[0] == 4 + 4 * len(eucentre.sensors) + 2
+    assert len(model.output_names) == CD.shape[0] == len(naive_outputs(eucentre, z0[:8], z0[8:], drive)[0])
 
 
 def test_linear_model_reproduces_the_nonlinear_twin_in_time(eucentre):

@@ -21,62 +21,69 @@ import re
 from dataclasses import dataclass
 
 from .coordinates import COORDINATES, coordinates
+from .units import SI
 
-__all__ = ["Channel", "SI_UNITS", "channels", "dimension"]
+__all__ = ["Channel", "channels", "dimension"]
 
-# dimension -> its SI unit (every channel's unit is one of these)
-SI_UNITS = {"time": "s", "length": "m", "velocity": "m/s", "acceleration": "m/s^2", "angle": "rad",
-            "angular velocity": "rad/s", "angular acceleration": "rad/s^2", "force": "N", "moment": "N m",
-            "pressure": "Pa", "dimensionless": "1", "flow": "m^3/s"}
-_DIMENSION = {unit: name for name, unit in SI_UNITS.items()}
+_DIMENSION = {unit: name for name, unit in SI.items()}  # every channel's unit is an SI one
 # a coordinate's unit -> the units of its rate and its acceleration
 _RATES = {"m": ("m/s", "m/s^2"), "rad": ("rad/s", "rad/s^2")}
 
 
 @dataclass(frozen=True)
 class Channel:
-    """One channel: ``name``, its SI ``unit``, its ``dimension`` (a key of `SI_UNITS`) and a
-    short ``description``."""
+    """One channel: ``name``, its SI ``unit``, its ``dimension`` (a key of `twin.units.SI`), a short
+    ``description``, and ``source``, where a run keeps its history: ``("q", i, order)`` the
+    coordinate i about the equilibrium (order 0), its rate (1) or acceleration (2);
+    ``("internal", j)`` the j-th internal state; ``("run", attribute, column)`` a `twin.Result`
+    array (column None: one-dimensional); ``("sensor", name, attribute, axis)``;
+    ``("specimen", attribute, floor)`` a `twin.specimens.SpecimenResponse` array (floor None:
+    one-dimensional); ``("servo", attribute)`` a `twin.servo.ServoHistory` array."""
 
     name: str
     unit: str
     description: str
+    source: tuple = ()
 
     @property
     def dimension(self) -> str:
         return _DIMENSION[self.unit]
 
 
-# The channels every run has after the coordinates and the drive's own, in their order.
-_RUN = (("actuator_force", "N", "actuator force, + on the table along the slide"),
-        ("overturning_moment", "N m", "overturning moment the table exerts on the reaction mass"),
-        ("table_acc_x", "m/s^2", "table's absolute acceleration, world x"),
-        ("table_acc_y", "m/s^2", "table's absolute acceleration, world y"),
-        ("reference_acc", "m/s^2", "reference (record x scale) acceleration"),
-        ("reference_stroke", "m", "reference stroke: the exact double integral of reference_acc"))
-_SERVO = (("valve_command", "1", "controller's command to the servo-valve (saturates at +-1)"),
-          ("valve_opening", "1", "servo-valve spool opening (+-1 full open)"),
-          ("pressure_a", "Pa", "pressure in chamber A"),
-          ("pressure_b", "Pa", "pressure in chamber B"),
-          ("flow_a", "m^3/s", "flow into chamber A"),
-          ("flow_b", "m^3/s", "flow into chamber B"))
-_FLOOR = (("floor_{i}_disp", "m", "floor {i} relative to the table's top plate along the stroke"),
-          ("floor_{i}_acc", "m/s^2", "floor {i} absolute acceleration along the stroke"),
-          ("storey_{i}_force", "N", "force storey {i} resists its drift with"))
-_SPECIMEN = (("base_acc", "m/s^2", "top plate's absolute acceleration along the stroke"),
-             ("base_shear", "N", "specimen's base shear"),
-             ("specimen_moment", "N m", "moment the top plate exerts on the specimen"))
-_SENSOR = (("{s}_vel_{a}", "m/s", "sensor {s}'s velocity, world {a}"),
-           ("{s}_acc_{a}", "m/s^2", "sensor {s}'s acceleration, world {a}"))
+# (name, unit, description, source) of the channels every run has after the coordinates and the
+# drive's own, in their order
+_RUN = (("actuator_force", "N", "actuator force, + on the table along the slide", ("run", "actuator_force", None)),
+        ("overturning_moment", "N m", "overturning moment the table exerts on the reaction mass",
+         ("run", "overturning_moment", None)),
+        ("table_acc_x", "m/s^2", "table's absolute acceleration, world x", ("run", "table_acceleration", 0)),
+        ("table_acc_y", "m/s^2", "table's absolute acceleration, world y", ("run", "table_acceleration", 1)),
+        ("reference_acc", "m/s^2", "reference (record x scale) acceleration", ("run", "reference_acceleration", None)),
+        ("reference_stroke", "m", "reference stroke: the exact double integral of reference_acc",
+         ("run", "reference_stroke", None)))
+_SERVO = (("valve_command", "1", "controller's command to the servo-valve (saturates at +-1)", ("servo", "command")),
+          ("valve_opening", "1", "servo-valve spool opening (+-1 full open)", ("servo", "valve_opening")),
+          ("pressure_a", "Pa", "pressure in chamber A", ("servo", "pressure_a")),
+          ("pressure_b", "Pa", "pressure in chamber B", ("servo", "pressure_b")),
+          ("flow_a", "m^3/s", "flow into chamber A", ("servo", "flow_a")),
+          ("flow_b", "m^3/s", "flow into chamber B", ("servo", "flow_b")))
+# a floor's, ``{i}`` counted from 1 at the bottom; the source's floor index from 0
+_FLOOR = (("floor_{i}_disp", "m", "floor {i} relative to the table's top plate along the stroke", "displacement"),
+          ("floor_{i}_acc", "m/s^2", "floor {i} absolute acceleration along the stroke", "floor_acceleration"),
+          ("storey_{i}_force", "N", "force storey {i} resists its drift with", "storey_force"))
+_SPECIMEN = (("base_acc", "m/s^2", "top plate's absolute acceleration along the stroke", "base_acceleration"),
+             ("base_shear", "N", "specimen's base shear", "base_shear"),
+             ("specimen_moment", "N m", "moment the top plate exerts on the specimen", "overturning_moment"))
+_SENSOR = (("{s}_vel_{a}", "m/s", "sensor {s}'s velocity, world {a}", "velocity"),
+           ("{s}_acc_{a}", "m/s^2", "sensor {s}'s acceleration, world {a}", "acceleration"))
 
 # name patterns -> unit, for names met before the facility is known (`dimension`); a sensor's
 # or a joint's name is any word
 _PATTERNS = tuple((re.compile(p), unit) for p, unit in (
     (r"Q[124]", "m"), (r"Q3", "rad"), (r"Q[124]_dot", "m/s"), (r"Q3_dot", "rad/s"),
     (r"Q[124]_ddot", "m/s^2"), (r"Q3_ddot", "rad/s^2"),
-    *((re.escape(name), unit) for name, unit, _ in (*_RUN, *_SERVO, *_SPECIMEN)),
-    *((template.replace("{i}", r"\d+"), unit) for template, unit, _ in _FLOOR),
-    *((template.format(s=r"\w+", a="[xy]"), unit) for template, unit, _ in _SENSOR),
+    *((re.escape(name), unit) for name, unit, *_ in (*_RUN, *_SERVO, *_SPECIMEN)),
+    *((template.replace("{i}", r"\d+"), unit) for template, unit, *_ in _FLOOR),
+    *((template.format(s=r"\w+", a="[xy]"), unit) for template, unit, *_ in _SENSOR),
     (r"t|time", "s")))
 
 
@@ -85,25 +92,26 @@ def channels(facility, *, servo: bool = False) -> dict:
     order; ``servo``: the run is driven by the closed-loop servo (its valve and chamber channels)."""
     out = []
     coords = coordinates(facility)
-    for name, unit in coords:
-        rate, acceleration = _RATES[unit]
+    for i, (name, unit) in enumerate(coords):
         what = f"the paper's {name}" if name in COORDINATES else f"joint {name}'s coordinate"
-        out += [Channel(name, unit, what), Channel(f"{name}_dot", rate, f"rate of {what}"),
-                Channel(f"{name}_ddot", acceleration, f"acceleration of {what}")]
-    units = [unit for _, unit in coords]
-    for index, element in facility.resolved_elements.hysteretic:
-        out.append(Channel(f"{element.joint}_z", units[index], f"Bouc-Wen variable of joint {element.joint}"))
-    floors = _floors(facility.structure)
-    for i in range(1, floors + 1):
-        out += [Channel(t.format(i=i), unit, d.format(i=i)) for t, unit, d in _FLOOR]
+        rate, acceleration = _RATES[unit]
+        out += [Channel(name, unit, what, ("q", i, 0)), Channel(f"{name}_dot", rate, f"rate of {what}", ("q", i, 1)),
+                Channel(f"{name}_ddot", acceleration, f"acceleration of {what}", ("q", i, 2))]
+    for j, (index, element) in enumerate(facility.resolved_elements.hysteretic):
+        out.append(Channel(f"{element.joint}_z", coords[index][1], f"Bouc-Wen variable of joint {element.joint}",
+                           ("internal", j)))
+    floors = 0 if facility.structure is None else len(facility.structure.joints)  # a pier: its one top
+    for i in range(floors):
+        out += [Channel(t.format(i=i + 1), unit, d.format(i=i + 1), ("specimen", a, i)) for t, unit, d, a in _FLOOR]
     if floors:
-        out += [Channel(*c) for c in _SPECIMEN]
+        out += [Channel(n, unit, d, ("specimen", a, None)) for n, unit, d, a in _SPECIMEN]
     if servo:
         out += [Channel(*c) for c in _SERVO]
     out += [Channel(*c) for c in _RUN]
     for name in facility.sensors:
-        for axis in "xy":
-            out += [Channel(t.format(s=name, a=axis), unit, d.format(s=name, a=axis)) for t, unit, d in _SENSOR]
+        for j, axis in enumerate("xy"):
+            out += [Channel(t.format(s=name, a=axis), unit, d.format(s=name, a=axis), ("sensor", name, a, j))
+                    for t, unit, d, a in _SENSOR]
     return {c.name: c for c in out}
 
 
@@ -114,9 +122,3 @@ def dimension(name: str) -> str | None:
         if pattern.fullmatch(name):
             return _DIMENSION[unit]
     return None
-
-
-def _floors(structure) -> int:
-    """How many floors a flexible specimen reports: one per joint (a shear frame's storeys, a
-    pier's one top)."""
-    return 0 if structure is None else len(structure.joints)

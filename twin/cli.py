@@ -16,6 +16,7 @@ import numpy as np
 
 from . import __version__
 from .analysis.modes import format_frequency_response, format_modes, frequency_response, modes
+from .channels import channels as channel_registry
 from .drive import DRIVES
 from .facility import Facility, FacilityError, bundled_facilities
 from .files import write_together
@@ -234,7 +235,7 @@ def format_peak_table(result) -> str:
     """Positive and negative peaks of the main channels, one line each."""
     peaks = result.peaks()
     names = ["Q1", "Q2", "Q3", "Q4", "Q4_dot", "table_acc_x", "actuator_force", "overturning_moment"]
-    names += [f"{s}_{kind}_{axis}" for s in result.sensors for kind in ("acc", "vel") for axis in "xy"]
+    names += [name for name, c in channel_registry(result.facility).items() if c.source[0] == "sensor"]
     lines = [f"{'channel':<20}{'max':>14}{'min':>14}  unit"]
     for name in names:
         p = peaks[name]

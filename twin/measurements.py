@@ -17,6 +17,7 @@ from typing import Mapping
 
 import numpy as np
 
+from .channels import dimension as channel_dimension
 from .files import write_atomic
 from .units import SI, UNITS, unit as lookup_unit
 
@@ -28,35 +29,6 @@ _HEADER = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
 
 class MeasurementError(ValueError):
     """A measurement file the twin cannot read as it stands (the message names the column or row)."""
-
-
-def channel_dimension(name: str) -> str | None:
-    """The dimension a twin channel ``name`` has (None: not a channel the twin knows by pattern)."""
-    if re.fullmatch(r"Q[124]", name):
-        return "length"
-    if name == "Q3":
-        return "angle"
-    if re.fullmatch(r"Q[124]_dot", name):
-        return "velocity"
-    if name == "Q3_dot":
-        return "angular velocity"
-    if re.fullmatch(r"Q[124]_ddot", name):
-        return "acceleration"
-    if name == "Q3_ddot":
-        return "angular acceleration"
-    if re.fullmatch(r".+_acc_[xy]", name) or name in ("reference_acc", "base_acc") or re.fullmatch(r"floor_\d+_acc", name):
-        return "acceleration"
-    if re.fullmatch(r".+_vel_[xy]", name):
-        return "velocity"
-    if name in ("actuator_force", "base_shear") or re.fullmatch(r"storey_\d+_force", name):
-        return "force"
-    if name in ("reference_stroke",) or re.fullmatch(r"floor_\d+_disp", name):
-        return "length"
-    if name in ("overturning_moment", "specimen_moment"):
-        return "moment"
-    if name in ("t", "time"):
-        return "time"
-    return None
 
 
 @dataclass(frozen=True, eq=False)

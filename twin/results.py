@@ -15,6 +15,7 @@ from typing import Mapping
 
 import numpy as np
 
+from .channels import channels as channel_registry
 from .coordinates import COORDINATES, SLIDE_INDEX, TABLE_JOINT, coordinates
 from .energy import EnergyAudit, energy_audit
 from .facility import Facility
@@ -149,45 +150,27 @@ class Result:
 
     # --- channels ---------------------------------------------------------------------------
     def channels(self) -> dict:
-        """Every history as name -> (values (n_times,), unit); Q1..Q4 about the equilibrium."""
-        out = {}
-        dq = self.q - self.equilibrium
-        for i, (name, unit) in enumerate(coordinates(self.facility)):
-            out[name] = (dq[:, i], unit)
-            out[f"{name}_dot"] = (self.qd[:, i], f"{unit}/s")
-            out[f"{name}_ddot"] = (self.qdd[:, i], f"{unit}/s^2")
-        units = [unit for _, unit in coordinates(self.facility)]
-        hysteretic = self.facility.resolved_elements.hysteretic
-        for j, (index, element) in enumerate(hysteretic):
-            out[f"{element.joint}_z"] = (self.internal[:, j], units[index])
-        if self.specimen is not None:
-            s = self.specimen
-            for i in range(s.displacement.shape[1]):
-                out[f"floor_{i + 1}_disp"] = (s.displacement[:, i], "m")
-                out[f"floor_{i + 1}_acc"] = (s.floor_acceleration[:, i], "m/s^2")
-                out[f"storey_{i + 1}_force"] = (s.storey_force[:, i], "N")
-            out["base_acc"] = (s.base_acceleration, "m/s^2")
-            out["base_shear"] = (s.base_shear, "N")
-            out["specimen_moment"] = (s.overturning_moment, "N m")
-        if self.servo is not None:
-            v = self.servo
-            out["valve_command"] = (v.command, "1")
-            out["valve_opening"] = (v.valve_opening, "1")
-            out["pressure_a"] = (v.pressure_a, "Pa")
-            out["pressure_b"] = (v.pressure_b, "Pa")
-            out["flow_a"] = (v.flow_a, "m^3/s")
-            out["flow_b"] = (v.flow_b, "m^3/s")
-        out["actuator_force"] = (self.actuator_force, "N")
-        out["overturning_moment"] = (self.overturning_moment, "N m")
-        out["table_acc_x"] = (self.table_acceleration[:, 0], "m/s^2")
-        out["table_acc_y"] = (self.table_acceleration[:, 1], "m/s^2")
-        out["reference_acc"] = (self.reference_acceleration, "m/s^2")
-        out["reference_stroke"] = (self.reference_stroke, "m")
-        for name, sensor in self.sensors.items():
-            for j, axis in enumerate("xy"):
-                out[f"{name}_vel_{axis}"] = (sensor.velocity[:, j], "m/s")
-                out[f"{name}_acc_{axis}"] = (sensor.acceleration[:, j], "m/s^2")
-        return out
+        """Every history as name -> (values (n_times,), unit): the channels of
+        `twin.channels.channels` for this run, in their order; Q1..Q4 about the equilibrium."""
+        listed = channel_registry(self.facility, servo=self.servo is not None)
+        return {name: (self._history(c.source), c.unit) for name, c in listed.items()}
+
+    def _history(self, source) -> np.ndarray:
+        """The history a `twin.channels.Channel`'s ``source`` names."""
+        group, *keys = source
+        if group == "q":
+            index, order = keys
+            return (self.q - self.equilibrium, self.qd, self.qdd)[order][:, index]
+        if group == "internal":
+            return self.internal[:, keys[0]]
+        if group == "sensor":
+            name, attribute, axis = keys
+            return getattr(self.sensors[name], attribute)[:, axis]
+        if group == "servo":
+            return getattr(self.servo, keys[0])
+        attribute, column = keys
+        values = getattr(self.specimen if group == "specimen" else self, attribute)
+        return values if column is None else values[:, column]
 
     def peaks(self) -> dict:
         """name -> Peak of every channel (Q1..Q4 measured from the static equilibrium)."""

@@ -42,7 +42,8 @@ import pinocchio as pin
 
 from ..force_elements import JointElements, joint_coordinate, slide_force, soil_wrench_jacobian
 from ..specimens import ShearFrame, plate_point
-from ..coordinates import SLIDE_INDEX, coordinates, state_vector
+from ..channels import channels as channel_registry
+from ..coordinates import ROTATION_INDEX, SLIDE_INDEX, coordinates, state_vector
 from .engine import pinocchio_configuration, pinocchio_velocity
 from .equilibrium import static_equilibrium
 
@@ -313,45 +314,36 @@ def _internal_rows(facility, q, qd):
 
 
 def _output_rows(facility, q, qd, qdd):
-    """Names, units and rows d y / d (Q, Q', Q'') (each 3 nv long) of the outputs: the
-    coordinates Q, each sensor's world-frame velocity and acceleration, the table's absolute
-    acceleration, and with a `twin.ShearFrame` its floors' displacements relative to the plate
-    and absolute accelerations along the stroke (as `twin.specimens.specimen_response`)."""
+    """Names, units and rows d y / d (Q, Q', Q'') (each 3 nv long) of the outputs, the channels
+    of `twin.channels.channels` the kinematics give in their order: the coordinates Q, each
+    sensor's world-frame velocity and acceleration, the table's absolute acceleration, and with
+    a `twin.ShearFrame` its floors' displacements relative to the plate and absolute
+    accelerations along the stroke (as `twin.specimens.specimen_response`)."""
     nv = facility.model.nv
-    names, units, rows = [], [], []
-
-    def add(name, unit, row):
-        names.append(name)
-        units.append(unit)
-        rows.append(row)
-
-    for i, (name, unit) in enumerate(coordinates(facility)):
-        add(name, unit, np.eye(3 * nv)[i])
+    rows = {("q", i, 0): np.eye(3 * nv)[i] for i in range(nv)}
     for name, sensor in facility.sensors.items():
         vel, acc, _ = _point_rows(q, qd, qdd, sensor.position, ())
         for axis in range(2):
-            add(f"{name}_vel_{'xy'[axis]}", "m/s", vel[axis])
-        for axis in range(2):
-            add(f"{name}_acc_{'xy'[axis]}", "m/s^2", acc[axis])
+            rows["sensor", name, "velocity", axis] = vel[axis]
+            rows["sensor", name, "acceleration", axis] = acc[axis]
     a, b = facility.table_offset
     _, acc, _ = _point_rows(q, qd, qdd, (a + q[SLIDE_INDEX], b), (SLIDE_INDEX,))
     for axis in range(2):
-        add(f"table_acc_{'xy'[axis]}", "m/s^2", acc[axis])
+        rows["run", "table_acceleration", axis] = acc[axis]
     frame = facility.structure
-    if not isinstance(frame, ShearFrame):  # a pier's top is not output here (its coordinate is)
-        return names, units, rows
-    model = facility.model
-    index = [joint_coordinate(model, joint, "specimen") for joint in frame.joints]
-    plate = plate_point(facility)
-    along = np.array([math.cos(q[2]), math.sin(q[2])])  # the stroke axis in the world
-    for i, height in enumerate(frame.heights):
-        riding = (SLIDE_INDEX, *index[:i + 1])
-        _, acc, value = _point_rows(q, qd, qdd, plate + (sum(q[k] for k in riding), height), riding)
-        acc_along = along @ acc
-        acc_along[2] += (_QUARTER_TURN @ along) @ value  # d(along)/dQ3 = J along
-        add(f"floor_{i + 1}_disp", "m", np.eye(3 * nv)[index[:i + 1]].sum(axis=0))
-        add(f"floor_{i + 1}_acc", "m/s^2", acc_along)
-    return names, units, rows
+    if isinstance(frame, ShearFrame):  # a pier's top is not output here (its coordinate is)
+        index = [joint_coordinate(facility.model, joint, "specimen") for joint in frame.joints]
+        plate = plate_point(facility)
+        along = np.array([math.cos(q[ROTATION_INDEX]), math.sin(q[ROTATION_INDEX])])  # the stroke axis
+        for i, height in enumerate(frame.heights):
+            riding = (SLIDE_INDEX, *index[:i + 1])
+            _, acc, value = _point_rows(q, qd, qdd, plate + (sum(q[k] for k in riding), height), riding)
+            acc_along = along @ acc
+            acc_along[ROTATION_INDEX] += (_QUARTER_TURN @ along) @ value  # d(along)/dQ3 = J along
+            rows["specimen", "displacement", i] = np.eye(3 * nv)[index[:i + 1]].sum(axis=0)
+            rows["specimen", "floor_acceleration", i] = acc_along
+    outputs = [c for c in channel_registry(facility).values() if c.source in rows]
+    return [c.name for c in outputs], [c.unit for c in outputs], [rows[c.source] for c in outputs]
 
 
 def _point_rows(q, qd, qdd, p, riding):

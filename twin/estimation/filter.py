@@ -8,15 +8,16 @@ from typing import Mapping, NamedTuple
 import numpy as np
 import scipy.linalg
 
+from ..channels import channels as channel_registry
 from ..dynamics.equilibrium import static_equilibrium
 from ..drive import Drive, make_drive, slide_force
 from ..dynamics import SLIDE_INDEX, Dynamics
 from ..kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
 from ..kernels.compiled import load
 from ..measurements import Measurements
-from ..results import coordinates
+from ..coordinates import coordinates
 from ..sensors import point_kinematics, riding_point_kinematics
-from .force_input import FORCE_UPSAMPLING, INPUTS, measured_force_drive
+from .force_input import FORCE_CHANNEL, FORCE_UPSAMPLING, INPUTS, measured_force_drive
 from .maps import ESTIMATED_PARAMETERS, SOIL_ORDER, SOIL_START, EquilibriumMap, SoilMap
 
 __all__ = ["PARAMETER_RANDOM_WALK", "PRIOR_SIGMA", "ChannelPlan", "Estimator", "SigmaStates", "Step", "Update",
@@ -70,12 +71,13 @@ class SigmaStates(NamedTuple):
 
 
 class ChannelPlan(NamedTuple):
-    """How the filter predicts a channel: ``kind`` ("acc_x", "vel_y", "q", "qd", "qdd",
-    "actuator_force", "table_acc_x", ...) and ``where`` (a sensor's point (x, y) [m], a coordinate's
-    index, or None)."""
+    """How the filter predicts a channel: ``kind`` ("q", "qd", "qdd", "velocity", "acceleration",
+    "actuator_force"), ``where`` (a coordinate's index, a sensor's point (x, y) [m], "table", or
+    None) and ``axis`` (0 world x, 1 world y; None)."""
 
     kind: str
     where: object
+    axis: int | None = None
 
 
 class Estimator:
@@ -358,31 +360,29 @@ class Estimator:
         return self._channels(t, q, qd, qdd, X, names)
 
     def channel_plan(self, names) -> list[ChannelPlan]:
-        """How each channel is computed (`ChannelPlan`); refuses a channel the filter
-        cannot predict, naming it."""
+        """How each channel is computed (`ChannelPlan`, from the channel's source in
+        `twin.channels`); refuses a channel the filter cannot predict, naming it."""
         key = tuple(names)
         if key in self._plans:
             return self._plans[key]
-        coordinate_names = [n for n, _ in coordinates(self.facility)]
+        known = channel_registry(self.facility)
         plan = []
         for name in names:
-            sensor, _, rest = name.partition("_")
-            if sensor in self.sensors and rest in ("acc_x", "acc_y", "vel_x", "vel_y"):
-                plan.append(ChannelPlan(rest, self.sensors[sensor]))
-            elif name in coordinate_names:
-                plan.append(ChannelPlan("q", coordinate_names.index(name)))
-            elif name.endswith("_ddot") and name[:-5] in coordinate_names:
-                plan.append(ChannelPlan("qdd", coordinate_names.index(name[:-5])))
-            elif name.endswith("_dot") and name[:-4] in coordinate_names:
-                plan.append(ChannelPlan("qd", coordinate_names.index(name[:-4])))
-            elif name == "actuator_force" and self.input == "actuator_force":
+            group, *keys = known[name].source if name in known else ("",)
+            if group == "q":
+                plan.append(ChannelPlan(("q", "qd", "qdd")[keys[1]], keys[0]))
+            elif group == "sensor":
+                plan.append(ChannelPlan(keys[1], self.sensors[keys[0]], keys[2]))
+            elif name == FORCE_CHANNEL and self.input == "actuator_force":
                 raise ValueError("Estimator: channel 'actuator_force' is the filter's input (input='actuator_force'), "
                                  "not a measurement of its update")
-            elif name in ("table_acc_x", "table_acc_y", "actuator_force"):
-                plan.append(ChannelPlan(name, None))
+            elif keys[:1] == ["table_acceleration"]:
+                plan.append(ChannelPlan("acceleration", "table", keys[1]))
+            elif name == FORCE_CHANNEL:
+                plan.append(ChannelPlan(FORCE_CHANNEL, None))
             else:
                 raise ValueError(f"Estimator: channel {name!r} is not one the filter can predict (the sensors' "
-                                 f"accelerations and velocities {sorted(self.sensors)}, {coordinate_names} and "
+                                 f"accelerations and velocities {sorted(self.sensors)}, the coordinates and "
                                  "their rates, table_acc_x/y, actuator_force)")
         self._plans[key] = plan
         return plan
@@ -400,22 +400,20 @@ class Estimator:
                     points[where] = point_kinematics(q, qd, qdd, where)
             return points[where]
 
-        for j, (kind, where) in enumerate(self.channel_plan(names)):
-            if kind in ("acc_x", "acc_y", "vel_x", "vel_y"):
+        for j, (kind, where, axis) in enumerate(self.channel_plan(names)):
+            if kind in ("velocity", "acceleration"):
                 _, velocity, acceleration = kinematics(where)
-                v = (acceleration if kind.startswith("acc") else velocity)[:, 0 if kind.endswith("x") else 1]
+                v = (acceleration if kind == "acceleration" else velocity)[:, axis]
             elif kind == "q":
                 v = X[:, where]  # about the equilibrium, as Result.channels
             elif kind == "qd":
                 v = qd[:, where]
             elif kind == "qdd":
                 v = qdd[:, where]
-            elif kind == "actuator_force":
+            else:  # the actuator's force
                 f = self.model
                 v = slide_force(self.drive.command_at(float(t)), q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
                                 f.oil_column_stiffness, f.oil_column_damping)
-            else:  # table_acc_x, table_acc_y
-                v = kinematics("table")[2][:, 0 if kind == "table_acc_x" else 1]
             out[:, j] = v
         return out
 

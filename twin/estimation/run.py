@@ -14,7 +14,8 @@ import warnings
 
 import numpy as np
 
-from ..measurements import Measurements, channel_dimension
+from ..channels import channels as channel_registry
+from ..measurements import Measurements
 from .filter import Estimator, record_span
 from .force_input import FORCE_CHANNEL, FORCE_UPSAMPLING, INPUTS, force_input
 from .noise import measurement_noise, tune_disturbance
@@ -123,7 +124,8 @@ def _usable_channels(probe: Estimator, measurements: Measurements, channels, inp
             probe.channel_plan([name])  # refuses, naming the channel
         return list(channels)
     sensors = sorted(probe.facility.sensors)
-    foreign = [n for n in measurements.names if not _is_channel(n, sensors)]
+    known = channel_registry(probe.facility, servo=probe.facility.servo is not None)
+    foreign = [n for n in measurements.names if n not in known]
     if foreign:
         raise ValueError(f"estimate: column(s) {foreign} of {measurements.source or 'the measurements'} are no "
                          f"channel of {probe.facility.name} (its sensors {sensors}: <sensor>_acc_x/y, "
@@ -144,14 +146,3 @@ def _usable_channels(probe: Estimator, measurements: Measurements, channels, inp
     if not usable:
         raise ValueError(f"estimate: none of the channels {list(measurements.names)} is one the filter predicts")
     return usable
-
-
-def _is_channel(name: str, sensors) -> bool:
-    """Whether ``name`` is a channel of a facility with the sensors ``sensors`` (a sensor's
-    channels only for its own sensors)."""
-    if channel_dimension(name) is None:
-        return False
-    point, _, rest = name.partition("_")
-    if rest in ("acc_x", "acc_y", "vel_x", "vel_y"):
-        return point in sensors or point == "table"
-    return True

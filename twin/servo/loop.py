@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm, matrix_balance
 
+from ..channels import channels as channel_registry
 from ..dynamics import SLIDE_INDEX
 from ..dynamics.equilibrium import static_equilibrium
 from ..dynamics.linear import LinearModel, _mechanical_rows, _outputs, acceleration_jacobian, output_index, state_names
@@ -47,9 +48,8 @@ from .hydraulics import ServoState, friction_slope, orifice
 __all__ = ["DiscreteLinearModel", "REFERENCE_INPUTS", "SERVO_OUTPUTS", "closed_loop", "reference_vector",
            "sampled_plant", "servo_plant"]
 
-# The servo plant's outputs beside the mechanical ones (`servo_plant`), and their units.
+# The servo plant's outputs beside the mechanical ones (`servo_plant`; their units the channels').
 SERVO_OUTPUTS = ("valve_opening", "pressure_a", "pressure_b", "actuator_force", "flow_a", "flow_b")
-_SERVO_OUTPUT_UNITS = ("1", "Pa", "Pa", "N", "m^3/s", "m^3/s")
 _SERVO_STATE_UNITS = ("1", "1/s", "Pa", "Pa")
 
 
@@ -128,10 +128,11 @@ def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> Linear
     servo_rows = {"valve_opening": unit[x], "pressure_a": unit[ia], "pressure_b": unit[ib], "actuator_force": force,
                   "flow_a": gain_a * unit[x], "flow_b": gain_b * unit[x]}
     x_names, x_units = state_names(facility)
+    known = channel_registry(facility, servo=True)
     return LinearModel(A=A, B=B, C=np.vstack([C, *(servo_rows[name] for name in SERVO_OUTPUTS)]),
                        D=np.vstack([D, np.zeros((len(SERVO_OUTPUTS), 1))]), drive="valve",
                        input_names=("u",), output_names=(*names, *SERVO_OUTPUTS),
-                       output_units=(*units, *_SERVO_OUTPUT_UNITS), operating_point=np.concatenate([q, qd]),
+                       output_units=(*units, *(known[name].unit for name in SERVO_OUTPUTS)), operating_point=np.concatenate([q, qd]),
                        mass_matrix=jac.mass_matrix, state_names=(*x_names, *ServoState._fields),
                        state_units=(*x_units, *_SERVO_STATE_UNITS), servo_start=start)
 
@@ -301,6 +302,7 @@ def closed_loop(facility, servo, *, stroke_rate_rms: float = 0.0) -> DiscreteLin
     return DiscreteLinearModel(
         A=A_open + np.outer(B_open, F), B=np.outer(B_open, K), C=C, D=D, dt=dt,
         input_names=tuple(name for name, _ in REFERENCE_INPUTS), input_units=tuple(u for _, u in REFERENCE_INPUTS),
-        output_names=(*plant.output_names, "valve_command"), output_units=(*plant.output_units, "1"),
+        output_names=(*plant.output_names, "valve_command"),
+        output_units=(*plant.output_units, channel_registry(facility, servo=True)["valve_command"].unit),
         state_names=(*plant.state_names, "pressure_highpass", *lags),
         state_units=(*plant.state_units, "Pa", *("1",) * n_delay), plant=plant)
