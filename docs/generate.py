@@ -88,8 +88,8 @@ def modes(runs):
     oil = next(m for m in found if m.name == "oil column")
     closed = {m.name: m for m in twin.modes(facility, drive="servo")}
     f = np.geomspace(1.0, 10.0, 200)
-    servo = np.abs(twin.frequency_response(facility, f, drive="servo", output="table_acceleration"))
-    stroke = np.abs(twin.frequency_response(facility, f, drive="stroke", output="table_acceleration"))
+    servo = twin.frequency_response(facility, f, drive="servo", output="table_acceleration").magnitude[:, 0]
+    stroke = twin.frequency_response(facility, f, drive="stroke", output="table_acceleration").magnitude[:, 0]
     return {"modes_table": "\n".join(rows), "oil_hz": _f(oil.frequency, 1), "oil_hz_3": _f(oil.frequency, 2),
             "oil_damping_pct": _f(100 * oil.damping_ratio, 1),
             "oil_uncoupled_hz": _f(math.sqrt(facility.oil_column_stiffness / facility.table_mass) / (2 * math.pi), 1),

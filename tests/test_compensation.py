@@ -76,7 +76,7 @@ def test_noise_identification_matches_the_sampled_linear_model(eucentre, drive):
     sampled = np.abs(noise.response[use] - h_lin) / np.abs(h_lin)
     assert sampled.max() < 0.05 and np.median(sampled) < 0.01
     # the continuous response alone (no hold, no aliases) misses by far more at 10 ms
-    raw = twin.frequency_response(eucentre, f[use], drive=drive, output="table_acceleration")
+    raw = twin.frequency_response(eucentre, f[use], drive=drive, output="table_acceleration")["table_acceleration"]
     continuous = np.abs(noise.response[use] - raw) / np.abs(raw)
     assert np.median(continuous) > 2 * np.median(sampled) and continuous.max() > 0.07
 

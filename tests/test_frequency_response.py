@@ -31,7 +31,7 @@ def test_frequency_response_matches_the_nonlinear_twins_h1(eucentre, white_noise
     run = twin.simulate(eucentre, white_noise, drive=drive, baseline=None)
     f, h1 = h1_estimate(run.reference_acceleration, run.table_acceleration[:, 0], DT)
     assert f.size > 50
-    H = twin.frequency_response(eucentre, f, drive=drive, output="table_acceleration")
+    H = twin.frequency_response(eucentre, f, drive=drive, output="table_acceleration").of("table_acceleration")
     np.testing.assert_array_less(np.abs(h1 - H) / np.abs(H), 0.05)
 
 
@@ -43,9 +43,9 @@ def test_frequency_response_of_a_facility_by_drive(eucentre):
     # per reference acceleration: the force drive's F = m_II a_ref
     np.testing.assert_allclose(force["table_acc_x"], eucentre.table_mass * per_newton["table_acc_x"], rtol=1e-12)
     assert force.units[force.outputs.index("table_acc_x")] == "m/s^2/(m/s^2)"
-    stroke = twin.frequency_response(eucentre, f, drive="stroke", output="stroke")
+    stroke = twin.frequency_response(eucentre, f, drive="stroke", output="stroke")["stroke"]
     # far below the oil column's mode the table follows the stroke: Q4 / a_ref -> 1 / (i w)^2
-    low = twin.frequency_response(eucentre, [0.5], drive="stroke", output="stroke")
+    low = twin.frequency_response(eucentre, [0.5], drive="stroke", output="stroke").of("Q4")
     # (the departure is ~(f / f_oil)^2: 0.2 % at 0.5 Hz, measured 2.1e-3; 3 % at 2 Hz)
     assert low[0] * (2j * np.pi * 0.5) ** 2 == pytest.approx(1.0, rel=5e-3)
     assert stroke[0] * (2j * np.pi * 2.0) ** 2 == pytest.approx(1.0, rel=5e-2)
@@ -53,3 +53,23 @@ def test_frequency_response_of_a_facility_by_drive(eucentre):
         twin.frequency_response(eucentre, [0.0, 1.0], drive="stroke")
     with pytest.raises(ValueError, match=r"output= is for a facility"):
         twin.frequency_response(model, f, output="table_acceleration")
+
+
+@pytest.mark.parametrize("options", [dict(drive="stroke"), dict(drive="force"), dict(drive="servo"),
+                                     dict(drive="stroke", dt=0.01)])
+def test_frequency_response_is_one_type_whatever_its_arguments(eucentre, options):
+    """``output=`` and ``outputs=`` give a `FrequencyResponse` alike; ``.of``, ``[name]`` (an
+    alias too) and ``outputs=``'s column are the same numbers; magnitude and phase from numpy's."""
+    f = np.array([2.0, 5.0, 11.0])
+    one = twin.frequency_response(eucentre, f, output="table_acceleration", **options)
+    assert type(one) is twin.FrequencyResponse and one.outputs == ("table_acc_x",) and one.response.shape == (3, 1)
+    np.testing.assert_array_equal(one.of("table_acceleration"), one["table_acc_x"])
+    np.testing.assert_array_equal(one.magnitude, np.abs(one.response))
+    np.testing.assert_array_equal(one.phase_deg, np.angle(one.response, deg=True))
+    assert one.units == ("m/s^2/(m/s^2)",)
+    if "dt" not in options:
+        many = twin.frequency_response(eucentre, f, outputs=["table_acceleration", "stroke"], **options)
+        assert type(many) is twin.FrequencyResponse
+        np.testing.assert_allclose(many.of("table_acc_x"), one.of("table_acc_x"), rtol=1e-12)
+    with pytest.raises(KeyError, match="output 'Q2': not computed"):
+        one.of("Q2")

@@ -167,7 +167,7 @@ def test_frequency_response_matches_the_nonlinear_twins_h1(eucentre):
     run = twin.simulate(eucentre, record, drive="servo", baseline=None)
     f, h1 = h1_estimate(run.reference_acceleration, run.table_acceleration[:, 0], DT)
     assert f.size > 60
-    H = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration")
+    H = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration")["table_acceleration"]
     np.testing.assert_array_less(np.abs(h1 - H) / np.abs(H), 0.05)
 
 
@@ -196,7 +196,7 @@ def test_closed_loop_model_and_errors(eucentre):
             "flow_b", "valve_command"} <= set(model.output_names)
     # at 0.5 Hz the loop follows the reference closely (the displacement loop's 1 Hz, the
     # feed-forwards): the stroke within 5 % of a_r / (i w)^2
-    low = twin.frequency_response(eucentre, [0.5], drive="servo", output="stroke")[0]
+    low = twin.frequency_response(eucentre, [0.5], drive="servo", output="stroke")["stroke"][0]
     assert abs(low * (2j * np.pi * 0.5) ** 2 - 1) < 0.05
     with pytest.raises(ValueError, match=r"0 < frequency < 512 Hz"):
         twin.frequency_response(eucentre, [600.0], drive="servo")
@@ -211,7 +211,7 @@ def test_cli_frf_and_servo_modes(tmp_path, capsys):
 
     assert main(["frf", "--points", "5", "--plots", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
-    expected = twin.frequency_response(twin.Facility.eucentre(), [30.0], drive="servo", output="table_acceleration")[0]
+    expected = twin.frequency_response(twin.Facility.eucentre(), [30.0], drive="servo", output="table_acceleration").response[0, 0]
     assert f"{abs(expected):.5g}" in text.splitlines()[-2] and (tmp_path / "frf_servo_table_acc_x.png").stat().st_size > 0
     assert main(["modes", "--drive", "servo"]) == 0
     assert "oil column" in capsys.readouterr().out
@@ -248,7 +248,7 @@ def test_frequency_response_at_the_runs_level_matches_a_stronger_noise_run(eucen
     assert f.size > 60
     level = float(run.qd[:, 3].std())
     assert level > 2 * eucentre.servo.friction_velocity
-    H = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration", stroke_rate_rms=level)
+    H = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration", stroke_rate_rms=level)["table_acceleration"]
     np.testing.assert_array_less(np.abs(h1 - H) / np.abs(H), 0.05)
 
 
@@ -266,8 +266,8 @@ def test_frequency_response_of_a_coarsely_sampled_record(eucentre):
     run = twin.simulate(eucentre, record, drive="servo")
     f, h1 = h1_estimate(run.reference_acceleration, run.table_acceleration[:, 0], dt, nperseg=512)
     assert f.size > 30
-    sampled = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration", dt=dt)
-    continuous = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration")
+    sampled = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration", dt=dt)["table_acceleration"]
+    continuous = twin.frequency_response(eucentre, f, drive="servo", output="table_acceleration")["table_acceleration"]
     np.testing.assert_array_less(np.abs(h1 - sampled) / np.abs(sampled), 0.05)
     assert np.max(np.abs(h1 - continuous) / np.abs(continuous)) > 0.08
     with pytest.raises(ValueError, match=r"with dt = 0.01 s the frequencies must lie in \(0, 50\) Hz"):
@@ -298,7 +298,7 @@ def test_default_tuning_fits_the_feedforwards_on_the_full_loop(eucentre):
 
     def misfit(gains):
         tuned = eucentre.modified(servo=eucentre.servo.with_gains(gains), note="tuning")
-        return np.sum(np.abs(twin.frequency_response(tuned, f, drive="servo", output="table_acceleration") - 1) ** 2)
+        return np.sum(np.abs(twin.frequency_response(tuned, f, drive="servo", output="table_acceleration").response - 1) ** 2)
 
     fitted = twin.default_tuning(eucentre)
     best = misfit(fitted)
@@ -309,6 +309,6 @@ def test_default_tuning_fits_the_feedforwards_on_the_full_loop(eucentre):
 
     def worst(gains):
         tuned = eucentre.modified(servo=eucentre.servo.with_gains(gains), note="tuning")
-        return np.abs(twin.frequency_response(tuned, band, drive="servo", output="table_acceleration") - 1).max()
+        return np.abs(twin.frequency_response(tuned, band, drive="servo", output="table_acceleration").response - 1).max()
 
     assert worst(fitted) < 0.8 * worst(twin.servo.analytic_gains(eucentre))

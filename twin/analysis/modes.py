@@ -221,11 +221,14 @@ def _complex_text(v: complex) -> str:
 
 @dataclass(frozen=True)
 class FrequencyResponse:
-    """Complex frequency response from the physical input to outputs.
+    """Complex frequency response from the physical input to outputs: what `frequency_response`
+    returns whatever its arguments.
 
     frequency : (n_frequencies,) [Hz]; response : (n_frequencies x n_outputs) complex, output
     unit per input unit (input ``F`` [N] for the force drive, stroke ``r`` [m] for the stroke
-    drive); outputs, units : names and units of the columns.
+    drive, ``a_ref`` [m/s^2] for a facility's); input_name; outputs, units : names and units of
+    the columns. ``of(name)`` or ``[name]`` (an output or its alias, e.g. "table_acceleration"):
+    that column (n_frequencies,).
     """
 
     frequency: np.ndarray
@@ -234,11 +237,24 @@ class FrequencyResponse:
     outputs: tuple
     units: tuple
 
-    def __getitem__(self, output: str) -> np.ndarray:
-        """Response column of ``output`` (n_frequencies,)."""
-        if output not in self.outputs:
+    def of(self, output: str) -> np.ndarray:
+        """Response column of ``output`` (n_frequencies,) complex; `OUTPUT_ALIASES` accepted."""
+        name = OUTPUT_ALIASES.get(output, output)
+        if name not in self.outputs:
             raise KeyError(f"output {output!r}: not computed; have {list(self.outputs)}")
-        return self.response[:, self.outputs.index(output)]
+        return self.response[:, self.outputs.index(name)]
+
+    __getitem__ = of
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        """``|response|`` (n_frequencies x n_outputs), in ``units``."""
+        return np.abs(self.response)
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Phase of ``response`` (n_frequencies x n_outputs) [deg], in (-180, 180]."""
+        return np.degrees(np.angle(self.response))
 
 
 # Output names of a facility's frequency response beside `Result.channels`' ("table_acc_x", ...).
@@ -246,7 +262,7 @@ OUTPUT_ALIASES = {"table_acceleration": "table_acc_x", "stroke": "Q4"}
 
 
 def frequency_response(system, frequency, outputs=None, *, drive: str = "force", output: str | None = None,
-                       stroke_rate_rms: float = 0.0, dt: float | None = None):
+                       stroke_rate_rms: float = 0.0, dt: float | None = None) -> FrequencyResponse:
     """The frequency response of a `LinearModel`, or of a `Facility` about its equilibrium.
 
     A `LinearModel`: ``H(i w) = C (i w I - A)^-1 B + D`` at ``frequency`` [Hz] for ``outputs``
@@ -256,8 +272,8 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
     A `Facility`: linearised with ``drive``, the response per unit of the reference
     acceleration [m/s^2] the drive is given (``F = m_II a_ref`` for the force drive, ``r'' =
     a_ref`` for the stroke drive, so ``frequency`` > 0 there): a `FrequencyResponse`, or with
-    ``output`` (a channel name, "table_acceleration" or "stroke") that one complex response
-    (n_frequencies,).
+    ``output`` (a channel name, "table_acceleration" or "stroke") a `FrequencyResponse` of that
+    one output (``.of(output)``: its complex column).
 
     ``drive="servo"`` (or a `DiscreteLinearModel`): the digital closed loop at
     ``z = exp(i w dt)``, its reference generator driven by ``a_r = e^(i w t)`` (``v_r = a_r / (i w)``,
@@ -298,12 +314,14 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
         f = _frequencies(frequency)
         if np.any(f <= 0) or np.any(f >= 0.5 / dt):
             raise ValueError(f"frequency_response: with dt = {dt!r} s the frequencies must lie in (0, {0.5 / dt:g}) Hz")
-        return sampled_frequency_response(system, f, dt, drive=drive, output=output)
+        name = OUTPUT_ALIASES.get(output, output)
+        unit = _per_reference_unit(linearize(system, drive=drive), name)
+        return FrequencyResponse(f, sampled_frequency_response(system, f, dt, drive=drive, output=output)[:, None],
+                                 "a_ref", (name,), (unit,))
     names = [OUTPUT_ALIASES.get(output, output)] if output is not None else outputs
     model = linearize(system, drive=drive, stroke_rate_rms=stroke_rate_rms)
     if drive == "servo":
-        scaled = _closed_loop_response(model, frequency, names)
-        return scaled if output is None else scaled.response[:, 0]
+        return _closed_loop_response(model, frequency, names)
     response = _model_response(model, frequency, names)
     w = 2j * math.pi * response.frequency
     if drive == "force":
@@ -313,9 +331,13 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
             raise ValueError("frequency_response: the stroke drive's response per reference acceleration "
                              "needs frequency > 0 [Hz] (a static acceleration strokes without bound)")
         per_acceleration = 1.0 / (w * w)
-    scaled = FrequencyResponse(response.frequency, response.response * per_acceleration[:, None], "a_ref",
-                               response.outputs, tuple(f"{u.rsplit('/', 1)[0]}/(m/s^2)" for u in response.units))
-    return scaled if output is None else scaled.response[:, 0]
+    return FrequencyResponse(response.frequency, response.response * per_acceleration[:, None], "a_ref",
+                             response.outputs, tuple(_per_reference_unit(model, n) for n in response.outputs))
+
+
+def _per_reference_unit(model, output: str) -> str:
+    """The unit of ``output``'s response per reference acceleration, e.g. "m/(m/s^2)"."""
+    return f"{model.output_units[model.output_index(output)]}/(m/s^2)"
 
 
 def _model_response(model: LinearModel, frequency, outputs=None) -> FrequencyResponse:
@@ -355,8 +377,7 @@ def _closed_loop_response(model, frequency, outputs=None) -> FrequencyResponse:
                          "(half the controller's rate; a static acceleration strokes without bound)")
     names = list(model.output_names) if outputs is None else list(outputs)
     response = np.einsum("fok,fk->fo", model.transfer(f, names), reference_vector(f))
-    units = tuple(f"{model.output_units[model.output_index(n)]}/(m/s^2)" for n in names)
-    return FrequencyResponse(f, response, "a_ref", tuple(names), units)
+    return FrequencyResponse(f, response, "a_ref", tuple(names), tuple(_per_reference_unit(model, n) for n in names))
 
 
 def _frequencies(frequency) -> np.ndarray:
@@ -453,7 +474,7 @@ def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = "
         # sinc^2 has fallen to ~(dt rate / 2 pi)^-2 beyond it, and those aliases are left out
         nyquist = 0.5 * facility.servo.controller_rate
         valid = (np.abs(fm) > 0) & (np.abs(fm) < nyquist * (1 - 1e-9))
-        values = frequency_response(facility, np.abs(fm[valid]), drive="servo", output=name)
+        values = frequency_response(facility, np.abs(fm[valid]), drive="servo", output=name).of(name)
         hc = np.zeros(fm.shape, dtype=complex)
         hc[valid] = np.where(fm[valid] < 0, np.conj(values), values)
         return np.sum(hc * hold, axis=1)
