@@ -127,3 +127,23 @@ def test_joints_below_the_table_from_a_hand_written_urdf(eucentre):
     assert model.state_names[4:6] == ("drift_a", "drift_b") and model.state_names[-1] == "drift_b_dot"
     assert model.output_names[4:6] == ("drift_a", "drift_b")
     assert sum(m.frequency == 0.0 for m in twin.modes(model)) >= 2
+
+
+def test_linearize_returns_one_declared_type(eucentre):
+    """Every drive's model is a `twin.LinearSystem` with its fields; ``dt`` 0 for the continuous
+    models and the controller's period for the servo loop; ``output_index`` names a bad output."""
+    import inspect
+
+    assert inspect.signature(twin.linearize).return_annotation in (twin.LinearSystem, "LinearSystem")
+    for drive in ("force", "stroke", "servo"):
+        model = twin.linearize(eucentre, drive=drive)
+        assert isinstance(model, twin.LinearSystem) and model.drive == drive
+        n = model.A.shape[0]
+        assert model.B.shape[0] == n and model.C.shape == (len(model.output_names), n)
+        assert model.D.shape == (len(model.output_names), len(model.input_names))
+        assert len(model.output_units) == len(model.output_names) and len(model.state_names) == n
+        assert model.dt == (1.0 / eucentre.servo.controller_rate if drive == "servo" else 0.0)
+        assert model.discrete == (drive == "servo")
+        assert model.output_names[model.output_index("table_acc_x")] == "table_acc_x"
+        with pytest.raises(ValueError, match="output 'nonsense': not an output"):
+            model.output_index("nonsense")

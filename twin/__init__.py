@@ -10,7 +10,7 @@ Quick start::
 from .analysis.calibration import Calibration, calibrate
 from .analysis.compensation import Compensation, compensate
 from .analysis.equilibrium import static_equilibrium
-from .analysis.linearize import DiscreteLinearModel, LinearModel, default_tuning, linearize
+from .analysis.linearize import DiscreteLinearModel, LinearModel, LinearSystem, default_tuning, linearize
 from .analysis.modes import FrequencyResponse, Mode, frequency_response, modes
 from .analysis.sensitivity import Sensitivity
 from .analysis.sweep import sweep
@@ -31,7 +31,7 @@ from .tracking import Tracking, table_tracking
 __all__ = [
     "BoucWen", "Calibration", "Cantilever", "Compensation", "DiscreteLinearModel", "Drive", "EnergyAudit", "Estimate", "Estimator",
     "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
-    "LimitCheck", "Limits", "LinearModel", "MeasurementError", "Measurements", "Mode", "Payload", "Peak", "Plan",
+    "LimitCheck", "Limits", "LinearModel", "LinearSystem", "MeasurementError", "Measurements", "Mode", "Payload", "Peak", "Plan",
     "Record", "RecordError", "ReferenceMotion", "Result", "RigidBlock", "Sensitivity", "Sensor", "Servo", "ServoGains",
     "ServoHistory", "ShearFrame", "Specimen", "SpecimenResponse", "Tracking", "calibrate", "compensate", "default_tuning",
     "el_centro", "estimate", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_measurements",

@@ -8,23 +8,25 @@ old imports.
 """
 from __future__ import annotations
 
-from ..dynamics.linear import (INPUT_NAMES, AccelerationJacobian, LinearModel, acceleration_jacobian,
+from ..dynamics.linear import (INPUT_NAMES, AccelerationJacobian, LinearModel, LinearSystem, acceleration_jacobian,
                                mechanical_linearization, output_index, state_names)
 from ..servo.loop import REFERENCE_INPUTS, SERVO_OUTPUTS, DiscreteLinearModel, reference_vector, sampled_plant, servo_plant
 from ..servo.tuning import TUNING_BAND, default_tuning, servo_closed_loop, tuned_servo
 
-__all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "LinearModel", "REFERENCE_INPUTS",
+__all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "LinearModel", "LinearSystem", "REFERENCE_INPUTS",
            "SERVO_OUTPUTS", "TUNING_BAND", "acceleration_jacobian", "default_tuning", "linearize",
            "mechanical_linearization", "output_index", "reference_vector", "sampled_plant", "servo_closed_loop",
            "servo_plant", "state_names", "tuned_servo"]
 
 
 def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force: float = 0.0,
-              stroke_rate_rms: float = 0.0):
+              stroke_rate_rms: float = 0.0) -> LinearSystem:
     """The linear model of ``facility`` about ``(q, qd)`` (default: static equilibrium, at rest),
-    internal states settled (z = A u): a `LinearModel` (`mechanical_linearization`); with
-    ``drive="servo"`` the digital closed loop about the start of a run, a `DiscreteLinearModel`
-    (`servo_closed_loop`; ``q``, ``qd``, ``actuator_force`` not given).
+    internal states settled (z = A u): a `LinearSystem` whatever the drive — for "force" and
+    "stroke" the continuous `LinearModel` (`mechanical_linearization`, ``dt = 0.0``), for
+    "servo" the digital closed loop about the start of a run, a `DiscreteLinearModel`
+    (`servo_closed_loop`, ``dt`` the controller's period; ``q``, ``qd``, ``actuator_force`` not
+    given).
 
     Parameters
     ----------

@@ -24,7 +24,7 @@ import scipy.linalg
 import scipy.optimize
 
 from ..dynamics import SLIDE_INDEX
-from .linearize import DiscreteLinearModel, LinearModel, linearize, reference_vector
+from .linearize import LinearModel, LinearSystem, linearize, reference_vector
 
 __all__ = ["FrequencyResponse", "HOLD_ALIASES", "Mode", "OUTPUT_ALIASES", "format_frequency_response", "format_modes", "free_decay", "frequency_response", "modes", "sampled_frequency_response"]
 
@@ -74,9 +74,9 @@ def modes(system, *, drive: str = "force") -> list:
     with Q4 ("oil column": they are its spring), the spool ("valve"), the high-pass and the
     delayed commands ("controller"); the energy shares stay the coordinates' kinetic ones.
     """
-    model = system if isinstance(system, (LinearModel, DiscreteLinearModel)) else linearize(system, drive=drive)
+    model = system if isinstance(system, LinearSystem) else linearize(system, drive=drive)
     eigenvalues, left, vectors = scipy.linalg.eig(model.A, left=True)
-    if isinstance(model, DiscreteLinearModel):
+    if model.discrete:
         keep = np.abs(eigenvalues) > 1e-12
         eigenvalues, left, vectors = np.log(eigenvalues[keep]) / model.dt, left[:, keep], vectors[:, keep]
     scale = max(np.abs(eigenvalues).max(), 1e-300)
@@ -298,10 +298,10 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = "force",
             raise ValueError(f"frequency_response: outputs = {outputs!r} must be output names") from None
         if not outputs:
             raise ValueError("frequency_response: outputs = []: name at least one output")
-    if isinstance(system, (LinearModel, DiscreteLinearModel)):
+    if isinstance(system, LinearSystem):
         if output is not None:
             raise ValueError("frequency_response: output= is for a facility; give a LinearModel's outputs=")
-        if isinstance(system, DiscreteLinearModel):
+        if system.discrete:
             return _closed_loop_response(system, frequency, outputs)
         return _model_response(system, frequency, outputs)
     if output is not None and outputs is not None:

@@ -46,15 +46,32 @@ from .coordinates import coordinates, state_vector
 from .engine import SLIDE_INDEX, pinocchio_configuration, pinocchio_velocity
 from .equilibrium import static_equilibrium
 
-__all__ = ["AccelerationJacobian", "INPUT_NAMES", "LinearModel", "acceleration_jacobian", "mechanical_linearization",
+__all__ = ["AccelerationJacobian", "INPUT_NAMES", "LinearModel", "LinearSystem", "acceleration_jacobian", "mechanical_linearization",
            "output_index", "state_names"]
 
 INPUT_NAMES = {"force": ("F",), "stroke": ("r", "r_dot")}
 _QUARTER_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 
+class LinearSystem:
+    """What `twin.linearize` returns: a `LinearModel` (continuous, ``dt = 0.0``) or a
+    `twin.servo.loop.DiscreteLinearModel` (the servo's digital loop, ``dt`` its controller period
+    [s]). Both hold ``A, B, C, D``, ``drive``, ``input_names``, ``output_names``, ``output_units``,
+    ``state_names``, ``state_units``, ``dt``, ``nv``, ``mass_matrix``, ``coordinate_names`` and
+    `output_index`."""
+
+    def output_index(self, name: str) -> int:
+        """Row of output ``name`` in C and D; a clear error for an unknown one."""
+        return output_index(self.output_names, name)
+
+    @property
+    def discrete(self) -> bool:
+        """True for a sampled system (``dt > 0``)."""
+        return self.dt > 0.0
+
+
 @dataclass(frozen=True)
-class LinearModel:
+class LinearModel(LinearSystem):
     """``x' = A x + B u``, ``y = C x + D u`` about ``operating_point``.
 
     A (n x n), B (n x n_inputs), C (n_outputs x n), D (n_outputs x n_inputs), with
@@ -66,7 +83,7 @@ class LinearModel:
     (`twin.force_elements.JointElements.settled`). ``mass_matrix``
     (nv x nv) is the generalised mass on Q at the operating point [kg, kg m, kg m^2], for
     energy shares. ``servo_start``: the servo plant's servo states there (x [-], x' [1/s], p_A,
-    p_B [Pa]), None for the force and stroke drives.
+    p_B [Pa]), None for the force and stroke drives. ``dt``: 0.0 (continuous, `LinearSystem`).
     """
 
     A: np.ndarray
@@ -82,6 +99,7 @@ class LinearModel:
     state_names: tuple
     state_units: tuple
     servo_start: tuple | None = None
+    dt: float = 0.0
 
     @property
     def nv(self) -> int:
@@ -92,10 +110,6 @@ class LinearModel:
     def coordinate_names(self) -> tuple:
         """Names of Q: ``state_names[:nv]``."""
         return self.state_names[:self.nv]
-
-    def output_index(self, name: str) -> int:
-        """Row of output ``name`` in C and D; a clear error for an unknown one."""
-        return output_index(self.output_names, name)
 
 
 def output_index(names, name: str) -> int:

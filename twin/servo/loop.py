@@ -39,7 +39,7 @@ from scipy.linalg import expm, matrix_balance
 
 from ..dynamics import SLIDE_INDEX
 from ..dynamics.equilibrium import static_equilibrium
-from ..dynamics.linear import LinearModel, _mechanical_rows, _outputs, acceleration_jacobian, output_index, state_names
+from ..dynamics.linear import LinearModel, LinearSystem, _mechanical_rows, _outputs, acceleration_jacobian, state_names
 from .controller import flow_compensation, highpass_alpha
 from .drive import servo_start
 from .hydraulics import ServoState, friction_slope, orifice
@@ -141,7 +141,7 @@ REFERENCE_INPUTS = (("d_r", "m"), ("v_r", "m/s"), ("a_r", "m/s^2"), ("j_r", "m/s
 
 
 @dataclass(frozen=True)
-class DiscreteLinearModel:
+class DiscreteLinearModel(LinearSystem):
     """``x_(k+1) = A x_k + B r_k``, ``y_k = C x_k + D r_k`` at the ticks ``t_k = k dt`` [s].
 
     Inputs `REFERENCE_INPUTS`; states, inputs and outputs named (``state_names`` with
@@ -176,10 +176,6 @@ class DiscreteLinearModel:
     @property
     def coordinate_names(self) -> tuple:
         return self.plant.coordinate_names
-
-    def output_index(self, name: str) -> int:
-        """Row of output ``name`` in C and D; a clear error for an unknown one."""
-        return output_index(self.output_names, name)
 
     def transfer(self, frequency, outputs) -> np.ndarray:
         """``C (z I - A)^-1 B + D`` at ``z = exp(i w dt)``, ``frequency`` (n_f,) [Hz]: (n_f x
