@@ -307,12 +307,12 @@ def sweep(n):
     facility, record = twin.Facility.eucentre(), twin.el_centro()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
-    table = twin.sweep(facility, {"scale": (0.5, 2.0)}, record, samples=n, max_workers=2,
-                       progress=False)
+    runs = twin.sweep(facility, {"scale": (0.5, 2.0)}, record, samples=n, max_workers=2,
+                      progress=False)
     wall = time.perf_counter() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, ended with the pool
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-    failed = int(np.count_nonzero(table["error"] != ""))
+    failed = int(np.count_nonzero(runs.failed))
     # CPU time says what two free cores would take when other work shares the machine
     print(f"\nsweep: twin.sweep, {n} runs of {record.duration:.1f} s (scale 0.5..2, stroke drive), "
           f"2 processes: {wall:.1f} s wall, {cpu:.1f} s CPU in the workers ({cpu / n:.3f} s per "

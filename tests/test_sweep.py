@@ -7,7 +7,7 @@ import pytest
 
 import twin
 from twin.analysis.calibration import run_with
-from twin.analysis.sweep import format_table, grid_points, random_points, sweep
+from twin.analysis.sweep import Sweep, grid_points, random_points, sweep
 from twin.records import Record
 
 CHANNELS = ("B_acc_x", "Q3")
@@ -25,8 +25,13 @@ def serial_peaks(point):
 
 def test_process_pool_sweep_matches_serial_runs_and_keeps_failures():
     grid = {"vertical_stiffness": [0.5, 2.0], "stiffness_tilt": [0.0, 0.5, 3.0]}  # tilt 3 fails
-    table = sweep(EUCENTRE, grid, RECORD, channels=CHANNELS, progress=False)
+    runs = sweep(EUCENTRE, grid, RECORD, channels=CHANNELS, progress=False)
+    assert isinstance(runs, Sweep) and isinstance(twin.sweep(EUCENTRE, {}, RECORD, progress=False), Sweep)
+    table = runs.table()
     points = grid_points(grid)
+    assert list(runs.points) == points and runs.parameters == ("vertical_stiffness", "stiffness_tilt")
+    assert list(runs.failed) == [p["stiffness_tilt"] == 3.0 for p in points]
+    assert np.all(runs.wall_times[~runs.failed] > 0) and runs.maximum.shape == (6, len(CHANNELS))
     assert len(table["error"]) == len(points) == 6
     for i, point in enumerate(points):
         assert table["vertical_stiffness"][i] == point["vertical_stiffness"]
@@ -37,7 +42,10 @@ def test_process_pool_sweep_matches_serial_runs_and_keeps_failures():
             assert table["error"][i] == ""
             # the same deterministic computation in another process: identical bits
             assert [table[f"{c}.max"][i] for c in CHANNELS] == serial_peaks(point)
-    assert "vertical_stiffn" in format_table(table, columns=["vertical_stiffness", "B_acc_x.max", "error"])
+    text = runs.format(columns=["vertical_stiffness", "B_acc_x.max", "error"])
+    assert text.splitlines()[0].split() == ["vertical_stiffn", "B_acc_x.max", "error"] and len(text.splitlines()) == 7
+    with pytest.raises(ValueError, match="columns: 'nonsense' is not a column"):
+        runs.format(columns=["nonsense"])
 
 
 def test_dask_cluster_executor_gives_the_same_table():
@@ -46,7 +54,7 @@ def test_dask_cluster_executor_gives_the_same_table():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         table = sweep(EUCENTRE, parameters, RECORD, executor=client.get_executor(), samples=3, seed=7,
-                      channels=CHANNELS, progress=False)
+                      channels=CHANNELS, progress=False).table()
     points = random_points(parameters, 3, seed=7)
     assert list(table["error"]) == ["", "", ""]
     assert np.array_equal(table["horizontal_damping"], [p["horizontal_damping"] for p in points])
@@ -61,5 +69,5 @@ def test_sweep_arguments_are_checked():
         random_points({"scale": 2.0}, 3)
     with pytest.raises(ValueError, match="samples = 0"):
         random_points({"scale": (1, 2)}, 0)
-    table = sweep(EUCENTRE, {"scale": [1.0]}, RECORD, channels=("nonsense",), progress=False, max_workers=1)
-    assert "channel 'nonsense'" in table["error"][0]
+    runs = sweep(EUCENTRE, {"scale": [1.0]}, RECORD, channels=("nonsense",), progress=False, max_workers=1)
+    assert "channel 'nonsense'" in runs.errors[0] and np.isnan(runs.maximum[0, 0])

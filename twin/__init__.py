@@ -12,8 +12,8 @@ from .analysis.compensation import Compensation, compensate
 from .analysis.equilibrium import static_equilibrium
 from .analysis.linearize import DiscreteLinearModel, LinearModel, LinearSystem, default_tuning, linearize
 from .analysis.modes import FrequencyResponse, Mode, frequency_response, modes
-from .analysis.sensitivity import Sensitivity
-from .analysis.sweep import sweep
+from .analysis.sensitivity import Sensitivity, sensitivity
+from .analysis.sweep import Sweep, sweep
 from .drive import Drive, make_drive
 from .energy import EnergyAudit
 from .estimation import Estimate, Estimator, estimate
@@ -33,9 +33,9 @@ __all__ = [
     "Facility", "FacilityError", "FrequencyResponse", "HystereticSpring", "JointDamping", "JointSpringDashpot",
     "LimitCheck", "Limits", "LinearModel", "LinearSystem", "MeasurementError", "Measurements", "Mode", "Payload", "Peak", "Plan",
     "Record", "RecordError", "ReferenceMotion", "Result", "RigidBlock", "Sensitivity", "Sensor", "Servo", "ServoGains",
-    "ServoHistory", "ShearFrame", "Specimen", "SpecimenResponse", "Tracking", "calibrate", "compensate", "default_tuning",
+    "ServoHistory", "ShearFrame", "Specimen", "SpecimenResponse", "Sweep", "Tracking", "calibrate", "compensate", "default_tuning",
     "el_centro", "estimate", "frequency_response", "linearize", "make_drive", "modes", "plan", "read_measurements",
     "read_record", "reference_motion",
-    "simulate", "static_equilibrium", "sweep", "table_tracking",
+    "sensitivity", "simulate", "static_equilibrium", "sweep", "table_tracking",
 ]
 __version__ = "0.1.0"

@@ -2,18 +2,18 @@
 
 `sweep` runs ``variant(facility, values)`` (see `twin.analysis.calibration`: soil factors,
 tilts, ``scale``, initial offsets) for every point of a grid or of a random sample, and
-returns one table, a dict of columns (one row per run; ``pandas.DataFrame(table)`` turns
-it into a frame): the parameters, the peaks ``<channel>.max`` / ``<channel>.min`` of the
-chosen channels, ``wall_time_s`` and ``error`` ("" for a run that worked; a failed run keeps
-its parameters, its message and NaN peaks, and the others go on).
+returns a `Sweep`: the points, the peaks of the chosen channels per run, each run's error
+("" for a run that worked; a failed run keeps its point, its message and NaN peaks, and the
+others go on) and wall time; ``Sweep.table()`` is one table, a dict of columns
+(``pandas.DataFrame(sweep.table())`` turns it into a frame).
 
 By default the runs go to a local ``ProcessPoolExecutor`` with 2 workers; pass any executor
 to go further, e.g. a Dask cluster's::
 
     from dask.distributed import Client
     with Client("tcp://scheduler:8786") as client:
-        table = twin.sweep(facility, {"vertical_stiffness": [0.5, 1, 2]}, record,
-                           executor=client.get_executor())
+        runs = twin.sweep(facility, {"vertical_stiffness": [0.5, 1, 2]}, record,
+                          executor=client.get_executor())
 
 Everything sent to a worker must pickle: ``variant`` must be a module-level function (a
 `Facility` pickles as its URDF text and values).
@@ -24,6 +24,7 @@ import itertools
 import math
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
@@ -31,7 +32,60 @@ import numpy as np
 from .calibration import run_with, soil_variant
 from .sensitivity import DEFAULT_CHANNELS
 
-__all__ = ["format_table", "grid_points", "random_points", "sweep"]
+__all__ = ["Sweep", "grid_points", "random_points", "sweep"]
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The runs of a `sweep`, in the order of its points.
+
+    points : (n_runs,) dicts parameter name -> value; parameters : their names; channels :
+    names of the tabled `twin.Result.channels`; maximum, minimum : (n_runs x n_channels) each
+    channel's peaks per run, in its unit (NaN for a failed run); errors : (n_runs,) str, ""
+    for a run that worked; wall_times : (n_runs,) [s].
+    """
+
+    points: tuple
+    parameters: tuple
+    channels: tuple
+    maximum: np.ndarray
+    minimum: np.ndarray
+    errors: tuple
+    wall_times: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @property
+    def failed(self) -> np.ndarray:
+        """(n_runs,) bool: the runs that raised."""
+        return np.array([e != "" for e in self.errors], dtype=bool)
+
+    def table(self) -> dict:
+        """One row per run, as a dict of columns: the parameters, ``<channel>.max`` and
+        ``<channel>.min``, ``wall_time_s`` and ``error`` (str)."""
+        table = {name: np.array([p[name] for p in self.points]) for name in self.parameters}
+        for j, name in enumerate(self.channels):
+            table[f"{name}.max"], table[f"{name}.min"] = self.maximum[:, j], self.minimum[:, j]
+        table["wall_time_s"] = self.wall_times
+        table["error"] = np.array(self.errors, dtype=object)
+        return table
+
+    def format(self, *, columns=None) -> str:
+        """`table` as aligned text (``columns``: which, default all; an unknown one named)."""
+        table = self.table()
+        names = list(columns) if columns is not None else list(table)
+        for n in names:
+            if n not in table:
+                raise ValueError(f"columns: {n!r} is not a column of this sweep; have {list(table)}")
+        lines = ["".join(f"{n[:15]:>16}" for n in names)]
+        for i in range(len(self)):
+            cells = []
+            for n in names:
+                v = table[n][i]
+                cells.append(f"{v[:15]:>16}" if isinstance(v, str) else f"{v:>16.5g}")
+            lines.append("".join(cells))
+        return "\n".join(lines)
 
 
 def grid_points(parameters: Mapping) -> list:
@@ -64,7 +118,7 @@ def random_points(parameters: Mapping, samples: int, *, seed=0) -> list:
 def sweep(facility, parameters: Mapping, record, executor: Executor | None = None, *,
           samples: int | None = None, seed=0, variant: Callable = soil_variant, drive: str = "stroke",
           scale: float = 1.0, t_end=None, rtol: float = 1e-6, channels=DEFAULT_CHANNELS,
-          max_workers: int = 2, progress: bool = True) -> dict:
+          max_workers: int = 2, progress: bool = True) -> Sweep:
     """Run the twin at many parameter points; one row per run.
 
     Parameters
@@ -86,7 +140,7 @@ def sweep(facility, parameters: Mapping, record, executor: Executor | None = Non
 
     Returns
     -------
-    dict of columns (numpy arrays; ``error`` holds str), rows in the order of the points.
+    Sweep, its runs in the order of the points.
     """
     points = grid_points(parameters) if samples is None else random_points(parameters, samples, seed=seed)
     options = dict(variant=variant, drive=drive, scale=scale, t_end=t_end, rtol=rtol)
@@ -109,7 +163,7 @@ def sweep(facility, parameters: Mapping, record, executor: Executor | None = Non
     finally:
         if owned:
             pool.shutdown()
-    return _table(points, rows, channels)
+    return _sweep(points, rows, channels)
 
 
 def run_point(facility, record, point, channels, options) -> dict:
@@ -130,25 +184,9 @@ def run_point(facility, record, point, channels, options) -> dict:
                 "peaks": {}}
 
 
-def _table(points, rows, channels) -> dict:
-    table = {name: np.array([p[name] for p in points]) for name in (points[0] if points else {})}
-    for name in channels:
-        for k, which in enumerate(("max", "min")):
-            table[f"{name}.{which}"] = np.array([r["peaks"][name][k] if name in r["peaks"] else math.nan
-                                                 for r in rows])
-    table["wall_time_s"] = np.array([r["wall_time_s"] for r in rows])
-    table["error"] = np.array([r["error"] for r in rows], dtype=object)
-    return table
-
-
-def format_table(table: Mapping, *, columns=None) -> str:
-    """A sweep's table as aligned text (``columns``: which, default all)."""
-    names = list(columns) if columns is not None else list(table)
-    lines = ["".join(f"{n[:15]:>16}" for n in names)]
-    for i in range(len(table["error"])):
-        cells = []
-        for n in names:
-            v = table[n][i]
-            cells.append(f"{v[:15]:>16}" if isinstance(v, str) else f"{v:>16.5g}")
-        lines.append("".join(cells))
-    return "\n".join(lines)
+def _sweep(points, rows, channels) -> Sweep:
+    peaks = np.array([[r["peaks"].get(name, (math.nan, math.nan)) for name in channels] for r in rows],
+                     dtype=float).reshape(len(rows), len(channels), 2)
+    return Sweep(points=tuple(points), parameters=tuple(points[0]) if points else (), channels=channels,
+                 maximum=peaks[:, :, 0], minimum=peaks[:, :, 1], errors=tuple(r["error"] for r in rows),
+                 wall_times=np.array([r["wall_time_s"] for r in rows], dtype=float))
