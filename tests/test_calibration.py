@@ -56,7 +56,9 @@ def test_calibration_recovers_known_parameters_from_noisy_histories(eucentre, sh
     fit = calibrate(eucentre, short_record, targets,
                     {"horizontal_stiffness": 1.0, "vertical_damping": 1.0, "stiffness_tilt": 0.0}, sigma=sigma)
     assert fit.identifiable and fit.rank == 3 and fit.condition_number < 100
-    for name, value, error in zip(fit.names, fit.values, fit.standard_errors):
+    assert list(fit.standard_errors) == list(fit.names)
+    for name, value in zip(fit.names, fit.values):
+        error = fit.standard_errors[name]
         assert abs(value - truth[name]) < 3 * error, (name, value, error)
         assert error < 0.02 * abs(truth[name])
     assert abs(fit.rms - 1.0) < 0.1
@@ -77,9 +79,9 @@ def test_unidentifiable_parameters_are_flagged_not_fitted(eucentre, short_record
     targets = {name: result.channels()[name][0] for name in ("B_acc_x", "B_acc_y")}
     fit = calibrate(eucentre, record, targets,
                     {"a": (1.1, 0.2, 5.0), "b": (0.9, 0.2, 5.0), "c": (1.05, 0.2, 5.0), "d": 1.0},
-                    variant=product_variant, drive="force", max_simulations=25)
+                    variant=product_variant, drive="force", max_iterations=25)
     assert not fit.identifiable and fit.rank == 2 and fit.condition_number == math.inf
-    errors = dict(zip(fit.names, fit.standard_errors))
+    errors = fit.standard_errors
     assert errors["a"] == errors["b"] == errors["d"] == math.inf
     assert math.isfinite(errors["c"]) and abs(fit.as_dict()["c"] - 1.0) < 1e-4
     assert any("d: no influence" in flag for flag in fit.flags)
@@ -109,3 +111,13 @@ def test_peak_sensitivity_to_scale_is_one_and_initial_offsets_are_derivatives(eu
     assert np.all(np.isnan(s.normalised[:, 1])) and np.all(np.isfinite(s.derivative[:, 1]))
     assert np.allclose(s.derivative[:, 0], s.peaks, rtol=1e-3)
     assert "*" in s.format() and "B_acc_x" in s.format()
+
+
+def test_the_old_budget_keyword_warns_and_names_the_new_one(eucentre, short_record):
+    with pytest.warns(DeprecationWarning, match="max_simulations= is deprecated; use max_iterations="):
+        with pytest.raises(ValueError, match="targets is empty"):
+            calibrate(eucentre, short_record, {}, {"scale": 1.0}, max_simulations=3)
+    with pytest.raises(ValueError, match="max_iterations = 0 must be an integer >= 1"):
+        calibrate(eucentre, short_record, {"Q1.max": 1.0}, {"scale": 1.0}, max_iterations=0)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'max_simulation'"):
+        calibrate(eucentre, short_record, {}, {}, max_simulation=3)

@@ -113,3 +113,14 @@ def test_rocking_soil_keeps_the_lumped_averages_and_adds_only_k23():
         for kind in (0.0, np.pi / 2):
             pick = lambda f: getattr(f, elements).coefficient[np.isclose(getattr(f, elements).angle, kind)]
             assert pick(rocking).sum() == pytest.approx(pick(uniform).sum(), rel=1e-12)
+
+
+def test_plan_takes_the_shared_budget_and_tolerance_names(eucentre, short_record):
+    with pytest.warns(DeprecationWarning, match="tolerance= is deprecated; use tol="):
+        with pytest.raises(ValueError, match=r"plan: tol = 0.7 must be in \(0, 0.5\)"):
+            twin.plan(eucentre, short_record, tolerance=0.7)
+    with pytest.raises(ValueError, match="plan: max_iterations = 0 must be an integer >= 1"):
+        twin.plan(eucentre, short_record, max_iterations=0)
+    with pytest.warns(DeprecationWarning, match="max_runs= is deprecated; use max_iterations="):
+        with pytest.raises(ValueError, match="plan: max_iterations = 0"):
+            twin.plan(eucentre, short_record, max_runs=0)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import renamed_keywords
 from .facility import Facility
 from .records import reference_motion
 from .sensors import point_kinematics
@@ -136,7 +137,7 @@ def _worst(demands):
 
 def plan(facility: Facility, record, *, payload: Payload | None = None, specimen=None,
          specimen_limits=None, scale: float = 1.0, drive: str = "stroke", find_max_scale: bool = True,
-         tolerance: float = 1e-3, rtol: float = 1e-6, max_runs: int = 8) -> Plan:
+         tol: float = 1e-3, rtol: float = 1e-6, max_iterations: int = 8, **deprecated) -> Plan:
     """Predicted demands of `record` x `scale` on `facility` (with `payload`) and the largest
     admissible scale.
 
@@ -145,7 +146,7 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, specimen
     linear in s (the reference motion is), and the response is linear to O(Q3) ~ 1e-5
     relative, so the first guess is nearly exact and each further run only confirms it; the
     answer is the largest scale run whose every demand is inside its capacity, within
-    `tolerance` [-] of the limit (aim: ratio 1 - tolerance / 2).
+    `tol` [-] of the limit (aim: ratio 1 - tol / 2).
 
     Parameters
     ----------
@@ -166,17 +167,22 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, specimen
         chamber pressures (`Result.limit_checks`).
     find_max_scale : bool
         Search the largest admissible scale (a few more runs).
-    tolerance : float
+    tol : float
         Relative closeness of the governing demand to its capacity at the answer [-].
     rtol : float
         Integrator tolerance of each run [-].
-    max_runs : int
-        Runs allowed in the search.
+    max_iterations : int
+        Runs allowed in the search, the first included (``max_runs=``, ``tolerance=``: deprecated
+        names of these two).
     """
     if not (math.isfinite(scale) and scale > 0):
         raise ValueError(f"plan: scale = {scale!r} must be finite and > 0")
-    if not (0 < tolerance < 0.5):
-        raise ValueError(f"plan: tolerance = {tolerance!r} must be in (0, 0.5)")
+    renamed = renamed_keywords("plan", deprecated, {"max_runs": "max_iterations", "tolerance": "tol"})
+    tol, max_iterations = renamed.get("tol", tol), renamed.get("max_iterations", max_iterations)
+    if not (0 < tol < 0.5):
+        raise ValueError(f"plan: tol = {tol!r} must be in (0, 0.5)")
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
+        raise ValueError(f"plan: max_iterations = {max_iterations!r} must be an integer >= 1")
     if isinstance(specimen, RigidBlock):  # a rigid block is a payload
         payload, specimen = (specimen, None) if payload is None else (payload, specimen)
     if payload is not None and specimen is not None:
@@ -204,17 +210,17 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, specimen
     ratio, governing = _worst(demands)
     max_scale = None
     if find_max_scale and ratio is not None:
-        target = 1.0 - 0.5 * tolerance
+        target = 1.0 - 0.5 * tol
         history = [(scale, ratio, governing)]
         best = (scale, governing) if ratio <= 1.0 else None
         s_new = scale * target / ratio
-        while runs < max_runs:
+        while runs < max_iterations:
             r_new, g_new = _worst(run(s_new))
             runs += 1
             history.append((s_new, r_new, g_new))
             if r_new <= 1.0 and (best is None or s_new > best[0]):
                 best = (s_new, g_new)
-            if abs(r_new - target) <= 0.5 * tolerance:
+            if abs(r_new - target) <= 0.5 * tol:
                 break
             (s0, r0, _), (s1, r1, _) = history[-2], history[-1]
             s_new = s1 + (target - r1) * (s1 - s0) / (r1 - r0) if r1 != r0 else s1 * target / r1

@@ -28,6 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..force_elements.soil_parameters import SOIL_PARAMETER_RANGES, SOIL_PARAMETERS, soil_variant, vertical_elements
+from ..errors import renamed_keywords
 from ..simulation import simulate
 
 __all__ = [
@@ -118,7 +119,8 @@ def target_values(result, targets: Mapping) -> dict:
 class Calibration:
     """A least-squares fit and what it is worth.
 
-    names, values, standard_errors, initial : the parameters (inf error: not identifiable);
+    names, values, initial : the parameters; standard_errors : name -> standard error, in the
+    parameter's unit (inf: not identifiable), as `twin.Estimate`'s;
     correlation (n x n); condition_number of the column-normalised Jacobian; rank (numerical,
     of that Jacobian); identifiable : False if any parameter was flagged; flags : what was
     found (rank deficiency, no influence, fewer data than parameters, a standard error larger
@@ -130,7 +132,7 @@ class Calibration:
 
     names: tuple
     values: np.ndarray
-    standard_errors: np.ndarray
+    standard_errors: dict
     initial: np.ndarray
     correlation: np.ndarray
     condition_number: float
@@ -151,7 +153,8 @@ class Calibration:
     def format(self) -> str:
         """A text report: parameters with standard errors, target misfits, conditioning, flags."""
         lines = [f"{'parameter':<24}{'initial':>12}{'fitted':>14}{'std error':>14}"]
-        for name, p0, p, e in zip(self.names, self.initial, self.values, self.standard_errors):
+        for name, p0, p in zip(self.names, self.initial, self.values):
+            e = self.standard_errors[name]
             err = f"{e:>14.4g}" if math.isfinite(e) else f"{'unidentified':>14}"
             lines.append(f"{name:<24}{p0:>12.4g}{p:>14.6g}{err}")
         lines.append(f"{'target':<24}{'measured':>12}{'fitted':>14}{'ratio':>14}")
@@ -168,7 +171,7 @@ class Calibration:
 def calibrate(facility, record, targets: Mapping, parameters: Mapping, *, sigma: Mapping | None = None,
               variant: Callable = soil_variant, drive: str = "stroke", scale: float = 1.0, t_end=None,
               rtol: float = 1e-8, diff_step: float = 1e-4, jacobian_step: float = 1e-3,
-              rank_tolerance: float = 1e-6, max_simulations: int = 200) -> Calibration:
+              rank_tolerance: float = 1e-6, max_iterations: int = 200, **deprecated) -> Calibration:
     """Fit ``parameters`` so that runs of ``variant(facility, ...)`` under ``record`` match ``targets``.
 
     Parameters
@@ -196,8 +199,9 @@ def calibrate(facility, record, targets: Mapping, parameters: Mapping, *, sigma:
     rank_tolerance : float
         Singular values of the column-normalised Jacobian below this fraction of the largest
         count as zero (a combination of parameters the data cannot see) [-].
-    max_simulations : int
-        Budget of the optimiser.
+    max_iterations : int
+        Budget of the optimiser: its residual evaluations, each a run (``max_simulations=``:
+        deprecated name).
 
     Returns
     -------
@@ -205,6 +209,11 @@ def calibrate(facility, record, targets: Mapping, parameters: Mapping, *, sigma:
     variance ``|r|^2 / (m - n)``; inf for flagged parameters.
     """
     from scipy.optimize import least_squares  # imported here: costs 0.4 s at import
+
+    max_iterations = renamed_keywords("calibrate", deprecated, {"max_simulations": "max_iterations"}).get(
+        "max_iterations", max_iterations)
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
+        raise ValueError(f"calibrate: max_iterations = {max_iterations!r} must be an integer >= 1")
 
     if not targets:
         raise ValueError("calibrate: targets is empty")
@@ -227,7 +236,7 @@ def calibrate(facility, record, targets: Mapping, parameters: Mapping, *, sigma:
         return np.concatenate([np.atleast_1d((model[k] - measured[k]) / weights[k]) for k in measured])
 
     fit = least_squares(residuals, start / typical, bounds=(lower / typical, upper / typical),
-                        method="trf", diff_step=diff_step, x_scale="jac", max_nfev=max_simulations)
+                        method="trf", diff_step=diff_step, x_scale="jac", max_nfev=max_iterations)
     x = fit.x
     J = _central_jacobian(residuals, x, jacobian_step, lower / typical, upper / typical)
     r = residuals(x)
@@ -253,7 +262,7 @@ def calibrate(facility, record, targets: Mapping, parameters: Mapping, *, sigma:
                    (_rms(measured[k]), _rms(fitted[k] - measured[k]))) for k in measured}
     rest = {k: v for k, v in zip(names, values.tolist()) if k not in RUN_PARAMETERS}
     return Calibration(
-        names=names, values=values, standard_errors=errors, initial=start, correlation=correlation,
+        names=names, values=values, standard_errors=dict(zip(names, errors.tolist())), initial=start, correlation=correlation,
         condition_number=condition, rank=rank, identifiable=not flags, flags=tuple(flags),
         residuals=r, rms=math.sqrt(float(r @ r) / m), targets=summary, n_simulations=counter[0],
         message=str(fit.message), facility=variant(facility, rest) if rest else facility)
