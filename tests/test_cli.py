@@ -321,3 +321,39 @@ def test_check_with_the_servo_drive(tmp_path, capsys):
     assert "| drive servo |" in printed and "overall: pass" in printed
     for name in ("valve_command", "chamber_pressure"):
         assert next(line for line in printed.splitlines() if line.startswith(name + " ")).endswith("pass")
+
+
+def test_the_options_defaults_are_the_librarys(capsys):
+    """Each option that restates a library default equals the function's own (read here from the
+    signatures independently of the CLI); the old --iterations still works, with a warning."""
+    import inspect
+
+    import twin
+    from twin.cli import build_parser
+    from twin.drive import DEFAULT_DRIVE
+
+    def default(function, name):
+        return inspect.signature(function).parameters[name].default
+
+    parser = build_parser()
+    run = parser.parse_args(["simulate"])
+    assert (run.drive, run.scale, run.rtol, run.kernel) == (default(twin.simulate, "drive"), default(twin.simulate, "scale"),
+                                                            default(twin.simulate, "rtol"), default(twin.simulate, "kernel"))
+    assert {"polynomial": "polynomial", "none": None}[run.baseline] == default(twin.simulate, "baseline")
+    assert parser.parse_args(["check"]).drive == default(twin.plan, "drive") == DEFAULT_DRIVE
+    assert parser.parse_args(["modes"]).drive == default(twin.modes, "drive") == default(twin.linearize, "drive")
+    assert parser.parse_args(["frf"]).drive == default(twin.frequency_response, "drive") == DEFAULT_DRIVE
+    est = parser.parse_args(["estimate", "m.csv"])
+    assert est.drive == default(twin.estimate, "drive") and est.input == default(twin.estimate, "input")
+    assert tuple(est.parameters.split(",")) == default(twin.estimate, "parameters")
+    comp = parser.parse_args(["compensate"])
+    assert (comp.drive, comp.tol, comp.gain, comp.identification) == tuple(
+        default(twin.compensate, n) for n in ("drive", "tol", "gain", "identification"))
+    budget = next(default(twin.compensate, n) for n in ("max_iterations", "iterations")
+                  if n in inspect.signature(twin.compensate).parameters)
+    assert comp.max_iterations == budget
+    view = parser.parse_args(["view"])
+    assert view.exaggeration is None and view.drift_exaggeration is None  # the viewer's own defaults
+    assert parser.parse_args(["compensate", "--max-iterations", "3"]).max_iterations == 3
+    assert parser.parse_args(["compensate", "--iterations", "4"]).max_iterations == 4
+    assert "--iterations is deprecated; use --max-iterations" in capsys.readouterr().err

@@ -186,7 +186,7 @@ def test_cli_writes_the_drive_history_and_plots(eucentre, excerpt, tmp_path, cap
 
     write_at2(excerpt, tmp_path / "record.AT2")
     out = tmp_path / "out"
-    code = main(["compensate", "--record", str(tmp_path / "record.AT2"), "--iterations", "3", "--out", str(out)])
+    code = main(["compensate", "--record", str(tmp_path / "record.AT2"), "--max-iterations", "3", "--out", str(out)])
     printed = capsys.readouterr().out
     assert code == 0 and "<- drive" in printed
     drive = twin.read_record(out / "drive.AT2")

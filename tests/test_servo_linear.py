@@ -209,7 +209,7 @@ def test_closed_loop_model_and_errors(eucentre):
 def test_cli_frf_and_servo_modes(tmp_path, capsys):
     from twin.cli import main
 
-    assert main(["frf", "--points", "5", "--plots", "--out", str(tmp_path)]) == 0
+    assert main(["frf", "--drive", "servo", "--points", "5", "--plots", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
     expected = twin.frequency_response(twin.Facility.eucentre(), [30.0], drive="servo", output="table_acceleration").response[0, 0]
     assert f"{abs(expected):.5g}" in text.splitlines()[-2] and (tmp_path / "frf_servo_table_acc_x.png").stat().st_size > 0

@@ -8,6 +8,7 @@ start), 4 an internal error (a bug in twin: a one-line message, the traceback wi
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 import traceback
 from pathlib import Path
@@ -15,8 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .analysis.compensation import compensate
 from .analysis.modes import format_frequency_response, format_modes, frequency_response, modes
-from .drive import DRIVES
+from .drive import DEFAULT_DRIVE, DRIVES
+from .estimation import estimate
 from .facility import Facility, FacilityError, bundled_facilities
 from .files import write_together
 from .planning import Payload, plan
@@ -25,7 +28,7 @@ from .results import format_limit_table
 from .simulation import simulate
 from .specimens import read_specimen
 
-__all__ = ["build_parser", "format_peak_table", "load_facility", "load_record", "main"]
+__all__ = ["build_parser", "default_of", "format_peak_table", "load_facility", "load_record", "main"]
 
 # How both kernels (twin.simulation.integrate_on_grid, src/twin_kernel.cpp) report an
 # integrator that gave up, and a servo run whose piston reached an end cap (the stroke passed
@@ -35,6 +38,12 @@ END_CAP = "the piston reached its end cap"
 # The default payload geometry of `twin check --mass` [m].
 DEFAULT_PAYLOAD_HEIGHT = 1.2
 DEFAULT_PAYLOAD_FOOTPRINT = (2.4, 2.4)
+
+
+def default_of(function, name: str):
+    """The default of ``function``'s parameter ``name``: the one statement of a default the
+    options restate."""
+    return inspect.signature(function).parameters[name].default
 
 
 def load_facility(spec: str) -> Facility:
@@ -148,14 +157,14 @@ def _view(args) -> int:
     if args.record is not None or args.animate:
         result = simulate(facility, load_record(args.record), drive=args.drive, scale=args.scale,
                           t_end=args.t_end, progress=False)
+    drawing = {name: value for name, value in (("exaggeration", args.exaggeration),
+                                               ("drift_exaggeration", args.drift_exaggeration)) if value is not None}
     if args.html:
-        written = viz.export_html(facility, result, args.html, exaggeration=args.exaggeration,
-                                  drift_exaggeration=args.drift_exaggeration)
+        written = viz.export_html(facility, result, args.html, **drawing)
         print(f"wrote {written}")
         return 0
     try:
-        viz.run_viewer(facility, result, exaggeration=args.exaggeration, duration=args.duration,
-                       drift_exaggeration=args.drift_exaggeration)
+        viz.run_viewer(facility, result, duration=args.duration, **drawing)
     except viz.ServerError as err:  # the environment, not twin: a failed run, not a bug
         print(f"twin: viewer failed: {err}", file=sys.stderr)
         return 3
@@ -165,7 +174,6 @@ def _view(args) -> int:
 def _estimate(args) -> int:
     import json
 
-    from .estimation import estimate
     from .measurements import read_measurements
 
     facility = load_facility(args.facility)
@@ -191,7 +199,6 @@ def _estimate(args) -> int:
 
 
 def _compensate(args) -> int:
-    from .analysis.compensation import compensate
     from .records import at2_text, csv_text
 
     facility = _with_specimen(load_facility(args.facility), args.specimen)
@@ -200,7 +207,7 @@ def _compensate(args) -> int:
         print(f"record: {DEFAULT_RECORD_NOTE}")
     if args.scale != 1.0:
         record = record.scaled(args.scale)
-    comp = compensate(facility, record, drive=args.drive, iterations=args.iterations, tol=args.tol,
+    comp = compensate(facility, record, drive=args.drive, iterations=args.max_iterations, tol=args.tol,
                       gain=args.gain, identification=args.identification)
     out = Path(args.out)
     texts = {out / "drive.AT2": at2_text(comp.drive), out / "drive.csv": csv_text(comp.drive),
@@ -254,14 +261,16 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="run a record on a facility; write response.csv and summary.json")
     _facility_and_record(run)
     run.add_argument("--t-end", type=float, default=None, help="end of the run [s] (default: the record's)")
-    run.add_argument("--rtol", type=float, default=1e-6, help="integrator relative tolerance")
+    run.add_argument("--rtol", type=float, default=default_of(simulate, "rtol"),
+                     help=f"integrator relative tolerance (default {default_of(simulate, 'rtol'):g})")
     run.add_argument("--specimen", default=None, metavar="FILE.toml",
                      help="a specimen file ([specimen]: a shear frame or a pier) on the top plate in place of the payload")
-    run.add_argument("--baseline", choices=tuple(_BASELINES), default="polynomial",
+    run.add_argument("--baseline", choices=tuple(_BASELINES),
+                     default=next(k for k, v in _BASELINES.items() if v == default_of(simulate, "baseline")),
                      help="'polynomial': baseline-correct the record so the table starts and ends at rest "
                           "(default); 'none': drive with the record exactly as given")
     run.add_argument("--out", default="twin-results", help="output folder")
-    run.add_argument("--kernel", choices=("compiled", "python"), default="compiled",
+    run.add_argument("--kernel", choices=("compiled", "python"), default=default_of(simulate, "kernel"),
                      help="compiled C++ kernel (default) or the Python reference kernel")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--plots", action="store_true", help="also write PNG plots to OUT/plots")
@@ -293,8 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(modal)
     modal.add_argument("--specimen", default=None, metavar="FILE.toml",
                        help="a specimen file ([specimen]) on the top plate: the coupled modes")
-    modal.add_argument("--drive", choices=DRIVES, default="force",
-                       help="'force' or 'stroke' (the same modes: the open-loop facility, default), "
+    modal.add_argument("--drive", choices=DRIVES, default=DEFAULT_DRIVE,
+                       help=f"'force' or 'stroke' (the same modes: the open-loop facility; default "
+                            f"{DEFAULT_DRIVE}), "
                             "'servo' (the closed loop: valve, chambers, digital controller)")
     modal.set_defaults(func=_modes)
 
@@ -303,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(frf)
     frf.add_argument("--specimen", default=None, metavar="FILE.toml",
                      help="a specimen file ([specimen]) on the top plate in place of the payload")
-    frf.add_argument("--drive", choices=DRIVES, default="servo", help="the drive (default servo)")
+    frf.add_argument("--drive", choices=DRIVES, default=DEFAULT_DRIVE, help=f"the drive (default {DEFAULT_DRIVE})")
     frf.add_argument("--output", default="table_acceleration",
                      help="the response: table_acceleration (default), stroke, or a channel name "
                           "(Q1, B_acc_x, valve_command ...)")
@@ -320,23 +330,24 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--animate", action="store_true", help="run the bundled record and animate it")
     view.add_argument("--t-end", type=float, default=None, help="end of the run [s]")
     view.add_argument("--html", default=None, help="write one offline HTML file instead of serving")
-    view.add_argument("--exaggeration", type=float, default=1000.0,
-                      help="factor on the reaction mass's motion (the table strokes at true scale)")
+    view.add_argument("--exaggeration", type=float, default=None,
+                      help="factor on the reaction mass's motion (the table strokes at true scale; "
+                           "default the viewer's)")
     view.add_argument("--duration", type=float, default=None, help="serve this long [s] (default: until Ctrl-C)")
     view.add_argument("--specimen", default=None, metavar="FILE.toml",
                       help="a specimen file ([specimen]) on the top plate in place of the payload")
-    view.add_argument("--drift-exaggeration", type=float, default=10.0,
-                      help="factor on a specimen's drifts in the drawing [-] (default 10)")
+    view.add_argument("--drift-exaggeration", type=float, default=None,
+                      help="factor on a specimen's drifts in the drawing [-] (default the viewer's)")
     view.set_defaults(func=_view)
 
     est = commands.add_parser("estimate", parents=[after_command],
                               help="estimate the soil and the states from measured channels (Kalman filter + smoother)")
     est.add_argument("measurements", help="CSV of measured channels ('t [s]', 'A_acc_x [m/s^2]', 'Q4 [mm]', ...)")
     _facility_and_record(est)
-    est.add_argument("--parameters", default="horizontal_stiffness,vertical_stiffness,horizontal_damping,vertical_damping",
+    est.add_argument("--parameters", default=",".join(default_of(estimate, "parameters")),
                      help="comma-separated soil parameters (twin.analysis.calibration.soil_variant's names)")
     est.add_argument("--no-smoother", action="store_true", help="filtered states only (no RTS smoother)")
-    est.add_argument("--input", choices=("drive", "actuator_force"), default="drive",
+    est.add_argument("--input", choices=("drive", "actuator_force"), default=default_of(estimate, "input"),
                      help="what drives the model: the record's --drive (default) or the measured actuator_force "
                           "channel (the model then without its oil column; the channel is not also a measurement)")
     est.add_argument("--out", default="twin-estimate", help="output folder")
@@ -347,14 +358,21 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="drive-signal iteration: the drive that makes the table reproduce the record")
     _facility_argument(iterate)
     iterate.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
-    iterate.add_argument("--scale", type=float, default=1.0, help="factor on the record's acceleration")
-    iterate.add_argument("--drive", choices=DRIVES, default="servo")
+    iterate.add_argument("--scale", type=float, default=default_of(simulate, "scale"),
+                         help="factor on the record's acceleration")
+    iterate.add_argument("--drive", choices=DRIVES, default=default_of(compensate, "drive"),
+                         help=f"the drive (default {default_of(compensate, 'drive')})")
     iterate.add_argument("--specimen", default=None, metavar="FILE.toml",
                          help="a specimen file ([specimen]) on the top plate in place of the payload")
-    iterate.add_argument("--iterations", type=int, default=8, help="compensated runs at most (default 8)")
-    iterate.add_argument("--tol", type=float, default=0.01, help="stop at this normalised RMS error (default 0.01)")
-    iterate.add_argument("--gain", type=float, default=0.8, help="alpha of the update (default 0.8)")
-    iterate.add_argument("--identification", choices=("noise", "linear"), default="noise",
+    budget = default_of(compensate, "iterations")
+    iterate.add_argument("--max-iterations", type=int, default=budget, help=f"compensated runs at most (default {budget})")
+    iterate.add_argument("--iterations", type=int, dest="max_iterations", action=_DeprecatedOption,
+                         help="deprecated name of --max-iterations")
+    iterate.add_argument("--tol", type=float, default=default_of(compensate, "tol"),
+                         help=f"stop at this normalised RMS error (default {default_of(compensate, 'tol'):g})")
+    iterate.add_argument("--gain", type=float, default=default_of(compensate, "gain"),
+                         help=f"alpha of the update (default {default_of(compensate, 'gain'):g})")
+    iterate.add_argument("--identification", choices=("noise", "linear"), default=default_of(compensate, "identification"),
                          help="the FRF from a low-level noise run of the twin (default) or from its linear model")
     iterate.add_argument("--out", default="twin-compensation",
                          help="output folder: drive.AT2, drive.csv, history.csv, plots/")
@@ -364,6 +382,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _BASELINES = {"polynomial": "polynomial", "none": None}
+
+
+class _DeprecatedOption(argparse.Action):
+    """An old option name: stored under the new one's ``dest``, with a warning naming the new one."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        new = "--" + self.dest.replace("_", "-")
+        print(f"twin: {option_string} is deprecated; use {new}", file=sys.stderr)
+        setattr(namespace, self.dest, values)
 
 
 def _with_specimen(facility, path):
@@ -385,12 +412,13 @@ def _facility_argument(command):
 def _facility_and_record(command):
     _facility_argument(command)
     command.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
-    command.add_argument("--drive", choices=DRIVES, default="stroke",
+    command.add_argument("--drive", choices=DRIVES, default=DEFAULT_DRIVE,
                          help="'stroke': the piston follows the reference stroke through the oil column "
-                              "(default); 'force': the table's mass times the reference acceleration; "
+                              f"(default {DEFAULT_DRIVE}); 'force': the table's mass times the reference acceleration; "
                               "'servo': the closed servo-hydraulic loop of the facility's [servo] (valve, "
                               "chambers, controller)")
-    command.add_argument("--scale", type=float, default=1.0, help="factor on the record's acceleration")
+    command.add_argument("--scale", type=float, default=default_of(simulate, "scale"),
+                         help="factor on the record's acceleration")
 
 
 def main(argv=None) -> int:

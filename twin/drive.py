@@ -25,9 +25,12 @@ import numpy as np
 from .force_elements import slide_force
 from .records import G, MAX_GROUND_ACCELERATION, Record, RecordError, ReferenceMotion, reference_motion
 
-__all__ = ["DRIVES", "Drive", "make_drive", "slide_force"]
+__all__ = ["DEFAULT_DRIVE", "DRIVES", "Drive", "make_drive", "slide_force"]
 
 DRIVES = ("force", "stroke", "servo")
+DEFAULT_DRIVE = "stroke"
+"""The drive every function and command takes by default: the open-loop stroke drive, which every
+facility has (no ``[servo]`` section needed)."""
 
 
 @dataclass(frozen=True, eq=False)

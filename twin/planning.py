@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .drive import DEFAULT_DRIVE
 from .errors import renamed_keywords
 from .facility import Facility
 from .records import reference_motion
@@ -136,7 +137,7 @@ def _worst(demands):
 
 
 def plan(facility: Facility, record, *, payload: Payload | None = None, specimen=None,
-         specimen_limits=None, scale: float = 1.0, drive: str = "stroke", find_max_scale: bool = True,
+         specimen_limits=None, scale: float = 1.0, drive: str = DEFAULT_DRIVE, find_max_scale: bool = True,
          tol: float = 1e-3, rtol: float = 1e-6, max_iterations: int = 8, **deprecated) -> Plan:
     """Predicted demands of `record` x `scale` on `facility` (with `payload`) and the largest
     admissible scale.

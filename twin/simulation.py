@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import kernels
-from .drive import make_drive
+from .drive import DEFAULT_DRIVE, make_drive
 from .dynamics import SLIDE_INDEX, static_equilibrium
 from .force_elements import slide_force
 from .servo.tuning import tuned_servo
@@ -38,7 +38,7 @@ __all__ = ["DEFAULT_ATOL_SCALE", "simulate"]
 DEFAULT_ATOL_SCALE = kernels.StateLayout(4).default_atol_scale()
 
 
-def simulate(facility, record: Record, drive: str = "stroke", scale: float = 1.0, rtol: float = 1e-6,
+def simulate(facility, record: Record, drive: str = DEFAULT_DRIVE, scale: float = 1.0, rtol: float = 1e-6,
              atol=None, t_end: float | None = None, initial=None, *, kernel: str = "compiled",
              baseline: str | None = "polynomial", progress: bool = False) -> Result:
     """Run ``facility`` under ``record`` from its static equilibrium.

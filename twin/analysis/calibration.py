@@ -28,6 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..force_elements.soil_parameters import SOIL_PARAMETER_RANGES, SOIL_PARAMETERS, soil_variant, vertical_elements
+from ..drive import DEFAULT_DRIVE
 from ..errors import renamed_keywords
 from ..simulation import simulate
 
@@ -82,7 +83,7 @@ def specimen_variant(facility, values: Mapping[str, float]):
 
 
 def run_with(facility, record, values: Mapping[str, float], *, variant: Callable = soil_variant,
-             drive: str = "stroke", scale: float = 1.0, t_end=None, rtol: float = 1e-6):
+             drive: str = DEFAULT_DRIVE, scale: float = 1.0, t_end=None, rtol: float = 1e-6):
     """Simulate ``variant(facility, values)`` under ``record``; `RUN_PARAMETERS` in ``values``
     set the record's scale (multiplying ``scale``) and the initial offsets. Returns the Result."""
     run = {k: float(v) for k, v in values.items() if k in RUN_PARAMETERS}
@@ -169,7 +170,7 @@ class Calibration:
 
 
 def calibrate(facility, record, targets: Mapping, parameters: Mapping, *, sigma: Mapping | None = None,
-              variant: Callable = soil_variant, drive: str = "stroke", scale: float = 1.0, t_end=None,
+              variant: Callable = soil_variant, drive: str = DEFAULT_DRIVE, scale: float = 1.0, t_end=None,
               rtol: float = 1e-8, diff_step: float = 1e-4, jacobian_step: float = 1e-3,
               rank_tolerance: float = 1e-6, max_iterations: int = 200, **deprecated) -> Calibration:
     """Fit ``parameters`` so that runs of ``variant(facility, ...)`` under ``record`` match ``targets``.

@@ -8,6 +8,7 @@ old imports.
 """
 from __future__ import annotations
 
+from ..drive import DEFAULT_DRIVE
 from ..dynamics.linear import (INPUT_NAMES, AccelerationJacobian, LinearModel, LinearSystem, acceleration_jacobian,
                                mechanical_linearization, output_index, state_names)
 from ..servo.loop import REFERENCE_INPUTS, SERVO_OUTPUTS, DiscreteLinearModel, reference_vector, sampled_plant, servo_plant
@@ -19,7 +20,7 @@ __all__ = ["AccelerationJacobian", "DiscreteLinearModel", "INPUT_NAMES", "Linear
            "servo_plant", "state_names", "tuned_servo"]
 
 
-def linearize(facility, *, drive: str = "force", q=None, qd=None, actuator_force: float = 0.0,
+def linearize(facility, *, drive: str = DEFAULT_DRIVE, q=None, qd=None, actuator_force: float = 0.0,
               stroke_rate_rms: float = 0.0) -> LinearSystem:
     """The linear model of ``facility`` about ``(q, qd)`` (default: static equilibrium, at rest),
     internal states settled (z = A u): a `LinearSystem` whatever the drive — for "force" and

@@ -23,6 +23,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from ..drive import DEFAULT_DRIVE
 from ..dynamics import SLIDE_INDEX
 from .linearize import LinearModel, LinearSystem, linearize, reference_vector
 
@@ -61,7 +62,7 @@ class Mode:
         return int(np.argmax(self.energy_share))
 
 
-def modes(system, *, drive: str = "force") -> list:
+def modes(system, *, drive: str = DEFAULT_DRIVE) -> list:
     """The modes of a `Facility` (linearised about its static equilibrium), a `LinearModel` or a
     `DiscreteLinearModel`, sorted by frequency. ``drive`` only matters for a Facility (A does
     not depend on it among "force" and "stroke"; "servo" is the digital closed loop).
@@ -261,7 +262,7 @@ class FrequencyResponse:
 OUTPUT_ALIASES = {"table_acceleration": "table_acc_x", "stroke": "Q4"}
 
 
-def frequency_response(system, frequency, outputs=None, *, drive: str = "force", output: str | None = None,
+def frequency_response(system, frequency, outputs=None, *, drive: str = DEFAULT_DRIVE, output: str | None = None,
                        stroke_rate_rms: float = 0.0, dt: float | None = None) -> FrequencyResponse:
     """The frequency response of a `LinearModel`, or of a `Facility` about its equilibrium.
 
@@ -442,7 +443,7 @@ HOLD_ALIASES = 12
 fallen below 1e-3 of its peak by the 12th)."""
 
 
-def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = "stroke",
+def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = DEFAULT_DRIVE,
                                output: str = "table_acceleration", aliases: int = HOLD_ALIASES):
     """The linear model's response from the drive's reference-acceleration samples to the
     samples of ``output`` (a channel name, "table_acceleration" or "stroke") at ``frequency``

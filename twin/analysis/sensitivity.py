@@ -15,6 +15,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from ..drive import DEFAULT_DRIVE
 from .calibration import PARAMETER_RANGES, run_with, soil_variant
 
 __all__ = ["DEFAULT_CHANNELS", "Sensitivity", "sensitivity"]
@@ -51,7 +52,7 @@ class Sensitivity:
 
 
 def sensitivity(facility, record, parameters: Mapping[str, float], *, channels=DEFAULT_CHANNELS,
-                variant: Callable = soil_variant, drive: str = "stroke", scale: float = 1.0,
+                variant: Callable = soil_variant, drive: str = DEFAULT_DRIVE, scale: float = 1.0,
                 t_end=None, rtol: float = 1e-8, relative_step: float = 1e-3) -> Sensitivity:
     """Sensitivities of the absolute peaks of ``channels`` to ``parameters`` at their values.
 

@@ -29,6 +29,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from ..drive import DEFAULT_DRIVE
 from .calibration import run_with, soil_variant
 from .sensitivity import DEFAULT_CHANNELS
 
@@ -116,7 +117,7 @@ def random_points(parameters: Mapping, samples: int, *, seed=0) -> list:
 
 
 def sweep(facility, parameters: Mapping, record, executor: Executor | None = None, *,
-          samples: int | None = None, seed=0, variant: Callable = soil_variant, drive: str = "stroke",
+          samples: int | None = None, seed=0, variant: Callable = soil_variant, drive: str = DEFAULT_DRIVE,
           scale: float = 1.0, t_end=None, rtol: float = 1e-6, channels=DEFAULT_CHANNELS,
           max_workers: int = 2, progress: bool = True) -> Sweep:
     """Run the twin at many parameter points; one row per run.

@@ -132,7 +132,7 @@ def state_names(facility) -> tuple:
     return tuple(names), tuple(units)
 
 
-def mechanical_linearization(facility, *, drive: str = "force", q=None, qd=None,
+def mechanical_linearization(facility, *, drive: str, q=None, qd=None,
                              actuator_force: float = 0.0) -> LinearModel:
     """The `LinearModel` of ``facility`` under the force or stroke drive about ``(q, qd)``
     (default: static equilibrium, at rest), internal states settled (z = A u).
