@@ -65,7 +65,7 @@ def main():
     frame = twin.ShearFrame(masses=[40e3], stiffnesses=[2e7], damping_ratio=0.02, heights=[3.0], hysteresis=law)
     facility = twin.Facility.eucentre().with_specimen(frame)
     result = twin.simulate(facility, record, scale=args.scale)
-    s = result.specimen
+    s = result.specimen_response
     ground = s.base_acceleration - result.qdd[:, 2] * frame.heights[0] + facility.gravity * np.sin(result.q[:, 2])
     damping = frame.damping_matrix()[0, 0]
     reference = opensees_drift(result.t, ground, frame.masses[0], frame.stiffnesses[0], damping, law)

@@ -63,7 +63,7 @@ def simulate_output(runs):
             "record_duration_s": _f(runs.record.duration, 1),
             "stroke_peak_mm": _f(1e3 * stroke.peaks()["Q4"].abs, 0),
             "force_drive_q4_mm": _f(1e3 * runs.run("force").peaks()["Q4"].abs, 1),
-            "payload_t": _f(runs.eucentre.specimen.mass / 1e3, 0)}
+            "payload_t": _f(runs.eucentre.payload.mass / 1e3, 0)}
 
 
 def soil(runs):

@@ -63,3 +63,33 @@ def test_a_balance_that_does_not_close_warns_and_is_flagged(eucentre, monkeypatc
         result = twin.simulate(eucentre, record_head(1.0))
     summary = result.summary()["energy"]
     assert summary["closes"] is False and summary["max_residual_J"] > 0
+
+
+def test_histories_that_are_not_an_integration_carry_no_audit(eucentre, capsys):
+    """`Result.of_run` without the kernels' powers: ``energy`` is None, and the summary and the
+    text say there is no audit instead of one that does not close."""
+    import dataclasses
+
+    from twin.drive import make_drive
+    from twin.energy import NO_AUDIT, audit_text
+    from twin.results import Result
+
+    record = record_head(0.5)
+    run = twin.simulate(eucentre, record)
+    assert run.energy is not None and run.summary()["energy"]["closes"]
+    rebuilt = Result.of_run(eucentre, record, make_drive(eucentre, record), scale=1.0, t=run.t, q=run.q, qd=run.qd,
+                            qdd=run.qdd, actuator_force=run.actuator_force, equilibrium=run.equilibrium,
+                            internal=run.internal, stats={"rtol": 1e-6})
+    assert rebuilt.energy is None and rebuilt.summary()["energy"] == NO_AUDIT == "no energy audit (not an integration)"
+    assert audit_text(rebuilt.energy) == NO_AUDIT and audit_text(run.energy) == run.energy.format()
+    np.testing.assert_array_equal(rebuilt.table_acceleration, run.table_acceleration)
+    assert dataclasses.replace(run, energy=None).summary()["energy"] == NO_AUDIT
+
+
+def test_old_specimen_names_warn_and_name_the_new_ones(eucentre):
+    with pytest.warns(DeprecationWarning, match="use Facility.payload"):
+        assert eucentre.specimen == eucentre.payload
+    assert isinstance(eucentre.payload, twin.PayloadInertia) and twin.Specimen is twin.PayloadInertia
+    run = twin.simulate(eucentre, record_head(0.1))
+    with pytest.warns(DeprecationWarning, match="use Result.specimen_response"):
+        assert run.specimen is run.specimen_response is None

@@ -123,9 +123,9 @@ def test_eucentre_inertias_are_physical_and_match_their_boxes():
 def test_eucentre_masses(eucentre):
     assert eucentre.reaction_mass_mass == 2178e3  # paper, Section 3.3
     assert eucentre.table_mass == 65e3 + 60e3  # table + the paper's 60 t payload
-    assert eucentre.specimen.mass == 60e3
+    assert eucentre.payload.mass == 60e3
     # centre of mass 1.2 m above the top plate (paper, Section 4.1)
-    assert eucentre.specimen.centre_of_mass[1] - eucentre.specimen.plate_point[1] == pytest.approx(1.2)
+    assert eucentre.payload.centre_of_mass[1] - eucentre.payload.plate_point[1] == pytest.approx(1.2)
 
 
 def test_from_parameters_urdf_parses_with_an_independent_reader():
@@ -283,7 +283,7 @@ def test_facility_pickles_to_the_same_dynamics():
     q, qd = [1e-4, -2e-3, 3e-5, 0.02], [1e-3, -1e-3, 1e-4, 0.3]
     assert np.array_equal(copy.accelerations(q, qd, 1e5), facility.accelerations(q, qd, 1e5))
     assert copy.sensors == facility.sensors and copy.limits == facility.limits
-    assert copy.specimen == facility.specimen and copy.urdf == facility.urdf
+    assert copy.payload == facility.payload and copy.urdf == facility.urdf
 
 
 def test_accelerations_reject_a_non_finite_force(eucentre):

@@ -43,7 +43,7 @@ def test_two_storey_frame_builds_with_the_masses_in_its_joints(tmp_path, eucentr
     assert [model.joints[j].shortname() for j in range(1, model.njoints)] == \
         ["JointModelPlanar", "JointModelPX", "JointModelPX", "JointModelPX"]
     # the table keeps meaning the table body and the specimen fixed to it; the storeys add to the total
-    assert (facility.table_mass, facility.specimen) == (eucentre.table_mass, eucentre.specimen)
+    assert (facility.table_mass, facility.payload) == (eucentre.table_mass, eucentre.payload)
     np.testing.assert_array_equal(facility.table_offset, eucentre.table_offset)
     assert facility.total_mass == eucentre.total_mass + ma + mb
     # the slide's limits are read at its own indices, not at the last joint's (whose limits are 1 m)

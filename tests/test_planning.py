@@ -25,7 +25,7 @@ def test_the_bundled_payload_rebuilt_from_its_description_is_the_bundled_facilit
     assert variant.table_mass == eucentre.table_mass
     assert variant.table_inertia == pytest.approx(eucentre.table_inertia, rel=1e-9)
     np.testing.assert_allclose(variant.table_offset, eucentre.table_offset, rtol=1e-12)
-    assert variant.specimen == eucentre.specimen
+    assert variant.payload == eucentre.payload
     assert variant.spring_sums == eucentre.spring_sums and variant.limits == eucentre.limits
 
 

@@ -88,7 +88,7 @@ def fingerprint(facility):
     arrays += [p.homogeneous.ravel() for p in model.jointPlacements]
     return (tuple(a.tobytes() for a in arrays), facility.spring_sums, facility.dashpot_sums,
             facility.oil_column_stiffness, facility.oil_column_damping, facility.gravity,
-            dict(facility.sensors), facility.limits, facility.specimen, facility.urdf)
+            dict(facility.sensors), facility.limits, facility.payload, facility.urdf)
 
 
 @pytest.fixture(scope="module")

@@ -52,7 +52,7 @@ def test_uniform_frame_has_the_closed_form_frequencies():
 
 def base_load(frame, result, rocking=True):
     """``L^T diag(m) (a_b 1 - Q3'' h + g sin(Q3) 1)`` at the samples (n_times x n_storeys) [N]."""
-    s, n = result.specimen, frame.n_storeys
+    s, n = result.specimen_response, frame.n_storeys
     along = (s.base_acceleration[:, None] - rocking * result.qdd[:, 2:3] * np.asarray(frame.heights)
              + result.facility.gravity * np.sin(result.q[:, 2:3]))
     return along @ (np.tril(np.ones((n, n))).T @ np.diag(frame.masses)).T
@@ -67,7 +67,7 @@ def independent_drifts(frame, result, rocking=True):
                   [-M_inv @ frame.stiffness_matrix(), -M_inv @ frame.damping_matrix()]])
     B = np.vstack([np.zeros((n, n)), -M_inv])
     system = StateSpace(A, B, np.hstack([np.eye(n), np.zeros((n, n))]), np.zeros((n, n)))
-    x0 = np.concatenate([result.specimen.drift[0], np.zeros(n)])
+    x0 = np.concatenate([result.specimen_response.drift[0], np.zeros(n)])
     return lsim(system, base_load(frame, result, rocking), result.t, X0=x0)[1]
 
 
@@ -87,13 +87,13 @@ def bouc_wen_drift(frame, result, law, substeps=4):
         return np.array([ud, (-force - c * ud - law.alpha * k * u - (1 - law.alpha) * k * z) / m,
                          bouc_wen_rate(law.A, law.n, law.beta, law.gamma, ud, z)])
 
-    y = rk4(rhs, fine, np.array([result.specimen.drift[0, 0], 0.0, result.internal[0, 0]]))
+    y = rk4(rhs, fine, np.array([result.specimen_response.drift[0, 0], 0.0, result.internal[0, 0]]))
     return y[::substeps, 0]
 
 
 def test_floors_satisfy_the_equations_of_the_frame_on_its_base(eucentre):
     result = twin.simulate(eucentre.with_specimen(FRAME), resample(record_head(4.0), 0.002))
-    s, n = result.specimen, FRAME.n_storeys
+    s, n = result.specimen_response, FRAME.n_storeys
     u, ud, udd = (h[:, 4:4 + n] for h in (result.q, result.qd, result.qdd))
     L = np.tril(np.ones((n, n)))
     x = u @ L.T
@@ -106,7 +106,7 @@ def test_floors_satisfy_the_equations_of_the_frame_on_its_base(eucentre):
 
 def test_floors_follow_the_modal_solution_driven_by_the_base(eucentre, record):
     result = twin.simulate(eucentre.with_specimen(FRAME), record)
-    s = result.specimen
+    s = result.specimen_response
     displacement = np.cumsum(independent_drifts(FRAME, result), axis=1)
     peak = np.abs(displacement).max(axis=0)
     np.testing.assert_array_less(np.abs(s.displacement - displacement).max(axis=0), 1e-3 * peak)
@@ -122,13 +122,13 @@ def test_bouc_wen_storey_follows_its_ode(eucentre, record):
     drift = bouc_wen_drift(frame, result, law)
     peak = np.abs(drift).max()
     assert peak > 0.01  # it yields
-    assert np.abs(result.specimen.drift[:, 0] - drift).max() < 2e-3 * peak
+    assert np.abs(result.specimen_response.drift[:, 0] - drift).max() < 2e-3 * peak
     assert result.energy.hysteresis[-1] > 0 and result.energy.closes
 
 
 def test_specimen_response_is_consistent(eucentre, record):
     result = twin.simulate(eucentre.with_specimen(FRAME), record)
-    s = result.specimen
+    s = result.specimen_response
     # the top floor's balance: m_N a_N = storey force N (to round-off of the gravity and rocking terms)
     m_top = FRAME.masses[-1]
     inertia = m_top * s.floor_acceleration[:, -1]
@@ -138,7 +138,7 @@ def test_specimen_response_is_consistent(eucentre, record):
     load = (np.asarray(FRAME.masses) * (s.floor_acceleration + eucentre.gravity * np.sin(result.q[:, 2:3]))).sum(axis=1)
     np.testing.assert_allclose(-s.base_shear, load, rtol=0, atol=1e-6 * np.abs(load).max())
     # the payload's place: the rigid block is gone, the frame's 55 t are on the table
-    assert result.facility.specimen is None and result.facility.total_mass == pytest.approx(2178e3 + 65e3 + 55e3)
+    assert result.facility.payload is None and result.facility.total_mass == pytest.approx(2178e3 + 65e3 + 55e3)
 
 
 def test_both_kernels_agree_with_a_hysteretic_frame(eucentre, record):
@@ -148,8 +148,8 @@ def test_both_kernels_agree_with_a_hysteretic_frame(eucentre, record):
     a, b = (twin.simulate(facility, record_head(2.0), kernel=k) for k in ("compiled", "python"))
     peak = np.abs(b.q - b.equilibrium).max(axis=0)
     np.testing.assert_array_less(np.abs(a.q - b.q).max(axis=0), 1e-9 * peak)
-    np.testing.assert_allclose(a.specimen.storey_force, b.specimen.storey_force, rtol=0,
-                               atol=1e-9 * np.abs(b.specimen.storey_force).max())
+    np.testing.assert_allclose(a.specimen_response.storey_force, b.specimen_response.storey_force, rtol=0,
+                               atol=1e-9 * np.abs(b.specimen_response.storey_force).max())
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -228,7 +228,7 @@ def test_the_flexible_specimen_loads_the_overturning_limit(eucentre, record):
     assert check.demand > 0
     # about the plate, in the table's frame: each floor's inertia force along the axis times its
     # height, its weight times its sway (P-Delta), its rotational inertia; to the small-tilt terms
-    s = result.specimen
+    s = result.specimen_response
     c, sn = np.cos(result.q[:, 2:3]), np.sin(result.q[:, 2:3])
     g, h, m = eucentre.gravity, np.asarray(FRAME.heights), np.asarray(FRAME.masses)
     along = s.floor_acceleration + g * sn
@@ -316,7 +316,7 @@ def test_pier_satisfies_its_moment_balance_about_the_moving_base(eucentre):
     assert np.abs(result.q[:, 4]).max() > 1e-4  # it does rock
     # the specimen's top acceleration along the stroke is Pinocchio's too (last sample)
     e = np.array([np.cos(result.q[i, 2]), np.sin(result.q[i, 2])])
-    assert result.specimen.floor_acceleration[i, 0] == pytest.approx(a_T[:2] @ e, rel=1e-9, abs=1e-12)
+    assert result.specimen_response.floor_acceleration[i, 0] == pytest.approx(a_T[:2] @ e, rel=1e-9, abs=1e-12)
     assert result.energy.closes
 
 
@@ -357,7 +357,7 @@ def test_plan_checks_the_specimens_drifts_and_floor_accelerations(eucentre):
     worst = max(drifts, key=lambda d: d.demand)
     assert planned.governing == worst.name
     at_limit = twin.simulate(eucentre.with_specimen(FRAME), record, scale=planned.max_scale)
-    assert np.abs(at_limit.specimen.drift).max() == pytest.approx(0.004, rel=2e-3)
+    assert np.abs(at_limit.specimen_response.drift).max() == pytest.approx(0.004, rel=2e-3)
     with pytest.raises(ValueError, match=r"specimen_limits\['drift'\] = -1 must be finite and > 0 \[m\]"):
         twin.plan(eucentre, record, specimen=FRAME, specimen_limits={"drift": -1})
     with pytest.raises(ValueError, match=r"specimen_limits \['sway'\]: expected some of"):
@@ -376,7 +376,7 @@ def test_sweeps_and_calibration_vary_the_specimen(eucentre):
     record = record_head(3.0)
     softer, harder = (run_with(facility, record, {"specimen_stiffness": f, "initial_Q1": 0.0}, variant=specimen_variant)
                       for f in (0.5, 2.0))
-    assert np.abs(softer.specimen.drift).max() > np.abs(harder.specimen.drift).max()
+    assert np.abs(softer.specimen_response.drift).max() > np.abs(harder.specimen_response.drift).max()
     with pytest.raises(ValueError, match=r"specimen_variant: \['specimen_stiffness'\] given, but .* has no flexible specimen"):
         specimen_variant(eucentre, {"specimen_stiffness": 2.0})
 
@@ -484,7 +484,7 @@ def test_a_pier_is_linearised_drawn_and_planned(eucentre, tmp_path):
     assert main(["view", "--specimen", str(path), "--html", str(tmp_path / "pier.html")]) == 0
     assert main(["modes", "--specimen", str(path)]) == 0
     result = twin.simulate(facility, record_head(3.0))
-    assert result.specimen.displacement.shape == (result.t.size, 1)  # the pier's top, one column
+    assert result.specimen_response.displacement.shape == (result.t.size, 1)  # the pier's top, one column
     weak = tmp_path / "weak.toml"
     weak.write_text(path.read_text().replace("2.5e8", "1e3"))
     assert main(["simulate", "--specimen", str(weak), "--t-end", "0.5", "--quiet", "--out", str(tmp_path / "o")]) == 2

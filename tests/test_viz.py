@@ -283,7 +283,7 @@ def drawn_floors(result, keep, exaggeration, drift_exaggeration):
     names = [name for name, _ in twin.results.coordinates(facility)]
     columns = [names.index(j) for j in frame.joints]
     eq = result.equilibrium[columns]
-    drawn = eq + drift_exaggeration * (result.specimen.drift[keep] - eq)  # the drift x factor
+    drawn = eq + drift_exaggeration * (result.specimen_response.drift[keep] - eq)  # the drift x factor
     shown = shown_coordinates(result.q[keep], result.equilibrium, exaggeration)[:, :4]
     model = facility.model
     table = model.jointPlacements[2].translation[:2]
@@ -465,7 +465,7 @@ def test_run_plots_are_pngs_of_the_run(run, tmp_path):
 def test_specimen_figure_plots_the_floors_against_time(frame_run, run):
     fig = plots.specimen_figure(frame_run)
     displacement, acceleration = fig.axes
-    s = frame_run.specimen
+    s = frame_run.specimen_response
     for i in range(3):
         np.testing.assert_array_equal(displacement.lines[i].get_ydata(), 1e3 * s.displacement[:, i])
         np.testing.assert_array_equal(acceleration.lines[i].get_ydata(), s.floor_acceleration[:, i])
@@ -482,7 +482,7 @@ def test_specimen_figure_plots_the_floors_against_time(frame_run, run):
 def test_hysteresis_figure_plots_each_storeys_force_against_its_drift(which, request):
     result = request.getfixturevalue(which)
     fig = plots.hysteresis_figure(result)
-    s = result.specimen
+    s = result.specimen_response
     assert [ax.get_title() for ax in fig.axes] == ["storey 1", "storey 2", "storey 3"]
     for i, ax in enumerate(fig.axes):
         loop = ax.lines[0]
@@ -628,7 +628,7 @@ def floor_pixels(image):
 @needs_chromium
 def test_browser_shows_the_frame_leaning_with_its_drifts(frame_run, frame_exported, tmp_path):
     rest = screenshot(paused_at(frame_exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
-    top = frame_run.specimen.displacement[:, 2]
+    top = frame_run.specimen_response.displacement[:, 2]
     k = int(np.argmax(np.abs(top)))
     at = float(frame_run.t[k] - frame_run.t[0])
     peak = screenshot(paused_at(frame_exported, at, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
@@ -642,7 +642,7 @@ def test_browser_shows_the_frame_leaning_with_its_drifts(frame_run, frame_export
     # offsets the floors alike in both images (measured 8 px), so the change is the lean; 15 px
     # is more than a 10x drawing gives, towards the sign of the displacement (+x is right)
     lean = [(f[0].mean() - f[-1].mean()) for f in (at_rest, at_peak)]
-    relative = top[k] - frame_run.specimen.displacement[k, 0]
+    relative = top[k] - frame_run.specimen_response.displacement[k, 0]
     assert np.sign(lean[1] - lean[0]) == np.sign(relative) and abs(lean[1] - lean[0]) > 15, (lean, relative)
 
 

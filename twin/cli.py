@@ -19,6 +19,7 @@ from . import __version__
 from .analysis.compensation import compensate
 from .analysis.modes import format_frequency_response, format_modes, frequency_response, modes
 from .drive import DEFAULT_DRIVE, DRIVES
+from .energy import audit_text
 from .estimation import estimate
 from .facility import Facility, FacilityError, bundled_facilities
 from .files import write_together
@@ -80,13 +81,13 @@ def _simulate(args) -> int:
     print(f"{facility.name} | {record.name} x{args.scale:g} | drive {args.drive} | "
           f"{result.t[-1]:.2f} s simulated in {stats['wall_time_s']:.2f} s")
     print(format_peak_table(result))
-    if result.specimen is not None:
+    if result.specimen_response is not None:
         print()
-        print(result.specimen.format())
+        print(result.specimen_response.format())
     print()
     print(format_limit_table(result.limit_checks()))
     print()
-    print(result.energy.format())
+    print(audit_text(result.energy))
     print(f"\nwrote {out / 'response.csv'} and {out / 'summary.json'}")
     return 0 if all(c.passed for c in result.limit_checks()) else 1
 

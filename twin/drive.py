@@ -70,7 +70,7 @@ class Drive:
         return values[k] + (t - t0 - k * dt) * slopes[k]
 
 
-def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float = 1.0,
+def make_drive(facility, record: Record, kind: str = DEFAULT_DRIVE, *, scale: float = 1.0,
                baseline: str | None = "polynomial"):
     """The drive of ``kind`` for ``record`` (acceleration scaled by ``scale`` [-]) on
     ``facility``: a `Drive`, or for "servo" a `twin.servo.ServoDrive` (the facility's

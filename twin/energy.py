@@ -24,7 +24,7 @@ import numpy as np
 from .force_elements import soil_potential
 from .kernels.state import ENERGY_CHANNELS, HYDRAULIC_CHANNELS
 
-__all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "HYDRAULIC_ROUND_OFF", "energy_audit"]
+__all__ = ["ENERGY_TOLERANCE", "EnergyAudit", "HYDRAULIC_ROUND_OFF", "NO_AUDIT", "audit_text", "energy_audit"]
 
 # Residual allowed, per unit of rtol, of the largest energy term: the global error of a run
 # accumulates over its ~10^4 steps (measured on EUCENTRE, El Centro, rtol 1e-4..1e-8: 0.4-0.8 x
@@ -36,6 +36,8 @@ ROUND_OFF = 100 * np.finfo(float).eps
 # The hydraulic ledger's powers balance term by term, so its residual is the sum's rounding over
 # the run's ~10^5 steps: measured 1e-14 of the supply's work on El Centro; 1e-9 leaves five decades.
 HYDRAULIC_ROUND_OFF = 1e-9
+# What a Result that is not an integration (an estimate's states) says in place of its audit.
+NO_AUDIT = "no energy audit (not an integration)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +120,11 @@ class EnergyAudit:
                 f"hysteresis {self.hysteresis[-1]:.3g}, kinetic {self.kinetic[-1]:.3g}, strain {self.strain[-1]:.3g}\n"
                 + ledger +
                 f"energy balance: residual {self.max_residual:.3g} J, {relative:.2g} of the largest flow: {verdict}")
+
+
+def audit_text(audit: EnergyAudit | None) -> str:
+    """`EnergyAudit.format`, or `NO_AUDIT` for a Result without one (``energy`` None)."""
+    return NO_AUDIT if audit is None else audit.format()
 
 
 def energy_audit(facility, q, energy, mechanical, rtol: float) -> EnergyAudit:

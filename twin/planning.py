@@ -114,9 +114,9 @@ SPECIMEN_LIMITS = {"drift": "m", "floor_acceleration": "m/s^2"}
 
 def _demands(result, specimen_limits=None) -> list:
     demands = [Demand(c.name, c.demand, c.capacity, c.unit) for c in result.limit_checks()]
-    if result.specimen is not None:
+    if result.specimen_response is not None:
         limits = specimen_limits or {}
-        s = result.specimen
+        s = result.specimen_response
         for i in range(s.drift.shape[1]):
             demands.append(Demand(f"storey {i + 1} drift", float(np.abs(s.drift[:, i]).max()), limits.get("drift"), "m"))
             demands.append(Demand(f"floor {i + 1} acceleration", float(np.abs(s.floor_acceleration[:, i]).max()),

@@ -16,7 +16,7 @@ from typing import Mapping
 import numpy as np
 
 from .dynamics import COORDINATES, SLIDE_INDEX, TABLE_JOINT, coordinates
-from .energy import EnergyAudit, energy_audit
+from .energy import NO_AUDIT, EnergyAudit, energy_audit
 from .facility import Facility
 from .files import write_atomic, write_together
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
@@ -77,9 +77,10 @@ class Result:
         plate point [N m], counter-clockwise (the specimen's overturning moment is its negative):
         the rigid payload's, or the flexible specimen's (`SpecimenResponse`); zero without either
     sensors : name -> SensorHistory, world-frame velocity [m/s] and acceleration [m/s^2]
-    energy : EnergyAudit, the run's energy balance (`twin.energy`)
-    specimen : SpecimenResponse of the facility's flexible specimen (`twin.specimens`), None
-        with a rigid payload
+    energy : EnergyAudit, the run's energy balance (`twin.energy`); None for a Result that is
+        not an integration (an estimate's states: `twin.energy.NO_AUDIT`)
+    specimen_response : SpecimenResponse of the facility's flexible specimen (`twin.specimens`),
+        None with a rigid payload (``specimen``: its deprecated name)
     servo : ServoHistory of the servo drive (`twin.servo`: valve command and opening, chamber
         pressures, flows), None with the open-loop drives
     stats : integrator figures (rhs evaluations, wall time [s], tolerances)
@@ -101,17 +102,18 @@ class Result:
     overturning_moment: np.ndarray = field(repr=False)
     sensors: Mapping[str, SensorHistory] = field(repr=False)
     internal: np.ndarray = field(repr=False)
-    energy: EnergyAudit = field(repr=False)
-    specimen: SpecimenResponse | None = field(default=None, repr=False)
+    energy: EnergyAudit | None = field(repr=False)
+    specimen_response: SpecimenResponse | None = field(default=None, repr=False)
     servo: ServoHistory | None = field(default=None, repr=False)
     stats: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
     def of_run(cls, facility, record, drive, *, scale, t, q, qd, qdd, actuator_force, equilibrium,
-               internal, energy, mechanical, stats, servo=None) -> "Result":
+               internal, energy=None, mechanical=None, stats, servo=None) -> "Result":
         """Assemble a Result from a run's histories, deriving the table, specimen, sensors and
         the energy audit (``energy``: the kernels' integrated powers, ``mechanical``: kinetic and
-        gravity's potential energy at the samples; ``servo``: the servo drive's `ServoHistory`)."""
+        gravity's potential energy at the samples, both None for histories that are not an
+        integration: no audit; ``servo``: the servo drive's `ServoHistory`)."""
         ref = drive.reference
         a, b = facility.table_offset
         slide = np.column_stack([q[:, SLIDE_INDEX], np.zeros_like(t)])
@@ -119,7 +121,7 @@ class Result:
         slide_dd = np.column_stack([qdd[:, SLIDE_INDEX], np.zeros_like(t)])
         _, _, table_acc = point_kinematics(q, qd, qdd, slide + (a, b), slide_d, slide_dd)
         moment = np.zeros_like(t)
-        specimen = facility.specimen
+        specimen = facility.payload
         if specimen is not None:
             joint = facility.model.jointPlacements[TABLE_JOINT].translation[:2]
             com, _, com_acc = point_kinematics(q, qd, qdd, slide + joint + specimen.centre_of_mass,
@@ -140,11 +142,20 @@ class Result:
             table_acceleration=table_acc, overturning_moment=moment,
             sensors=MappingProxyType(sensor_histories(facility, q, qd, qdd)),
             internal=np.array(internal, dtype=float),
-            energy=energy_audit(facility, arrays[1], energy, np.asarray(mechanical), stats["rtol"]),
-            specimen=response,
+            energy=None if energy is None else energy_audit(facility, arrays[1], energy, np.asarray(mechanical),
+                                                            stats["rtol"]),
+            specimen_response=response,
             servo=servo,
             stats=MappingProxyType(dict(stats)),
         )
+
+    @property
+    def specimen(self) -> SpecimenResponse | None:
+        """Deprecated name of `specimen_response` (a DeprecationWarning)."""
+        import warnings
+
+        warnings.warn("Result.specimen is deprecated; use Result.specimen_response", DeprecationWarning, stacklevel=2)
+        return self.specimen_response
 
     # --- channels ---------------------------------------------------------------------------
     def channels(self) -> dict:
@@ -159,8 +170,8 @@ class Result:
         hysteretic = self.facility.resolved_elements.hysteretic
         for j, (index, element) in enumerate(hysteretic):
             out[f"{element.joint}_z"] = (self.internal[:, j], units[index])
-        if self.specimen is not None:
-            s = self.specimen
+        if self.specimen_response is not None:
+            s = self.specimen_response
             for i in range(s.displacement.shape[1]):
                 out[f"floor_{i + 1}_disp"] = (s.displacement[:, i], "m")
                 out[f"floor_{i + 1}_acc"] = (s.floor_acceleration[:, i], "m/s^2")
@@ -245,7 +256,7 @@ class Result:
             "peaks": {name: {"max": p.max, "min": p.min, "unit": p.unit} for name, p in self.peaks().items()},
             "limits": [{"name": c.name, "demand": c.demand, "capacity": c.capacity, "unit": c.unit,
                         "passed": c.passed, "margin": c.margin} for c in self.limit_checks()],
-            "energy": self.energy.summary(),
+            "energy": NO_AUDIT if self.energy is None else self.energy.summary(),
             "stats": dict(self.stats),
         }
 

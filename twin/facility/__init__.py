@@ -2,9 +2,9 @@
 facility file's schema (`loader`), the URDF's checks (`urdf`) and the checks of
 `Facility.from_parameters` (`parameters`). ``from twin.facility import X`` keeps working for
 every name that lived in the former module."""
-from .facility import (Facility, FacilityError, Limits, Sensor, Specimen, bundled_facilities, bundled_model,
+from .facility import (Facility, FacilityError, Limits, PayloadInertia, Sensor, Specimen, bundled_facilities, bundled_model,
                        state_vector)
 from .urdf import two_body_urdf
 
-__all__ = ["Facility", "FacilityError", "Limits", "Sensor", "Specimen", "bundled_facilities", "bundled_model",
+__all__ = ["Facility", "FacilityError", "Limits", "PayloadInertia", "Sensor", "Specimen", "bundled_facilities", "bundled_model",
            "state_vector", "two_body_urdf"]

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT
-from .values import FacilityError, Limits, Specimen
+from .values import FacilityError, Limits, PayloadInertia
 
 __all__ = ["two_body_urdf"]
 
@@ -59,7 +59,7 @@ def two_body_urdf(m1, I1, m2, I2, table_offset) -> str:
 def build_model(urdf: str, where: str):
     """Check the URDF's structure, numbers and inertias, build it with Pinocchio.
 
-    Returns (model, specimen): the ``pin.Model`` and the `Specimen` fixed to the table (None
+    Returns (model, specimen): the ``pin.Model`` and the `PayloadInertia` of the payload fixed to the table (None
     without a link ``specimen`` fixed to it). ``where`` names the source in messages.
     """
     try:
@@ -106,7 +106,7 @@ def build_model(urdf: str, where: str):
             raise FacilityError(f"{where}: joint '{model.names[j]}' moves no mass: its child link "
                                 f"'{_link_of(joints[model.names[j]], 'child')}' (with the links fixed to it) "
                                 "needs an <inertial>")
-    return model, _specimen(model)
+    return model, _payload(model)
 
 
 def check_joint_limits(model: pin.Model, limits: Limits, urdf_path, config_path):
@@ -267,7 +267,7 @@ def _check_limit(joint, where):
                             f"upper = {values['upper']!r}")
 
 
-def _specimen(model: pin.Model) -> Specimen | None:
+def _payload(model: pin.Model) -> PayloadInertia | None:
     if not model.existFrame("specimen"):
         return None
     frame = model.frames[model.getFrameId("specimen")]
@@ -276,7 +276,7 @@ def _specimen(model: pin.Model) -> Specimen | None:
     # Pinocchio keeps a fixed link's inertia on the frame of the joint that fixes it
     inertia = model.frames[frame.parentFrame].inertia
     com = frame.placement.act(inertia.lever)
-    return Specimen(mass=float(inertia.mass), centre_of_mass=(float(com[0]), float(com[1])),
+    return PayloadInertia(mass=float(inertia.mass), centre_of_mass=(float(com[0]), float(com[1])),
                     plate_point=(float(frame.placement.translation[0]), float(frame.placement.translation[1])),
                     inertia=float(inertia.inertia[2, 2]))
 

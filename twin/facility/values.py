@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from ..errors import FacilityError
 
-__all__ = ["FacilityError", "Limits", "Sensor", "Specimen"]
+__all__ = ["FacilityError", "Limits", "PayloadInertia", "Sensor", "Specimen"]
 
 
 @dataclass(frozen=True)
@@ -43,8 +43,10 @@ class Sensor:
 
 
 @dataclass(frozen=True)
-class Specimen:
-    """The payload rigidly fixed to the table (the URDF's link ``specimen`` on a fixed joint).
+class PayloadInertia:
+    """The rigid payload's inertia: the payload fixed to the table (the URDF's link ``specimen``
+    on a fixed joint), `Facility.payload`. (A flexible specimen is a structure,
+    `Facility.structure`.)
 
     mass [kg]; centre_of_mass (x, y) and plate_point (x, y), the point of the top plate
     below the specimen, both in the table joint's frame [m]; inertia about its centre of
@@ -55,3 +57,7 @@ class Specimen:
     centre_of_mass: tuple[float, float]
     plate_point: tuple[float, float]
     inertia: float
+
+
+Specimen = PayloadInertia
+"""Deprecated name of `PayloadInertia`."""
