@@ -285,8 +285,8 @@ def springs(repeat):
         spring_rows, dashpot_rows = soil_of(n, eucentre)
         facility = twin.Facility.from_parameters(
             m1, I1[2, 2], m2, I2[2, 2], table_offset=(p2 + c2)[:2], springs=spring_rows,
-            dampers=dashpot_rows, actuator_stiffness=eucentre.oil_column_stiffness,
-            actuator_damping=eucentre.oil_column_damping, gravity=eucentre.gravity)
+            dashpots=dashpot_rows, oil_column_stiffness=eucentre.oil_column_stiffness,
+            oil_column_damping=eucentre.oil_column_damping, gravity=eucentre.gravity)
         drive = twin.make_drive(facility, record, DRIVE)
         q_eq = twin.static_equilibrium(facility)
         atol = 1e-6 * kernels.StateLayout.of(facility).default_atol_scale()

@@ -247,17 +247,18 @@ def test_missing_urdf_file(tmp_path):
 
 
 @pytest.mark.parametrize("bad, message", [
-    (dict(m1=0.0), r"m1 = 0.0 must be finite and > 0"),
-    (dict(m1=-2e6), r"m1 = -2000000.0 must be finite and > 0"),
-    (dict(I2=float("nan")), r"I2 = nan must be finite and > 0"),
+    (dict(reaction_mass_mass=0.0), r"reaction_mass_mass = 0.0 must be finite and > 0"),
+    (dict(reaction_mass_mass=-2e6), r"reaction_mass_mass = -2000000.0 must be finite and > 0"),
+    (dict(table_inertia=float("nan")), r"table_inertia = nan must be finite and > 0"),
     (dict(springs=[(0, -2, 0, 1e9), (1, -2, 0, -5.0)]), r"springs\[1\]: coefficient -5.0 is negative"),
-    (dict(dampers=[(0, -2, 0, -1e6)]), r"dampers\[0\]: coefficient -1000000.0 is negative"),
+    (dict(dashpots=[(0, -2, 0, -1e6)]), r"dashpots\[0\]: coefficient -1000000.0 is negative"),
     (dict(springs=[(0, -2, 1e9)]), r"springs\[0\] = \(0, -2, 1000000000.0\): expected 4 numbers "
                                    r"\(x \[m\], y \[m\], angle \[rad\], k \[N/m\]\)"),
-    (dict(actuator_stiffness=-1.0), r"oil_column_stiffness = -1.0 must be finite and >= 0"),
+    (dict(oil_column_stiffness=-1.0), r"oil_column_stiffness = -1.0 must be finite and >= 0"),
 ])
 def test_bad_parameters(bad, message):
-    args = dict(m1=2e6, I1=1e8, m2=1e5, I2=3e5, springs=[(0, -2, np.pi / 2, 1e9)])
+    args = dict(reaction_mass_mass=2e6, reaction_mass_inertia=1e8, table_mass=1e5, table_inertia=3e5,
+                springs=[(0, -2, np.pi / 2, 1e9)])
     args.update(bad)
     with pytest.raises(FacilityError, match=r"from_parameters: " + message):
         Facility.from_parameters(**args)
@@ -303,3 +304,21 @@ def test_modified_is_checked_and_says_what_changed(eucentre):
         eucentre.modified(oil_column_damping=-1.0, note="bad")
     with pytest.raises(ValueError, match=r"unknown field\(s\) \['stiffness'\]"):
         eucentre.modified(stiffness=1.0, note="typo")
+
+
+def test_from_parameters_takes_the_facilitys_own_names():
+    """Each keyword of `Facility.from_parameters` is the field or property of the facility that
+    returns it; the old soil and oil-column keywords warn and name the new ones."""
+    import inspect
+
+    values = dict(reaction_mass_mass=2e6, reaction_mass_inertia=1e8, table_mass=1e5, table_inertia=3e5,
+                  oil_column_stiffness=5e8, oil_column_damping=1e6, gravity=9.81)
+    facility = Facility.from_parameters(**values, springs=[(0, -2, np.pi / 2, 1e9)], dashpots=[(0, -2, 0.0, 1e7)])
+    names = set(inspect.signature(Facility.from_parameters).parameters) - {"sensors", "limits", "name", "deprecated"}
+    assert names == {*values, "springs", "dashpots", "table_offset"}
+    for name, value in values.items():
+        assert getattr(facility, name) == pytest.approx(value, rel=1e-12), name
+    assert facility.dashpots.coefficient.tolist() == [1e7]
+    with pytest.warns(DeprecationWarning, match="dampers= is deprecated; use dashpots="):
+        old = Facility.from_parameters(2e6, 1e8, 1e5, 3e5, dampers=[(0, -2, 0.0, 1e7)], actuator_stiffness=5e8)
+    assert old.dashpots.coefficient.tolist() == [1e7] and old.oil_column_stiffness == 5e8

@@ -199,40 +199,43 @@ def test_refused_edit_of_the_bundled_urdf(tmp_path, capfd, case):
 
 # --------------------------------------------------------------------------- from_parameters
 
-GOOD = dict(m1=2e6, I1=1e8, m2=1e5, I2=3e5, table_offset=(3.0, 2.5), springs=[(0.0, -2.0, np.pi / 2, 1e9)],
-            dampers=[(0.0, -2.0, 0.0, 1e7)], actuator_stiffness=5e8, actuator_damping=1e6,
+GOOD = dict(reaction_mass_mass=2e6, reaction_mass_inertia=1e8, table_mass=1e5, table_inertia=3e5,
+            table_offset=(3.0, 2.5), springs=[(0.0, -2.0, np.pi / 2, 1e9)],
+            dashpots=[(0.0, -2.0, 0.0, 1e7)], oil_column_stiffness=5e8, oil_column_damping=1e6,
             sensors={"A": (11.5, 2.0)}, limits=Limits(stroke=0.5))
 
 BAD_PARAMETERS = {
     "row of three": (dict(springs=[(0, -2, 0, 1e9), (0, -2, 1e9)]),
                      r"springs\[1\] = \(0, -2, 1000000000.0\): expected 4 numbers \(x \[m\], y \[m\], "
                      r"angle \[rad\], k \[N/m\]\)"),
-    "row of five": (dict(dampers=[(0, -2, 0, 1e7, 1)]),
-                    r"dampers\[0\] = \(0, -2, 0, 10000000.0, 1\): expected 4 numbers .*c \[N s/m\]\)"),
+    "row of five": (dict(dashpots=[(0, -2, 0, 1e7, 1)]),
+                    r"dashpots\[0\] = \(0, -2, 0, 10000000.0, 1\): expected 4 numbers .*c \[N s/m\]\)"),
     "text in a row": (dict(springs=[(0, "-2", 0, 1e9)]), r"springs\[0\] = \(0, '-2', 0, 1000000000.0\): expected"),
     "a row that is a number": (dict(springs=[1e9]), r"springs\[0\] = 1000000000.0: expected 4 numbers"),
-    "a dict row": (dict(dampers=[{"x": 0}]), r"dampers\[0\] = \{'x': 0\}: expected 4 numbers"),
+    "a dict row": (dict(dashpots=[{"x": 0}]), r"dashpots\[0\] = \{'x': 0\}: expected 4 numbers"),
     "elements not a sequence": (dict(springs=5), r"springs = 5: expected a sequence of rows"),
     "NaN angle": (dict(springs=[(0, -2, float("nan"), 1e9)]),
                   r"springs\[0\] = \(0.0, -2.0, nan, 1000000000.0\): values must be finite"),
-    "infinite position": (dict(dampers=[(float("inf"), -2, 0, 1e7)]),
-                          r"dampers\[0\] = \(inf, -2.0, 0.0, 10000000.0\): values must be finite"),
+    "infinite position": (dict(dashpots=[(float("inf"), -2, 0, 1e7)]),
+                          r"dashpots\[0\] = \(inf, -2.0, 0.0, 10000000.0\): values must be finite"),
     "NaN offset": (dict(table_offset=(float("nan"), 2.5)),
                    r"table_offset = \(nan, 2.5\): expected \(x, y\), two finite numbers \[m\]"),
     "offset of three": (dict(table_offset=(3.0, 2.5, 0.0)), r"table_offset = \(3.0, 2.5, 0.0\): expected \(x, y\)"),
     "offset as text": (dict(table_offset="3 2.5"), r"table_offset = '3 2.5': expected \(x, y\)"),
-    "mass as text": (dict(m1="2e6"), r"m1 = '2e6' must be a number \[kg\]"),
-    "mass None": (dict(m2=None), r"m2 = None must be a number \[kg\]"),
-    "mass True": (dict(m1=True), r"m1 = True must be a number \[kg\]"),
-    "inertia inf": (dict(I1=float("inf")), r"I1 = inf must be finite and > 0"),
+    "mass as text": (dict(reaction_mass_mass="2e6"), r"reaction_mass_mass = '2e6' must be a number \[kg\]"),
+    "mass None": (dict(table_mass=None), r"table_mass = None must be a number \[kg\]"),
+    "mass True": (dict(reaction_mass_mass=True), r"reaction_mass_mass = True must be a number \[kg\]"),
+    "inertia inf": (dict(reaction_mass_inertia=float("inf")),
+                    r"reaction_mass_inertia = inf must be finite and > 0"),
     "sensor NaN": (dict(sensors={"A": (float("nan"), 2.0)}),
                    r"sensors\['A'\] = \(nan, 2.0\): expected \(x, y\), two finite numbers"),
     "sensors a list": (dict(sensors=[(1.0, 2.0)]), r"sensors = \[\(1.0, 2.0\)\]: expected a mapping"),
     "sensor name": (dict(sensors={3: (1.0, 2.0)}), r"sensors: name 3 must be a str"),
-    "stiffness as text": (dict(actuator_stiffness="5e8"), r"actuator_stiffness = '5e8' must be a number \[N/m\]"),
+    "stiffness as text": (dict(oil_column_stiffness="5e8"),
+                          r"oil_column_stiffness = '5e8' must be a number \[N/m\]"),
     "gravity None": (dict(gravity=None), r"gravity = None must be a number \[m/s\^2\]"),
     "negative gravity": (dict(gravity=-9.81), r"gravity = -9.81 must be finite and >= 0"),
-    "NaN damping": (dict(actuator_damping=float("nan")), r"oil_column_damping = nan must be finite and >= 0"),
+    "NaN damping": (dict(oil_column_damping=float("nan")), r"oil_column_damping = nan must be finite and >= 0"),
     "negative limit": (dict(limits=Limits(stroke=-0.5)), r"limits.stroke = -0.5 must be a finite number >= 0 \[m\]"),
     "limit as text": (dict(limits=Limits(velocity="fast")), r"limits.velocity = 'fast' must be a finite number"),
     "limits a dict": (dict(limits={"stroke": 0.5}), r"limits = \{'stroke': 0.5\} must be a twin.Limits"),
@@ -253,7 +256,8 @@ def test_good_parameters_build_with_the_given_numbers():
     assert facility.sensors["A"].position == (11.5, 2.0) and facility.limits.stroke == 0.5
     np.testing.assert_array_equal(facility.table_offset, (3.0, 2.5))
     # rows as a NumPy array and integer numbers are numbers too
-    same = Facility.from_parameters(**{**GOOD, "springs": np.array(GOOD["springs"]), "m1": 2_000_000})
+    same = Facility.from_parameters(**{**GOOD, "springs": np.array(GOOD["springs"]),
+                                       "reaction_mass_mass": 2_000_000})
     assert same.spring_sums == facility.spring_sums and same.reaction_mass_mass == 2e6
 
 

@@ -168,7 +168,7 @@ def test_bad_frames_are_refused(kwargs, message):
 def test_with_specimen_needs_a_top_plate(eucentre):
     bare = twin.Facility.from_parameters(2e6, 1e8, 1e5, 3e5, springs=[(0, -1, 0.0, 1e9), (0, -1, 1.5708, 1e9),
                                                                     (5, -1, 1.5708, 1e9)],
-                                         actuator_stiffness=5e8)
+                                         oil_column_stiffness=5e8)
     with pytest.raises(twin.FacilityError, match=r"with_specimen needs the URDF's 'specimen' link fixed to 'table'"):
         bare.with_specimen(FRAME)
     clashing = eucentre.modified(urdf=eucentre.urdf.replace("</robot>", '<link name="floor_1"><inertial><mass value="1"/>'

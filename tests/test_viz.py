@@ -264,7 +264,7 @@ def test_view_to_html_draws_the_facility_at_rest(facility, tmp_path):
 def test_export_of_a_two_body_facility_without_dashpots_or_sensors(tmp_path):
     facility = twin.Facility.from_parameters(
         1e6, 1e7, 1e5, 1e5, (1.0, 2.0), springs=[(-3.0, -1.0, 0.0, 1e8), (3.0, -1.0, math.pi / 2, 1e8)],
-        actuator_stiffness=1e7, actuator_damping=1e5)
+        oil_column_stiffness=1e7, oil_column_damping=1e5)
     result = twin.simulate(facility, twin.el_centro(), t_end=1.0)
     commands = embedded_commands(result.to_html(tmp_path / "two_body.html").read_text())
     animation = animation_of(commands)

@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT, Dynamics, state_vector
 from ..force_elements import ElementSet, HystereticSpring, JointDamping, JointElements, JointSpringDashpot, LinearSoil
+from ..errors import renamed_keywords
 from .loader import read_config
 from .parameters import checked_parameters
 from .urdf import build_model, check_joint_limits, two_body_urdf
@@ -113,40 +114,49 @@ class Facility:
         return facility if structure is None else facility.with_specimen(structure)
 
     @classmethod
-    def from_parameters(cls, m1, I1, m2, I2, table_offset=(0.0, 0.0), springs=(), dampers=(),
-                        actuator_stiffness=0.0, actuator_damping=0.0, gravity=9.81, *,
-                        sensors=None, limits=None, name="two-body facility") -> "Facility":
-        """A two-body facility from its parameters (checks them all, then generates the URDF).
+    def from_parameters(cls, reaction_mass_mass, reaction_mass_inertia, table_mass, table_inertia,
+                        table_offset=(0.0, 0.0), springs=(), dashpots=(), oil_column_stiffness=0.0,
+                        oil_column_damping=0.0, gravity=9.81, *, sensors=None, limits=None,
+                        name="two-body facility", **deprecated) -> "Facility":
+        """A two-body facility from its parameters (checks them all, then generates the URDF);
+        each name is the facility's field or property that returns it.
 
         Parameters
         ----------
-        m1 : float
-            Reaction mass [kg].
-        I1 : float
-            Reaction mass's moment of inertia about z at its centre of gravity [kg m^2].
-        m2, I2 : float
-            Table (+ payload) mass [kg] and moment of inertia about its centre of gravity [kg m^2].
+        reaction_mass_mass : float
+            m_I, the reaction mass [kg].
+        reaction_mass_inertia : float
+            I_I, its moment of inertia about z at its centre of gravity [kg m^2].
+        table_mass, table_inertia : float
+            m_II, I_II: the table (+ payload) mass [kg] and moment of inertia about its centre of
+            gravity [kg m^2].
         table_offset : (a, b)
             The table's centre of gravity in the reaction-mass frame when Q4 = 0 [m].
-        springs, dampers : sequence of (x [m], y [m], angle [rad], k [N/m] or c [N s/m])
-            Soil elements in the reaction-mass frame about its centre of gravity.
-        actuator_stiffness, actuator_damping : float
-            Oil column k4 [N/m] and d4 [N s/m].
+        springs, dashpots : sequence of (x [m], y [m], angle [rad], k [N/m] or c [N s/m])
+            Soil elements in the reaction-mass frame about its centre of gravity (``dampers=``:
+            deprecated name).
+        oil_column_stiffness, oil_column_damping : float
+            Oil column k4 [N/m] and d4 [N s/m] (``actuator_stiffness=``, ``actuator_damping=``:
+            deprecated names).
         gravity : float
             Acceleration of gravity, along -y [m/s^2].
         sensors : mapping name -> (x, y) [m], optional
         limits : Limits, optional
         name : str
         """
-        p = checked_parameters(m1=m1, I1=I1, m2=m2, I2=I2, table_offset=table_offset, springs=springs,
-                               dampers=dampers, actuator_stiffness=actuator_stiffness,
-                               actuator_damping=actuator_damping, gravity=gravity, sensors=sensors,
-                               limits=limits, name=name)
-        urdf = two_body_urdf(p["m1"], p["I1"], p["m2"], p["I2"], p["table_offset"])
+        renamed = renamed_keywords("Facility.from_parameters", deprecated, {
+            "dampers": "dashpots", "actuator_stiffness": "oil_column_stiffness", "actuator_damping": "oil_column_damping"})
+        given = dict(dashpots=dashpots, oil_column_stiffness=oil_column_stiffness, oil_column_damping=oil_column_damping)
+        p = checked_parameters(reaction_mass_mass=reaction_mass_mass, reaction_mass_inertia=reaction_mass_inertia,
+                               table_mass=table_mass, table_inertia=table_inertia, table_offset=table_offset,
+                               springs=springs, gravity=gravity, sensors=sensors, limits=limits, name=name,
+                               **{**given, **renamed})
+        urdf = two_body_urdf(p["reaction_mass_mass"], p["reaction_mass_inertia"], p["table_mass"], p["table_inertia"],
+                             p["table_offset"])
         model, payload = build_model(urdf, "from_parameters")
         return cls._checked(
-            name=p["name"], urdf=urdf, model=model, springs=p["springs"], dashpots=p["dampers"],
-            oil_column_stiffness=p["actuator_stiffness"], oil_column_damping=p["actuator_damping"],
+            name=p["name"], urdf=urdf, model=model, springs=p["springs"], dashpots=p["dashpots"],
+            oil_column_stiffness=p["oil_column_stiffness"], oil_column_damping=p["oil_column_damping"],
             gravity=p["gravity"], sensors=p["sensors"], limits=p["limits"], payload=payload,
             sources={"urdf": "generated by Facility.from_parameters"}, where="from_parameters",
         )

@@ -18,11 +18,13 @@ __all__ = ["checked_parameters"]
 _WHERE = "from_parameters"
 
 
-def checked_parameters(*, m1, I1, m2, I2, table_offset, springs, dampers, actuator_stiffness,
-                       actuator_damping, gravity, sensors, limits, name) -> dict:
+def checked_parameters(*, reaction_mass_mass, reaction_mass_inertia, table_mass, table_inertia, table_offset,
+                       springs, dashpots, oil_column_stiffness, oil_column_damping, gravity, sensors, limits,
+                       name) -> dict:
     """The arguments as plain floats, `ElementSet`, sensors and `Limits`, or a `FacilityError`."""
     masses = {label: _number(value, label, unit) for label, value, unit in
-              (("m1", m1, "kg"), ("I1", I1, "kg m^2"), ("m2", m2, "kg"), ("I2", I2, "kg m^2"))}
+              (("reaction_mass_mass", reaction_mass_mass, "kg"), ("reaction_mass_inertia", reaction_mass_inertia, "kg m^2"),
+               ("table_mass", table_mass, "kg"), ("table_inertia", table_inertia, "kg m^2"))}
     for label, value in masses.items():
         if not (math.isfinite(value) and value > 0):
             raise FacilityError(f"{_WHERE}: {label} = {value!r} must be finite and > 0")
@@ -32,9 +34,9 @@ def checked_parameters(*, m1, I1, m2, I2, table_offset, springs, dampers, actuat
         masses,
         table_offset=_point(table_offset, "table_offset"),
         springs=_elements(springs, "springs", "k [N/m]"),
-        dampers=_elements(dampers, "dampers", "c [N s/m]"),
-        actuator_stiffness=_number(actuator_stiffness, "actuator_stiffness", "N/m"),
-        actuator_damping=_number(actuator_damping, "actuator_damping", "N s/m"),
+        dashpots=_elements(dashpots, "dashpots", "c [N s/m]"),
+        oil_column_stiffness=_number(oil_column_stiffness, "oil_column_stiffness", "N/m"),
+        oil_column_damping=_number(oil_column_damping, "oil_column_damping", "N s/m"),
         gravity=_number(gravity, "gravity", "m/s^2"),
         sensors=_sensors(sensors),
         limits=_limits(limits),
