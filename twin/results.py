@@ -108,13 +108,14 @@ class Result:
     stats: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
-    def of_run(cls, facility, record, drive, *, scale, t, q, qd, qdd, actuator_force, equilibrium,
+    def of_run(cls, facility, record, drive_input, *, scale, t, q, qd, qdd, actuator_force, equilibrium,
                internal, energy=None, mechanical=None, stats, servo=None) -> "Result":
         """Assemble a Result from a run's histories, deriving the table, specimen, sensors and
         the energy audit (``energy``: the kernels' integrated powers, ``mechanical``: kinetic and
         gravity's potential energy at the samples, both None for histories that are not an
-        integration: no audit; ``servo``: the servo drive's `ServoHistory`)."""
-        ref = drive.reference
+        integration: no audit; ``servo``: the servo drive's `ServoHistory`). ``drive_input``: the
+        `twin.Drive` (or servo drive) the run was given; ``Result.drive`` keeps its kind."""
+        ref = drive_input.reference
         a, b = facility.table_offset
         slide = np.column_stack([q[:, SLIDE_INDEX], np.zeros_like(t)])
         slide_d = np.column_stack([qd[:, SLIDE_INDEX], np.zeros_like(t)])
@@ -134,7 +135,7 @@ class Result:
             moment = response.overturning_moment
         arrays = [np.array(v, dtype=float) for v in (t, q, qd, qdd, equilibrium, actuator_force)]
         return cls(
-            facility=facility, record_name=record.name, drive=drive.kind, scale=float(scale),
+            facility=facility, record_name=record.name, drive=drive_input.kind, scale=float(scale),
             t=arrays[0], q=arrays[1], qd=arrays[2], qdd=arrays[3], equilibrium=arrays[4],
             actuator_force=arrays[5],
             reference_acceleration=np.interp(t, ref.t, ref.acc, right=0.0),
