@@ -71,3 +71,12 @@ def test_sweep_arguments_are_checked():
         random_points({"scale": (1, 2)}, 0)
     runs = sweep(EUCENTRE, {"scale": [1.0]}, RECORD, channels=("nonsense",), progress=False, max_workers=1)
     assert "channel 'nonsense'" in runs.errors[0] and np.isnan(runs.maximum[0, 0])
+
+
+def test_the_study_functions_are_exported_beside_their_results():
+    from twin.analysis import sensitivity as sensitivity_module
+    from twin.analysis import sweep as sweep_module
+
+    assert twin.sensitivity is sensitivity_module.sensitivity and twin.Sensitivity is sensitivity_module.Sensitivity
+    assert twin.sweep is sweep_module.sweep and twin.Sweep is sweep_module.Sweep
+    assert {"sensitivity", "Sensitivity", "sweep", "Sweep"} <= set(twin.__all__)
