@@ -53,6 +53,8 @@ def test_frequency_response_of_a_facility_by_drive(eucentre):
         twin.frequency_response(eucentre, [0.0, 1.0], drive="stroke")
     with pytest.raises(ValueError, match=r"output= is for a facility"):
         twin.frequency_response(model, f, output="table_acceleration")
+    with pytest.raises(ValueError, match=r"dt= and stroke_rate_rms= are for a facility"):
+        twin.frequency_response(model, f, dt=0.01)
 
 
 @pytest.mark.parametrize("options", [dict(drive="stroke"), dict(drive="force"), dict(drive="servo"),

@@ -49,7 +49,8 @@ def simulate(facility, record: Record, drive: str = DEFAULT_DRIVE, scale: float 
     record : Record
         Ground acceleration the table must reproduce [m/s^2].
     drive : "stroke", "force" or "servo"
-        See `twin.drive`; "servo": the closed loop of `twin.servo` (the facility's ``[servo]``).
+        See `twin.drive`; "servo": the closed loop of `twin.servo` (the facility's ``[servo]``);
+        default `twin.drive.DEFAULT_DRIVE`.
     scale : float
         Factor on the record's acceleration [-].
     rtol : float

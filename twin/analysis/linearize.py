@@ -34,7 +34,7 @@ def linearize(facility, *, drive: str = DEFAULT_DRIVE, q=None, qd=None, actuator
     facility : Facility
     drive : "force", "stroke" or "servo"
         Input ``u = F`` [N], or ``u = (r [m], r' [m/s])`` (`twin.dynamics.linear`), or the
-        reference generator's signals (`twin.servo.loop`).
+        reference generator's signals (`twin.servo.loop`); default `twin.drive.DEFAULT_DRIVE`.
     q : (nv,), optional
         Operating point Q1, Q2 [m], Q3 [rad], Q4 [m], then the further joints' [m or rad];
         default `twin.static_equilibrium`.

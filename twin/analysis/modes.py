@@ -302,6 +302,9 @@ def frequency_response(system, frequency, outputs=None, *, drive: str = DEFAULT_
     if isinstance(system, LinearSystem):
         if output is not None:
             raise ValueError("frequency_response: output= is for a facility; give a LinearModel's outputs=")
+        if dt is not None or stroke_rate_rms != 0.0:
+            raise ValueError("frequency_response: dt= and stroke_rate_rms= are for a facility; a linear model is "
+                             "already sampled and linearised")
         if system.discrete:
             return _closed_loop_response(system, frequency, outputs)
         return _model_response(system, frequency, outputs)
