@@ -8,7 +8,7 @@ the bundled El Centro is skipped there, the bar is for other records) and a synt
 high-frequency record (`synthetic_high_frequency`: band-limited noise 5-40 Hz at 2 ms under a
 build-up/strong-motion/decay envelope, PGA 0.6 g). For each: the compensation's history, the
 final peak ratio, the largest growth of the error from one iteration to the next, the replay
-of ``.drive`` through `twin.simulate` with its default processing, and the wall time. The bar:
+of ``.drive_signal`` through `twin.simulate` with its default processing, and the wall time. The bar:
 NRMSE <= 0.05, peak ratio in [0.97, 1.03] within ``--iterations``, growth <= 10 %, replay
 reproducing, <= 30 s.
 """
@@ -37,10 +37,10 @@ def synthetic_high_frequency(*, dt=0.002, duration=20.0, band=(5.0, 40.0), pga=0
 
 def measure(facility, record, *, drive, iterations):
     started = time.perf_counter()
-    comp = twin.compensate(facility, record, drive=drive, iterations=iterations)
+    comp = twin.compensate(facility, record, drive=drive, max_iterations=iterations)
     elapsed = time.perf_counter() - started
     target = twin.reference_motion(record).acc
-    replay = twin.simulate(facility, comp.drive, drive=drive)
+    replay = twin.simulate(facility, comp.drive_signal, drive=drive)
     achieved = replay.table_acceleration[:, 0]
     h = comp.history
     growth = float(np.max(h[1:] / h[:-1], initial=0.0))

@@ -63,7 +63,7 @@ def simulate_output(runs):
             "record_duration_s": _f(runs.record.duration, 1),
             "stroke_peak_mm": _f(1e3 * stroke.peaks()["Q4"].abs, 0),
             "force_drive_q4_mm": _f(1e3 * runs.run("force").peaks()["Q4"].abs, 1),
-            "payload_t": _f(runs.eucentre.specimen.mass / 1e3, 0)}
+            "payload_t": _f(runs.eucentre.payload.mass / 1e3, 0)}
 
 
 def soil(runs):
@@ -88,8 +88,8 @@ def modes(runs):
     oil = next(m for m in found if m.name == "oil column")
     closed = {m.name: m for m in twin.modes(facility, drive="servo")}
     f = np.geomspace(1.0, 10.0, 200)
-    servo = np.abs(twin.frequency_response(facility, f, drive="servo", output="table_acceleration"))
-    stroke = np.abs(twin.frequency_response(facility, f, drive="stroke", output="table_acceleration"))
+    servo = twin.frequency_response(facility, f, drive="servo", output="table_acceleration").magnitude[:, 0]
+    stroke = twin.frequency_response(facility, f, drive="stroke", output="table_acceleration").magnitude[:, 0]
     return {"modes_table": "\n".join(rows), "oil_hz": _f(oil.frequency, 1), "oil_hz_3": _f(oil.frequency, 2),
             "oil_damping_pct": _f(100 * oil.damping_ratio, 1),
             "oil_uncoupled_hz": _f(math.sqrt(facility.oil_column_stiffness / facility.table_mass) / (2 * math.pi), 1),

@@ -43,7 +43,7 @@ def test_every_channel_of_a_run_is_its_history(runs, case):
         np.testing.assert_array_equal(channels["valve_command"][0], result.servo.command)
     if facility.structure is not None:
         last = len(facility.structure.joints)
-        np.testing.assert_array_equal(channels[f"floor_{last}_acc"][0], result.specimen.floor_acceleration[:, -1])
+        np.testing.assert_array_equal(channels[f"floor_{last}_acc"][0], result.specimen_response.floor_acceleration[:, -1])
         assert channels["specimen_moment"][1] == "N m"
 
 

@@ -50,7 +50,7 @@ def test_error_law_per_frequency_against_the_linear_frf(eucentre, excerpt, phase
     gain = 0.5
     model = identify_frf(eucentre, record.dt, drive="stroke", identification="linear", resolution=0.05)
     wrong = model.perturbed(phase=phase)
-    comp = compensate(eucentre, record, drive="stroke", identification=wrong, gain=gain, iterations=3, tol=0.0,
+    comp = compensate(eucentre, record, drive="stroke", identification=wrong, gain=gain, max_iterations=3, tol=0.0,
                       band=(0.2, 30.0), regularisation=0.0, min_coherence=0.0)
     # prediction from the FRFs alone: H / H_model = H_lin / (H_lin e^(i phase)) = e^(-i phase)
     predicted = abs(1 - gain * np.exp(-1j * math.radians(phase)))
@@ -77,15 +77,15 @@ def test_noise_identification_matches_the_sampled_linear_model(eucentre, drive):
     sampled = np.abs(noise.response[use] - h_lin) / np.abs(h_lin)
     assert sampled.max() < 0.05 and np.median(sampled) < 0.01
     # the continuous response alone (no hold, no aliases) misses by far more at 10 ms
-    raw = twin.frequency_response(eucentre, f[use], drive=drive, output="table_acceleration")
+    raw = twin.frequency_response(eucentre, f[use], drive=drive, output="table_acceleration")["table_acceleration"]
     continuous = np.abs(noise.response[use] - raw) / np.abs(raw)
     assert np.median(continuous) > 2 * np.median(sampled) and continuous.max() > 0.07
 
 
 def test_replay_reproduces_the_final_fidelity(eucentre, excerpt, tmp_path):
-    comp = compensate(eucentre, excerpt, drive="servo", iterations=3, tol=0.0)
+    comp = compensate(eucentre, excerpt, drive="servo", max_iterations=3, tol=0.0)
     assert comp.best == len(comp.history) - 1
-    drive = comp.drive
+    drive = comp.drive_signal
     np.testing.assert_allclose(baseline_correct(drive.acc, drive.dt), drive.acc, rtol=0, atol=1e-12 * drive.pga)
     target = twin.reference_motion(excerpt).acc
     np.testing.assert_array_equal(comp.target, target)
@@ -114,7 +114,7 @@ def synthetic_high_frequency():
 @pytest.mark.parametrize("which", ["el_centro", "synthetic"])
 def test_servo_meets_the_bar(eucentre, which):
     record = twin.el_centro() if which == "el_centro" else synthetic_high_frequency()
-    comp = twin.compensate(eucentre, record, drive="servo", iterations=8)
+    comp = twin.compensate(eucentre, record, drive="servo", max_iterations=8)
     h = comp.history
     assert np.all(h[1:] <= 1.10 * h[:-1])
     assert h[comp.best] <= 0.05 and h[comp.best] < 0.25 * h[0]
@@ -123,14 +123,14 @@ def test_servo_meets_the_bar(eucentre, which):
     peak = np.abs(result.table_acceleration[:, 0]).max() / np.abs(target).max()
     assert 0.97 <= peak <= 1.03
     assert comp.wall_time_s < 30
-    assert len(comp.trackings) == len(h) and len(comp.drives) == len(h)
+    assert len(comp.trackings) == len(h) and len(comp.drive_signals) == len(h)
 
 
 def test_stroke_beyond_the_limit_is_a_clear_error(eucentre, excerpt):
     needed = np.abs(twin.reference_motion(excerpt.scaled(8.0)).disp).max()
     assert needed > eucentre.limits.stroke
     with pytest.raises(CompensationError, match=r"stroke of .* beyond the facility's stroke limit 0\.5 m"):
-        compensate(eucentre, excerpt.scaled(8.0), drive="servo", iterations=1)
+        compensate(eucentre, excerpt.scaled(8.0), drive="servo", max_iterations=1)
 
 
 def test_the_drives_stroke_is_checked_too(eucentre, excerpt):
@@ -140,7 +140,7 @@ def test_the_drives_stroke_is_checked_too(eucentre, excerpt):
                          model.coherence)
     with pytest.raises(CompensationError, match="the drive of iteration 1 needs a stroke"):
         compensate(eucentre, excerpt.scaled(4.0), drive="stroke", identification=weak, gain=1.0,
-                   regularisation=0.0, iterations=2, tol=0.0)
+                   regularisation=0.0, max_iterations=2, tol=0.0)
 
 
 @pytest.mark.parametrize("options, message", [
@@ -173,13 +173,13 @@ def test_linear_identification_of_the_servo(eucentre, excerpt):
     # measured 5.8 % at most (near the 10-15 Hz peak: the seal friction and the orifice law make the loop
     # level-dependent, 2.5 % between 0.05 and 0.5 m/s^2 rms there), median 1 %
     assert use.sum() > 300 and relative.max() < 0.08 and np.median(relative) < 0.02
-    comp = compensate(eucentre, excerpt, drive="servo", identification="linear", iterations=4)
+    comp = compensate(eucentre, excerpt, drive="servo", identification="linear", max_iterations=4)
     assert comp.history[comp.best] <= 0.01 and np.all(comp.history[1:] < comp.history[:-1])
 
 
 def test_yielding_specimen_is_identified_at_low_level_and_says_so(eucentre, excerpt):
     frame = twin.specimens.read_specimen(twin.facility.bundled_model("specimens/three_storey_frame.toml"))
-    comp = compensate(eucentre.with_specimen(frame), excerpt, drive="servo", iterations=2, tol=0.0)
+    comp = compensate(eucentre.with_specimen(frame), excerpt, drive="servo", max_iterations=2, tol=0.0)
     assert "low level" in comp.note and "Bouc-Wen" in comp.note
     assert comp.frf.level == pytest.approx(0.1 * np.sqrt(np.mean(comp.target ** 2)))
     assert comp.history[-1] < 0.5 * comp.history[0]
@@ -190,7 +190,7 @@ def test_cli_writes_the_drive_history_and_plots(eucentre, excerpt, tmp_path, cap
 
     write_at2(excerpt, tmp_path / "record.AT2")
     out = tmp_path / "out"
-    code = main(["compensate", "--record", str(tmp_path / "record.AT2"), "--iterations", "3", "--out", str(out)])
+    code = main(["compensate", "--record", str(tmp_path / "record.AT2"), "--max-iterations", "3", "--out", str(out)])
     printed = capsys.readouterr().out
     assert code == 0 and "<- drive" in printed
     drive = twin.read_record(out / "drive.AT2")

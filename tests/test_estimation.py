@@ -293,7 +293,7 @@ def linear_problem():
     # the augmented matrix [[A h, B h, 0], [0, 0, I], [0, 0, 0]] gives e^(A h) and the input's
     # two integrals (its value at the start, its increment over the sample)
     lm = twin.linearize(f, drive="stroke")
-    d = est.drive
+    d = est.drive_input
     np.testing.assert_allclose(d.command, f.oil_column_stiffness * d.reference.disp
                                + f.oil_column_damping * d.reference.vel, rtol=1e-12, atol=1e-6)
     u = np.column_stack([d.reference.disp, d.reference.vel])

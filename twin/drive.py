@@ -28,9 +28,12 @@ import numpy as np
 from .force_elements import slide_force
 from .records import G, MAX_GROUND_ACCELERATION, Record, RecordError, ReferenceMotion, reference_motion
 
-__all__ = ["DRIVES", "Drive", "make_drive", "slide_force"]
+__all__ = ["DEFAULT_DRIVE", "DRIVES", "Drive", "make_drive", "slide_force"]
 
 DRIVES = ("force", "stroke", "servo")
+DEFAULT_DRIVE = "stroke"
+"""The drive every function and command takes by default: the open-loop stroke drive, which every
+facility has (no ``[servo]`` section needed)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,7 +73,7 @@ class Drive:
         return values[k] + (t - t0 - k * dt) * slopes[k]
 
 
-def make_drive(facility, record: Record, kind: str = "stroke", *, scale: float = 1.0,
+def make_drive(facility, record: Record, kind: str = DEFAULT_DRIVE, *, scale: float = 1.0,
                baseline: str | None = "polynomial"):
     """The drive of ``kind`` for ``record`` (acceleration scaled by ``scale`` [-]) on
     ``facility``: a `Drive`, or for "servo" a `twin.servo.ServoDrive` (the facility's

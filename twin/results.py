@@ -17,7 +17,7 @@ import numpy as np
 
 from .channels import channels as channel_registry
 from .coordinates import COORDINATES, SLIDE_INDEX, TABLE_JOINT, coordinates
-from .energy import EnergyAudit, energy_audit
+from .energy import NO_AUDIT, EnergyAudit, energy_audit
 from .facility import Facility
 from .files import write_atomic, write_together
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
@@ -79,9 +79,10 @@ class Result:
         plate point [N m], counter-clockwise (the specimen's overturning moment is its negative):
         the rigid payload's, or the flexible specimen's (`SpecimenResponse`); zero without either
     sensors : name -> SensorHistory, world-frame velocity [m/s] and acceleration [m/s^2]
-    energy : EnergyAudit, the run's energy balance (`twin.energy`)
-    specimen : SpecimenResponse of the facility's flexible specimen (`twin.specimens`), None
-        with a rigid payload
+    energy : EnergyAudit, the run's energy balance (`twin.energy`); None for a Result that is
+        not an integration (an estimate's states: `twin.energy.NO_AUDIT`)
+    specimen_response : SpecimenResponse of the facility's flexible specimen (`twin.specimens`),
+        None with a rigid payload (``specimen``: its deprecated name)
     servo : ServoHistory of the servo drive (`twin.servo`: valve command and opening, chamber
         pressures, flows), None with the open-loop drives
     stats : integrator figures (rhs evaluations, wall time [s], tolerances)
@@ -103,25 +104,27 @@ class Result:
     overturning_moment: np.ndarray = field(repr=False)
     sensors: Mapping[str, SensorHistory] = field(repr=False)
     internal: np.ndarray = field(repr=False)
-    energy: EnergyAudit = field(repr=False)
-    specimen: SpecimenResponse | None = field(default=None, repr=False)
+    energy: EnergyAudit | None = field(repr=False)
+    specimen_response: SpecimenResponse | None = field(default=None, repr=False)
     servo: ServoHistory | None = field(default=None, repr=False)
     stats: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
-    def of_run(cls, facility, record, drive, *, scale, t, q, qd, qdd, actuator_force, equilibrium,
-               internal, energy, mechanical, stats, servo=None) -> "Result":
+    def of_run(cls, facility, record, drive_input, *, scale, t, q, qd, qdd, actuator_force, equilibrium,
+               internal, energy=None, mechanical=None, stats, servo=None) -> "Result":
         """Assemble a Result from a run's histories, deriving the table, specimen, sensors and
         the energy audit (``energy``: the kernels' integrated powers, ``mechanical``: kinetic and
-        gravity's potential energy at the samples; ``servo``: the servo drive's `ServoHistory`)."""
-        ref = drive.reference
+        gravity's potential energy at the samples, both None for histories that are not an
+        integration: no audit; ``servo``: the servo drive's `ServoHistory`). ``drive_input``: the
+        `twin.Drive` (or servo drive) the run was given; ``Result.drive`` keeps its kind."""
+        ref = drive_input.reference
         a, b = facility.table_offset
         slide = np.column_stack([q[:, SLIDE_INDEX], np.zeros_like(t)])
         slide_d = np.column_stack([qd[:, SLIDE_INDEX], np.zeros_like(t)])
         slide_dd = np.column_stack([qdd[:, SLIDE_INDEX], np.zeros_like(t)])
         _, _, table_acc = point_kinematics(q, qd, qdd, slide + (a, b), slide_d, slide_dd)
         moment = np.zeros_like(t)
-        specimen = facility.specimen
+        specimen = facility.payload
         if specimen is not None:
             joint = facility.model.jointPlacements[TABLE_JOINT].translation[:2]
             com, _, com_acc = point_kinematics(q, qd, qdd, slide + joint + specimen.centre_of_mass,
@@ -134,7 +137,7 @@ class Result:
             moment = response.overturning_moment
         arrays = [np.array(v, dtype=float) for v in (t, q, qd, qdd, equilibrium, actuator_force)]
         return cls(
-            facility=facility, record_name=record.name, drive=drive.kind, scale=float(scale),
+            facility=facility, record_name=record.name, drive=drive_input.kind, scale=float(scale),
             t=arrays[0], q=arrays[1], qd=arrays[2], qdd=arrays[3], equilibrium=arrays[4],
             actuator_force=arrays[5],
             reference_acceleration=np.interp(t, ref.t, ref.acc, right=0.0),
@@ -142,11 +145,20 @@ class Result:
             table_acceleration=table_acc, overturning_moment=moment,
             sensors=MappingProxyType(sensor_histories(facility, q, qd, qdd)),
             internal=np.array(internal, dtype=float),
-            energy=energy_audit(facility, arrays[1], energy, np.asarray(mechanical), stats["rtol"]),
-            specimen=response,
+            energy=None if energy is None else energy_audit(facility, arrays[1], energy, np.asarray(mechanical),
+                                                            stats["rtol"]),
+            specimen_response=response,
             servo=servo,
             stats=MappingProxyType(dict(stats)),
         )
+
+    @property
+    def specimen(self) -> SpecimenResponse | None:
+        """Deprecated name of `specimen_response` (a DeprecationWarning)."""
+        import warnings
+
+        warnings.warn("Result.specimen is deprecated; use Result.specimen_response", DeprecationWarning, stacklevel=2)
+        return self.specimen_response
 
     # --- channels ---------------------------------------------------------------------------
     def channels(self) -> dict:
@@ -169,7 +181,7 @@ class Result:
         if group == "servo":
             return getattr(self.servo, keys[0])
         attribute, column = keys
-        values = getattr(self.specimen if group == "specimen" else self, attribute)
+        values = getattr(self.specimen_response if group == "specimen" else self, attribute)
         return values if column is None else values[:, column]
 
     def peaks(self) -> dict:
@@ -229,7 +241,7 @@ class Result:
             "peaks": {name: {"max": p.max, "min": p.min, "unit": p.unit} for name, p in self.peaks().items()},
             "limits": [{"name": c.name, "demand": c.demand, "capacity": c.capacity, "unit": c.unit,
                         "passed": c.passed, "margin": c.margin} for c in self.limit_checks()],
-            "energy": self.energy.summary(),
+            "energy": NO_AUDIT if self.energy is None else self.energy.summary(),
             "stats": dict(self.stats),
         }
 

@@ -26,7 +26,7 @@ practised"). `compensate` does it on the twin:
 **The drive is a real artefact.** `twin.simulate` turns any record into its reference motion by
 `twin.records.baseline_correct` (the default ``baseline="polynomial"``), a linear projection,
 idempotent to round-off. Each drive is projected by it before it runs, so it is its own
-reference motion: ``twin.simulate(facility, comp.drive, drive=...)`` with the default processing
+reference motion: ``twin.simulate(facility, comp.drive_signal, drive=...)`` with the default processing
 (or with ``baseline=None``) replays exactly the run that gave the final error. The iterations
 run through that very call.
 
@@ -44,7 +44,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..drive import DRIVES
+from ..drive import DEFAULT_DRIVE, DRIVES
+from ..errors import renamed_keywords
 from ..dynamics import SLIDE_INDEX
 from ..records import Record, baseline_correct, reference_motion
 from ..simulation import simulate
@@ -119,25 +120,25 @@ class IdentifiedFRF:
 class Compensation:
     """The outcome of `compensate`.
 
-    drive : `twin.Record`, the signal to give in place of the record (that of the run with the
+    drive_signal : `twin.Record`, the signal to give in place of the record (that of the run with the
     least error: the last one when the error fell throughout, the record itself when no iteration
     beat it; invariant under the default processing of
     `twin.simulate`); target : (n,) the table acceleration aimed at, ``reference_motion(record).acc``
     [m/s^2]; history : (k + 1,) NRMSE of the table acceleration against the target, the first the
     uncompensated run, then one per iteration [-]; peak_ratios : (k + 1,) max|achieved| / max|target|
-    [-]; trackings : the `twin.Tracking` of each run against the target; drives : the drive of each
+    [-]; trackings : the `twin.Tracking` of each run against the target; drive_signals : the drive signal of each
     run (the first the target itself); frf : the `IdentifiedFRF` used; result : the `twin.Result`
-    of the run under `drive`; best : index of `drive` in the history; gain, regularisation, band
+    of the run under `drive_signal`; best : index of `drive_signal` in the history; gain, regularisation, band
     [Hz], min_coherence : the settings; converged : whether the error reached ``tol``; note : how
     it was identified and what that implies; wall_time_s : the whole compensation [s].
     """
 
-    drive: Record
+    drive_signal: Record
     target: np.ndarray
     history: np.ndarray
     peak_ratios: np.ndarray
     trackings: tuple
-    drives: tuple
+    drive_signals: tuple
     frf: IdentifiedFRF
     result: object
     best: int
@@ -159,7 +160,7 @@ class Compensation:
 
     @property
     def final(self) -> Tracking:
-        """The tracking of the run under `drive`."""
+        """The tracking of the run under `drive_signal`."""
         return self.trackings[self.best]
 
     def history_table(self) -> str:
@@ -236,7 +237,7 @@ def h1_estimate(x, y, dt: float, *, resolution: float = 0.1) -> tuple:
     return f, h, np.clip(coherence.real, 0.0, 1.0)
 
 
-def identify_frf(facility, dt: float, *, drive: str = "servo", identification: str = "noise",
+def identify_frf(facility, dt: float, *, drive: str = DEFAULT_DRIVE, identification: str = "noise",
                  band: tuple = (0.2, 40.0), level: float = 0.3, duration: float = 120.0,
                  resolution: float = 0.1, seed: int = 0) -> IdentifiedFRF:
     """The FRF from the drive's acceleration to the table's on ``facility`` under ``drive``, at the
@@ -288,11 +289,11 @@ def inverse_filter(frf: IdentifiedFRF, frequency, *, band: tuple, regularisation
 # --------------------------------------------------------------------------- the iteration
 
 
-def compensate(facility, record: Record, *, drive: str = "servo", iterations: int = 8, tol: float = 0.01,
+def compensate(facility, record: Record, *, drive: str = DEFAULT_DRIVE, max_iterations: int = 8, tol: float = 0.01,
                gain: float = 0.8, regularisation: float = 0.05, band: tuple | None = None,
                identification="noise", min_coherence: float = 0.8, reidentify: bool = False,
                noise_level: float = 0.1, noise_duration: float = 240.0, resolution: float = 0.05,
-               start: str = "record", seed: int = 0) -> Compensation:
+               start: str = "record", seed: int = 0, **deprecated) -> Compensation:
     """Iterate the drive signal of ``record`` on ``facility`` until the table reproduces it.
 
     Parameters
@@ -302,9 +303,9 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
     record : Record
         The ground motion the table must reproduce; the target is
         ``twin.reference_motion(record).acc``.
-    drive : "servo", "stroke" or "force"
-        The drive of every run (`twin.simulate`).
-    iterations : int
+    drive : "stroke", "servo" or "force"
+        The drive of every run (`twin.simulate`; default `twin.drive.DEFAULT_DRIVE`).
+    max_iterations : int
         Compensated runs at most (>= 1), after the uncompensated one.
     tol : float
         Stop when the normalised RMS error reaches it [-] (0: run every iteration).
@@ -352,6 +353,8 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
         A bad argument (named in the message).
     """
     started = time.perf_counter()
+    iterations = renamed_keywords("compensate", deprecated, {"iterations": "max_iterations"}).get(
+        "max_iterations", max_iterations)
     settings = _check_arguments(facility, record, drive, iterations, tol, gain, regularisation, band,
                                 identification, min_coherence, noise_level, noise_duration, resolution)
     if start not in ("record", "inverse"):
@@ -411,8 +414,8 @@ def compensate(facility, record: Record, *, drive: str = "servo", iterations: in
     best = int(np.argmin(history))  # the uncompensated run when no iteration beat it
     note = _note(facility, frf, drive, reidentify)
     return Compensation(
-        drive=_named_drive(drives[best], record, best), target=target, history=history,
-        peak_ratios=np.array([t.peak_ratio for t in trackings]), trackings=tuple(trackings), drives=tuple(drives),
+        drive_signal=_named_drive(drives[best], record, best), target=target, history=history,
+        peak_ratios=np.array([t.peak_ratio for t in trackings]), trackings=tuple(trackings), drive_signals=tuple(drives),
         frf=frf, result=results[best], best=best, drive_kind=drive, gain=float(gain),
         regularisation=float(regularisation), band=tuple(float(b) for b in band),
         min_coherence=float(min_coherence), tol=float(tol), converged=bool(history[best] <= tol), note=note,
@@ -490,7 +493,7 @@ def _check_arguments(facility, record, drive, iterations, tol, gain, regularisat
         raise ValueError(f"compensate: drive = 'servo': {facility.name} has no [servo] section (actuator, valve and "
                          "controller); use drive='stroke' or 'force', or give the facility a twin.Servo")
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
-        raise ValueError(f"compensate: iterations = {iterations!r} must be an integer >= 1")
+        raise ValueError(f"compensate: max_iterations = {iterations!r} must be an integer >= 1")
     _number(tol, "tol", low=0.0)
     _number(gain, "gain", low=0.0, high=2.0, low_open=True, high_open=True)
     _number(regularisation, "regularisation", low=0.0)

@@ -10,7 +10,7 @@ import scipy.linalg
 
 from ..channels import channels as channel_registry
 from ..dynamics.equilibrium import static_equilibrium
-from ..drive import Drive, make_drive, slide_force
+from ..drive import DEFAULT_DRIVE, Drive, make_drive, slide_force
 from ..dynamics import SLIDE_INDEX, Dynamics
 from ..kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
 from ..kernels.compiled import load
@@ -115,7 +115,7 @@ class Estimator:
         filter's scaling of the slide, `twin.Result`'s reference channels).
     """
 
-    def __init__(self, facility, parameters, *, drive: str = "stroke", record=None, noise=None,
+    def __init__(self, facility, parameters, *, drive: str = DEFAULT_DRIVE, record=None, noise=None,
                  process_noise=None, disturbance=None, rtol: float = 1e-6, scale: float = 1.0,
                  t0: float | None = None, input: str = "drive", force=None, force_upsampling: int = FORCE_UPSAMPLING):
         if record is None:
@@ -164,13 +164,13 @@ class Estimator:
             reference = make_drive(facility, record, "force", scale=scale).reference
             force_t = np.asarray(force[0], dtype=float)
             self.force_dt = float(force_t[1] - force_t[0])
-            self.drive = measured_force_drive(force_t, force[1], reference=reference, upsampling=force_upsampling)
+            self.drive_input = measured_force_drive(force_t, force[1], reference=reference, upsampling=force_upsampling)
             kind = "force"
         else:
             self.model = facility
-            self.drive = make_drive(facility, record, drive, scale=scale)
+            self.drive_input = make_drive(facility, record, drive, scale=scale)
             kind = drive
-        self.kernel = CompiledKernel(self.model, self.drive, self.q_eq)
+        self.kernel = CompiledKernel(self.model, self.drive_input, self.q_eq)
         self._k = self.kernel._kernel
         self.layout = StateLayout.of(self.model, kind)
         nv = self.nv = facility.model.nv
@@ -179,7 +179,7 @@ class Estimator:
         self.soil = SoilMap(facility)
         self._index = [SOIL_ORDER.index(n) for n in self.names]
         self._base = np.array([SOIL_START.get(n, 1.0) for n in SOIL_ORDER])
-        t_start = float(self.drive.t[0] if t0 is None else t0)
+        t_start = float(self.drive_input.t[0] if t0 is None else t0)
         first, last = record_span(record)
         if not first <= t_start <= last:
             raise ValueError(f"Estimator: t0 = {t_start:g} s is outside the record's span {first:.1f}-{last:.1f} s "
@@ -213,7 +213,7 @@ class Estimator:
         self._d = slice(2 * nv + self.p, self.n)
         # scaling of the filter's coordinates (conditioning only): reaction mass ~0.1 mm, 10 urad,
         # the slide the reference stroke's RMS, rates x 2 pi 5 Hz, parameters 1
-        stroke = max(float(np.sqrt(np.mean(self.drive.reference.disp ** 2))), 1e-3)
+        stroke = max(float(np.sqrt(np.mean(self.drive_input.reference.disp ** 2))), 1e-3)
         position = np.full(nv, 1e-4)
         position[2] = 1e-5
         position[SLIDE_INDEX] = stroke
@@ -339,13 +339,13 @@ class Estimator:
         self.mean, self.cov, self.t = mean, 0.5 * (cov + cov.T), t
 
     def _substeps(self, a, b):
-        t = self.drive.t
+        t = self.drive_input.t
         inner = t[(t > a + 1e-9 * self.drive_dt) & (t < b - 1e-9 * self.drive_dt)]
         return np.concatenate([[a], inner, [b]])
 
     @property
     def drive_dt(self) -> float:
-        return float(self.drive.t[1] - self.drive.t[0])
+        return float(self.drive_input.t[1] - self.drive_input.t[0])
 
     def predicted_channels(self, t: float, X, names) -> np.ndarray:
         """The channels ``names`` (N x m) at ``t`` of the filter points X (N x n, unscaled)."""
@@ -412,7 +412,7 @@ class Estimator:
                 v = qdd[:, where]
             else:  # the actuator's force
                 f = self.model
-                v = slide_force(self.drive.command_at(float(t)), q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
+                v = slide_force(self.drive_input.command_at(float(t)), q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX],
                                 f.oil_column_stiffness, f.oil_column_damping)
             out[:, j] = v
         return out

@@ -184,11 +184,10 @@ def assemble(est: Estimator, data: Measurements, names, states: StateHistory, fa
     qd = z[:, nv:2 * nv]
     variant = soil_variant(facility, {n: v for n, v in zip(est.names, values[0, est._index].tolist())})
     f = est.model  # the oil column is inside the command when the measured force is the input
-    command = np.array([est.drive.command_at(tk) for tk in t.tolist()])
+    command = np.array([est.drive_input.command_at(tk) for tk in t.tolist()])
     force = slide_force(command, q[:, SLIDE_INDEX], qd[:, SLIDE_INDEX], f.oil_column_stiffness, f.oil_column_damping)
-    result = Result.of_run(variant, record, est.drive, scale=1.0, t=t, q=q, qd=qd, qdd=qdd, actuator_force=force,
-                           equilibrium=equilibrium, internal=np.zeros((t.size, 0)), energy=np.zeros((t.size, 9)),
-                           mechanical=np.zeros((t.size, 2)),
+    result = Result.of_run(variant, record, est.drive_input, scale=1.0, t=t, q=q, qd=qd, qdd=qdd, actuator_force=force,
+                           equilibrium=equilibrium, internal=np.zeros((t.size, 0)),
                            stats={"rtol": est.rtol, "kernel": "compiled", "estimated": True})
     innovations = {n: np.full(t.size, np.nan) for n in names}
     nis = np.full(t.size, np.nan)

@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 
+from ..drive import DEFAULT_DRIVE
 from ..channels import channels as channel_registry
 from ..measurements import Measurements
 from .filter import Estimator, record_span
@@ -26,7 +27,7 @@ __all__ = ["estimate"]
 
 
 def estimate(facility, record, measurements: Measurements, parameters=("horizontal_stiffness", "vertical_stiffness",
-             "horizontal_damping", "vertical_damping"), drive: str = "stroke", *, noise=None, process_noise=None,
+             "horizontal_damping", "vertical_damping"), drive: str = DEFAULT_DRIVE, *, noise=None, process_noise=None,
              channels=None, smoother: bool = True, rtol: float = 1e-6, scale: float = 1.0,
              tune: bool = True, disturbance=None, rematch_noise: bool = False, input: str = "drive",
              force_upsampling: int = FORCE_UPSAMPLING) -> Estimate:

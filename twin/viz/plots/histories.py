@@ -279,7 +279,7 @@ def save_run_plots(result, out_dir, *, dpi: int = 110) -> list[Path]:
     figures = {"coordinates": coordinates_figure(result), "actuator": actuator_figure(result),
                "sensors": sensors_figure(result), "table_motion": table_motion_figure(result),
                "spectra": spectra_figure(result)}
-    if result.specimen is not None:
+    if result.specimen_response is not None:
         figures.update(specimen=specimen_figure(result), hysteresis=hysteresis_figure(result))
     if result.servo is not None:
         figures["servo"] = servo_figure(result)
@@ -287,7 +287,7 @@ def save_run_plots(result, out_dir, *, dpi: int = 110) -> list[Path]:
 
 
 def _specimen(result, where: str):
-    if result.specimen is None:
+    if result.specimen_response is None:
         raise ValueError(f"{where}: the run of {result.facility.name} has no flexible specimen "
-                         "(result.specimen is None; see twin.Facility.with_specimen)")
-    return result.specimen
+                         "(result.specimen_response is None; see twin.Facility.with_specimen)")
+    return result.specimen_response
