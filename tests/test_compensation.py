@@ -144,7 +144,7 @@ def test_the_drives_stroke_is_checked_too(eucentre, excerpt):
 
 
 @pytest.mark.parametrize("options, message", [
-    ({"iterations": 0}, "iterations"), ({"gain": 2.5}, "gain"), ({"gain": 0.0}, "gain"),
+    ({"max_iterations": 0}, "max_iterations"), ({"gain": 2.5}, "gain"), ({"gain": 0.0}, "gain"),
     ({"regularisation": -1.0}, "regularisation"), ({"band": (10.0, 5.0)}, "band"),
     ({"band": (0.0, 1000.0)}, "band"), ({"band": "wide"}, "band"), ({"drive": "hydraulic"}, "drive"),
     ({"identification": "magic"}, "identification"), ({"min_coherence": 1.5}, "min_coherence"),
@@ -196,7 +196,7 @@ def test_cli_writes_the_drive_history_and_plots(eucentre, excerpt, tmp_path, cap
     drive = twin.read_record(out / "drive.AT2")
     history = np.loadtxt(out / "history.csv", delimiter=",", skiprows=1)
     assert history.shape[1] == 3 and history[0, 1] > 0.05 and history[-1, 1] <= 0.01
-    replay = twin.simulate(eucentre, drive, drive="servo")
+    replay = twin.simulate(eucentre, drive)  # the CLI's default drive is the library's
     target = twin.reference_motion(excerpt).acc
     achieved = replay.table_acceleration[:, 0]
     nrmse = np.sqrt(np.mean((achieved - target) ** 2)) / np.sqrt(np.mean(target ** 2))
@@ -211,3 +211,8 @@ def test_cli_bad_input_exits_2(tmp_path, capsys):
     assert main(["compensate", "--scale", "8", "--out", str(tmp_path / "o"), "--no-plots"]) == 2
     assert "stroke limit" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_old_budget_name_still_works_with_a_warning(eucentre, excerpt):
+    with pytest.warns(DeprecationWarning, match="use max_iterations="), pytest.raises(ValueError, match="max_iterations"):
+        compensate(eucentre, excerpt, iterations=0)

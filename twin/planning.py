@@ -20,6 +20,7 @@ from .drive import DEFAULT_DRIVE
 from .errors import renamed_keywords
 from .facility import Facility
 from .records import reference_motion
+from .results import LimitCheck
 from .sensors import point_kinematics
 from .simulation import simulate
 from .specimens import RigidBlock, facility_with_payload
@@ -43,25 +44,8 @@ def actuator_force_scale(facility: Facility, record, force, *, baseline="polynom
     return float(force / (facility.table_mass * np.abs(reference.acc).max()))
 
 
-@dataclass(frozen=True)
-class Demand:
-    """A predicted peak; ``capacity`` None where the facility states no limit.
-
-    passed and margin (``1 - demand / capacity``) are None without a capacity.
-    """
-
-    name: str
-    demand: float
-    capacity: float | None
-    unit: str
-
-    @property
-    def passed(self) -> bool | None:
-        return None if self.capacity is None else self.demand <= self.capacity
-
-    @property
-    def margin(self) -> float | None:
-        return None if self.capacity is None else 1.0 - self.demand / self.capacity
+# A predicted peak: a `twin.LimitCheck`, its capacity None where the facility states no limit.
+Demand = LimitCheck
 
 
 @dataclass(frozen=True)
@@ -113,20 +97,20 @@ SPECIMEN_LIMITS = {"drift": "m", "floor_acceleration": "m/s^2"}
 
 
 def _demands(result, specimen_limits=None) -> list:
-    demands = [Demand(c.name, c.demand, c.capacity, c.unit) for c in result.limit_checks()]
+    demands = list(result.limit_checks())
     if result.specimen_response is not None:
         limits = specimen_limits or {}
         s = result.specimen_response
         for i in range(s.drift.shape[1]):
-            demands.append(Demand(f"storey {i + 1} drift", float(np.abs(s.drift[:, i]).max()), limits.get("drift"), "m"))
-            demands.append(Demand(f"floor {i + 1} acceleration", float(np.abs(s.floor_acceleration[:, i]).max()),
-                                  limits.get("floor_acceleration"), "m/s^2"))
+            demands.append(LimitCheck(f"storey {i + 1} drift", float(np.abs(s.drift[:, i]).max()), limits.get("drift"), "m"))
+            demands.append(LimitCheck(f"floor {i + 1} acceleration", float(np.abs(s.floor_acceleration[:, i]).max()),
+                                      limits.get("floor_acceleration"), "m/s^2"))
     points = [(0.0, 0.0)] + [s.position for s in result.facility.sensors.values()]
     _, vel, acc = zip(*(point_kinematics(result.q, result.qd, result.qdd, p) for p in points))
     for kind, histories, unit in (("acceleration", acc, "m/s^2"), ("velocity", vel, "m/s")):
         for axis, label in ((0, "horizontal"), (1, "vertical")):
             peak = max(float(np.abs(h[:, axis]).max()) for h in histories)
-            demands.append(Demand(f"reaction mass {kind[:3]}. {label[:5]}.", peak, None, unit))
+            demands.append(LimitCheck(f"reaction mass {kind[:3]}. {label[:5]}.", peak, None, unit))
     return demands
 
 

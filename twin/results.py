@@ -16,9 +16,10 @@ from typing import Mapping
 import numpy as np
 
 from .channels import channels as channel_registry
-from .coordinates import COORDINATES, SLIDE_INDEX, TABLE_JOINT, coordinates
+from .coordinates import COORDINATES, ROTATION_INDEX, SLIDE_INDEX, TABLE_JOINT, coordinates
 from .energy import NO_AUDIT, EnergyAudit, energy_audit
 from .facility import Facility
+from .facility.values import LIMIT_UNITS
 from .files import write_atomic, write_together
 from .sensors import SensorHistory, moment_about, point_kinematics, sensor_histories
 from .servo.history import ServoHistory
@@ -42,20 +43,22 @@ class Peak:
 
 @dataclass(frozen=True)
 class LimitCheck:
-    """A demand against a capacity; ``margin = 1 - demand / capacity`` (negative: exceeded)."""
+    """A demand against a capacity in ``unit``; ``margin = 1 - demand / capacity`` (negative:
+    exceeded). ``capacity`` None: a predicted peak no limit applies to (`twin.plan`'s
+    neighbourhood figures), whose ``passed`` and ``margin`` are None."""
 
     name: str
     demand: float
-    capacity: float
+    capacity: float | None
     unit: str
 
     @property
-    def passed(self) -> bool:
-        return self.demand <= self.capacity
+    def passed(self) -> bool | None:
+        return None if self.capacity is None else self.demand <= self.capacity
 
     @property
-    def margin(self) -> float:
-        return 1.0 - self.demand / self.capacity
+    def margin(self) -> float | None:
+        return None if self.capacity is None else 1.0 - self.demand / self.capacity
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,7 +133,7 @@ class Result:
             com, _, com_acc = point_kinematics(q, qd, qdd, slide + joint + specimen.centre_of_mass,
                                                slide_d, slide_dd)
             plate = point_kinematics(q, qd, qdd, slide + joint + specimen.plate_point)[0]
-            moment = moment_about(com - plate, specimen.mass, specimen.inertia, com_acc, qdd[:, 2],
+            moment = moment_about(com - plate, specimen.mass, specimen.inertia, com_acc, qdd[:, ROTATION_INDEX],
                                   facility.gravity)
         response = None if facility.structure is None else specimen_response(facility, q, qd, qdd, internal)
         if response is not None:
@@ -195,13 +198,12 @@ class Result:
         mid-pressure against half the supply-return range (a chamber reaching supply or
         return), both over every controller tick."""
         limits = self.facility.limits
-        demands = (("stroke", np.abs(self.q[:, SLIDE_INDEX]).max(), "m"),
-                   ("velocity", np.abs(self.qd[:, SLIDE_INDEX]).max(), "m/s"),
-                   ("acceleration", np.abs(self.table_acceleration[:, 0]).max(), "m/s^2"),
-                   ("actuator_force", np.abs(self.actuator_force).max(), "N"),
-                   ("overturning_moment", np.abs(self.overturning_moment).max(), "N m"))
-        checks = [LimitCheck(name, float(demand), getattr(limits, name), unit)
-                  for name, demand, unit in demands if getattr(limits, name) is not None]
+        demands = {"stroke": np.abs(self.q[:, SLIDE_INDEX]).max(), "velocity": np.abs(self.qd[:, SLIDE_INDEX]).max(),
+                   "acceleration": np.abs(self.table_acceleration[:, 0]).max(),
+                   "actuator_force": np.abs(self.actuator_force).max(),
+                   "overturning_moment": np.abs(self.overturning_moment).max()}
+        checks = [LimitCheck(name, float(demands[name]), getattr(limits, name), unit)
+                  for name, unit in LIMIT_UNITS.items() if getattr(limits, name) is not None]
         if self.servo is not None:
             servo, history = self.facility.servo, self.servo
             middle, half_range = servo.pressure_range()

@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ..coordinates import REACTION_MASS_JOINT, SLIDE_INDEX, TABLE_JOINT
+from ..coordinates import REACTION_MASS_JOINT, ROTATION_INDEX, SLIDE_INDEX, TABLE_JOINT
 
 from ..force_elements import slide_force, soil_dissipation, soil_wrench
 
@@ -125,13 +125,13 @@ class Dynamics:
         world-frame components like Q.
         """
         q = np.asarray(q, dtype=float)
-        c, s = math.cos(q[2]), math.sin(q[2])
+        c, s = math.cos(q[ROTATION_INDEX]), math.sin(q[ROTATION_INDEX])
         fx, fy, mz = soil_wrench(self._springs, self._dashpots, q[0], q[1], c, s, 0.0, 0.0, 0.0)
         weight = pin.computeGeneralizedGravity(self.model, self.data, pinocchio_configuration(q))
         gx, gy = to_world(c, s, weight[0], weight[1])
         forces = -weight
         forces[:3] = (fx - gx, fy - gy, mz - weight[2])
-        forces[SLIDE_INDEX] += slide_force(actuator_force, q[3], 0.0, self._k4, self._d4)
+        forces[SLIDE_INDEX] += slide_force(actuator_force, q[SLIDE_INDEX], 0.0, self._k4, self._d4)
         if external is not None:
             forces += external
         return forces

@@ -366,7 +366,7 @@ def _point_rows(q, qd, qdd, p, riding):
     moves along the slide axis by the sum of the coordinates ``riding`` (the slide's, a
     storey's), ``p' = (sum of their rates, 0)``: the kinematics of `twin.sensors.point_kinematics`."""
     nv = len(q)
-    th, w, wd = q[2], qd[2], qdd[2]
+    th, w, wd = q[ROTATION_INDEX], qd[ROTATION_INDEX], qdd[ROTATION_INDEX]
     c, s = math.cos(th), math.sin(th)
     R = np.array([[c, -s], [s, c]])
     J = _QUARTER_TURN

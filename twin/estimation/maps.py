@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..force_elements.soil_parameters import SOIL_PARAMETERS, vertical_elements
+from ..force_elements.soil_parameters import SOIL_PARAMETERS, TiltBasis, tilt_basis, tilt_gain
 from ..force_elements import ElementSet, linear_sums
 
 __all__ = ["ESTIMATED_PARAMETERS", "SOIL_ORDER", "SOIL_START", "EquilibriumMap", "SoilMap"]
@@ -21,14 +21,12 @@ SOIL_START = {"stiffness_tilt": 0.0, "damping_tilt": 0.0}
 
 
 class _Basis(NamedTuple):
-    """One element set's three basis sums (10,) each and the vertical elements' coefficients'
-    total and first moment (over x / max|x|)."""
+    """One element set's three basis sums (10,) each and its `TiltBasis`."""
 
     horizontal: np.ndarray
     vertical: np.ndarray
     vertical_tilt: np.ndarray
-    total: float
-    first: float
+    tilt: TiltBasis
 
     @property
     def sums(self) -> np.ndarray:
@@ -49,19 +47,15 @@ class SoilMap:
 
     @staticmethod
     def _basis(elements: ElementSet) -> _Basis:
-        vertical = vertical_elements(elements)
-        k = elements.coefficient
-        x = elements.position[:, 0]
-        shape = np.where(vertical, x / max(np.abs(x[vertical]).max(), 1e-300), 0.0) if vertical.any() else 0 * x
-        H, V0, V1 = (linear_sums(elements, w) for w in ((~vertical).astype(float), vertical.astype(float),
-                                                         vertical * shape))
-        return _Basis(H, V0, V1, float(k[vertical].sum()), float((k * vertical * shape).sum()))
+        tilt = tilt_basis(elements)
+        H, V0, V1 = (linear_sums(elements, w) for w in ((~tilt.vertical).astype(float), tilt.vertical.astype(float),
+                                                         tilt.position))
+        return _Basis(H, V0, V1, tilt)
 
     @staticmethod
     def _coefficients(basis, h, v, tilt):
-        """The basis sets' coefficients (N x 3): ``h``, ``v g(t)``, ``v g(t) t``."""
-        total, first = basis.total, basis.first
-        g = total / (total + tilt * first) if total > 0 else np.ones_like(v)
+        """The basis sets' coefficients (N x 3): ``h``, ``v g(t)``, ``v g(t) t`` (`tilt_gain`)."""
+        g = tilt_gain(basis.tilt, tilt) * np.ones_like(v)
         return np.column_stack([h, v * g, v * g * tilt])
 
     def spring_coefficients(self, values: np.ndarray) -> np.ndarray:

@@ -6,13 +6,14 @@ and the estimator all read them here.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 import numpy as np
 
 from .soil import ElementSet
 
-__all__ = ["SOIL_PARAMETERS", "SOIL_PARAMETER_RANGES", "soil_variant", "vertical_elements"]
+__all__ = ["SOIL_PARAMETERS", "SOIL_PARAMETER_RANGES", "TiltBasis", "soil_variant", "tilt_basis", "tilt_gain",
+           "vertical_elements"]
 
 SOIL_PARAMETERS = {
     "horizontal_stiffness": "factor on every horizontal spring's stiffness [-]",
@@ -65,14 +66,36 @@ def vertical_elements(elements: ElementSet) -> np.ndarray:
     return np.abs(np.sin(elements.angle)) > np.abs(np.cos(elements.angle))
 
 
+class TiltBasis(NamedTuple):
+    """What the tilt rule needs of an element set: which elements are vertical (n,) bool, their
+    position along the base ``x_i / max|x|`` over the vertical ones (n,) [-] (0 on the others),
+    and the vertical coefficients' total and first moment ``sum k_i x_i / max|x|``."""
+
+    vertical: np.ndarray
+    position: np.ndarray
+    total: float
+    first: float
+
+
+def tilt_basis(elements: ElementSet) -> TiltBasis:
+    """The `TiltBasis` of ``elements``."""
+    vertical = vertical_elements(elements)
+    x = elements.position[:, 0]
+    reach = max(np.abs(x[vertical]).max(), 1e-300) if vertical.any() else 1.0
+    position = np.where(vertical, x / reach, 0.0)
+    k = elements.coefficient
+    return TiltBasis(vertical, position, float(k[vertical].sum()), float((k * position).sum()))
+
+
+def tilt_gain(basis: TiltBasis, tilt):
+    """The tilt rule's normalisation ``g = T / (T + tilt S1)`` (scalar or array like ``tilt``):
+    the vertical elements weighted by ``g (1 + tilt x_i / max|x|)`` keep their total T."""
+    tilt = np.asarray(tilt, dtype=float)
+    return basis.total / (basis.total + tilt * basis.first) if basis.total > 0 else np.ones_like(tilt)
+
+
 def _scaled(elements: ElementSet, horizontal: float, vertical: float, tilt: float) -> ElementSet:
-    is_vertical = vertical_elements(elements)
-    weight = np.where(is_vertical, vertical, horizontal).astype(float)
-    if tilt and is_vertical.any():
-        x = elements.position[is_vertical, 0]
-        k = elements.coefficient[is_vertical]
-        shape = 1.0 + tilt * x / max(np.abs(x).max(), 1e-300)
-        total = k.sum()
-        weight[is_vertical] *= shape * (total / (k * shape).sum() if total > 0 else 1.0)
+    basis = tilt_basis(elements)
+    weight = np.where(basis.vertical, vertical * tilt_gain(basis, tilt) * (1.0 + tilt * basis.position), horizontal)
     rows = np.column_stack([elements.position, elements.angle, elements.coefficient * weight])
     return ElementSet.from_rows(rows)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..coordinates import ROTATION_INDEX
 from ..force_elements import joint_coordinate
 from ..sensors import moment_about, riding_point_kinematics
 from .types import FLOOR_GYRATION, Cantilever, ShearFrame
@@ -70,7 +71,7 @@ def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
     model = facility.model
     index = [joint_coordinate(model, joint, "specimen") for joint in specimen.joints]
     u, ud, udd = (np.asarray(h)[:, index] for h in (q, qd, qdd))
-    along = np.column_stack([np.cos(q[:, 2]), np.sin(q[:, 2])])  # the stroke axis in the world
+    along = np.column_stack([np.cos(q[:, ROTATION_INDEX]), np.sin(q[:, ROTATION_INDEX])])  # the stroke axis in the world
     plate = plate_point(facility)
     if isinstance(specimen, ShearFrame):
         sway, sway_d, sway_dd = (np.cumsum(h, axis=1) for h in (u, ud, udd))
@@ -98,7 +99,7 @@ def specimen_response(facility, q, qd, qdd, internal) -> SpecimenResponse:
         position, acceleration = on_table(sway[:, i], sway_d[:, i], sway_dd[:, i], rise[:, i], rise_d[:, i],
                                           rise_dd[:, i])
         floor_acceleration[:, i] = (acceleration * along).sum(axis=1)
-        moment += moment_about(position - plate_position, mass, inertia, acceleration, qdd[:, 2] + turn,
+        moment += moment_about(position - plate_position, mass, inertia, acceleration, qdd[:, ROTATION_INDEX] + turn,
                                facility.gravity)
     storey_force = _storey_forces(specimen, index, q, qd, internal, facility)
     # a frame's base shear is its first storey's force; a pier's, the top mass's inertia along

@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ...coordinates import COORDINATES
+from ...coordinates import COORDINATES, SLIDE_INDEX
 from .figures import new_figure, save_figure, _caption, _columns, _draw_curves, _series, _title, _xy
 from .servo import servo_figure
 from .spectra import spectra_figure
@@ -85,7 +85,7 @@ def table_motion_figure(result) -> Figure:
     acc.plot(result.t, result.table_acceleration[:, 0], lw=0.8, ls="--", label="achieved (table CG)")
     acc.set_ylabel("acceleration [m/s$^2$]")
     stroke.plot(result.t, 1e3 * result.reference_stroke, lw=0.8, label="reference")
-    stroke.plot(result.t, 1e3 * result.q[:, 3], lw=0.8, ls="--", label="achieved Q4")
+    stroke.plot(result.t, 1e3 * result.q[:, SLIDE_INDEX], lw=0.8, ls="--", label="achieved Q4")
     stroke.set_ylabel("stroke [mm]")
     stroke.set_xlabel("t [s]")
     for ax in (acc, stroke):
