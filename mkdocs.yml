@@ -71,6 +71,7 @@ nav:
   - Layout: layout.md
   - API reference:
       - twin: api/twin.md
+      - Coordinates, channels, units: api/vocabulary.md
       - Facility: api/facility.md
       - Simulation and results: api/simulation.md
       - Records: api/records.md
