@@ -7,12 +7,48 @@ r_II = Q + R(Q3) (a + Q4, b), same angle), soil elements with the elongation of 
 Eq. (22), the oil column k4, d4 and the actuator force F on Q4. The equations of motion are
 Lagrange's, M(Q) Q'' + m_II J^T J' Q' = f, with J = d r_II / dQ (2 x 4).
 """
+import json
 from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 QUARTER_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+# --------------------------------------------------------------------------- order of the run
+
+# Tests that take seconds each (measured with --durations), started right after the notebooks.
+LONG = ("test_readme.py::test_eq16_on_eucentre", "test_sweep.py::test_dask_cluster",
+        "test_viz.py::test_browser", "test_estimation.py::test_measured_force_as_input",
+        "test_readme.py::test_compensation_on_el_centro", "test_viz.py::test_cli_like_runs",
+        "test_estimation.py::test_cli_estimate", "test_viz.py::test_run_plots_of_a_frame_run",
+        "test_compensation.py::test_yielding_specimen", "test_viz.py::test_killed_parent")
+
+
+def notebook_seconds(path: Path) -> float:
+    """Wall time [s] of a notebook's cells at its last execution (nbclient records it)."""
+    total = 0.0
+    for cell in json.loads(path.read_text())["cells"]:
+        stamps = cell.get("metadata", {}).get("execution", {})
+        if "iopub.execute_input" in stamps and "shell.execute_reply" in stamps:
+            start, end = (datetime.fromisoformat(stamps[k].replace("Z", "+00:00"))
+                          for k in ("iopub.execute_input", "shell.execute_reply"))
+            total += (end - start).total_seconds()
+    return total
+
+
+def pytest_collection_modifyitems(items):
+    """The longest first, so that the parallel workers (pytest-xdist hands items out in this
+    order) finish together: the notebooks by their last run's time, then the tests of `LONG`."""
+    def rank(item):
+        notebook = item.callspec.params.get("path") if item.originalname == "test_notebook_runs" else None
+        if notebook is not None:
+            return (0, -notebook_seconds(notebook))
+        return (1, 0.0) if any(name in item.nodeid for name in LONG) else (2, 0.0)
+
+    items.sort(key=rank)
 
 
 def rotation(angle):

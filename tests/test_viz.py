@@ -536,10 +536,16 @@ def test_comparison_figure_overlays_runs_and_names_bad_channels(facility, run):
 
 needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(),
                                     reason="/usr/bin/chromium is absent (apt-get install -y chromium)")
-# what renders WebGL here: headless Chromium with SwiftShader (CPU) behind --enable-unsafe-swiftshader
+# what renders WebGL here: headless Chromium with SwiftShader (CPU) behind --enable-unsafe-swiftshader.
+# --run-all-compositor-stages-before-draw keeps the compositor in step with the virtual time: without
+# it Chromium 156 hung past any timeout on about half the exported pages (measured: 3 hangs in 5
+# runs, none in 9 with it).
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--no-first-run", "--disable-quic", "--disable-sync",
-                  "--enable-unsafe-swiftshader", "--window-size=1200,800"]
+                  "--enable-unsafe-swiftshader", "--run-all-compositor-stages-before-draw",
+                  "--window-size=1200,800"]
+# a screenshot takes 3-12 s here (2 cores, loaded); the limit only guards against a hang
+SCREENSHOT_TIMEOUT = 180.0
 
 
 def screenshot(url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
@@ -548,7 +554,8 @@ def screenshot(url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
     try:
         subprocess.run([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
                         f"--virtual-time-budget={budget_ms}", f"--screenshot={out}", url],
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=120, check=True)
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=SCREENSHOT_TIMEOUT,
+                       check=True)
     finally:
         shutil.rmtree(profile, ignore_errors=True)
     return np.round(255 * matplotlib.image.imread(out)[:, :, :3]).astype(int)
