@@ -43,7 +43,9 @@ def test_process_pool_sweep_matches_serial_runs_and_keeps_failures():
 def test_dask_cluster_executor_gives_the_same_table():
     distributed = pytest.importorskip("distributed")
     parameters = {"horizontal_damping": (0.5, 1.5)}
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+    # one worker process of one thread: the runs still go through Dask to another process, and the
+    # cluster takes no more than its share of the cores beside the test suite's own workers
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         table = sweep(EUCENTRE, parameters, RECORD, executor=client.get_executor(), samples=3, seed=7,
                       channels=CHANNELS, progress=False)
