@@ -186,6 +186,15 @@ def eucentre():
     return twin.Facility.eucentre()
 
 
+@pytest.fixture(scope="session")
+def el_centro_compensation(eucentre):
+    """`twin.compensate` of the bundled El Centro on EUCENTRE with its defaults (servo drive, noise
+    identification), run once for the tests that read it (test_compensation, test_readme)."""
+    import twin
+
+    return twin.compensate(eucentre, twin.el_centro(), drive="servo")
+
+
 def record_head(seconds):
     """The first ``seconds`` [s] of the bundled El Centro record."""
     import twin

@@ -436,10 +436,10 @@ def test_servo_saturation(eucentre):
     assert {"valve_command", "velocity", "chamber_pressure"} <= failed
 
 
-def test_compensation_on_el_centro(eucentre, record):
+def test_compensation_on_el_centro(el_centro_compensation):
     first, second, third, peak = quoted(r"\| El Centro 1940 \(bundled\) +\| ([\d.]+) → ([\d.]+) → ([\d.]+) +\| "
                                         r"([\d.]+) +\|")
-    comp = twin.compensate(eucentre, record, drive="servo")
+    comp = el_centro_compensation
     assert len(comp.history) == 3
     for value, printed in zip(comp.history, (first, second, third)):
         assert_printed(value, printed, "El Centro's compensation history")
