@@ -2,6 +2,7 @@
 real (headless Chromium) browser shows of the live viewer and of the exported file."""
 import base64
 import math
+import os
 import re
 import shutil
 import signal
@@ -536,29 +537,37 @@ def test_comparison_figure_overlays_runs_and_names_bad_channels(facility, run):
 
 needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(),
                                     reason="/usr/bin/chromium is absent (apt-get install -y chromium)")
-# what renders WebGL here: headless Chromium with SwiftShader (CPU) behind --enable-unsafe-swiftshader.
-# --run-all-compositor-stages-before-draw keeps the compositor in step with the virtual time: without
-# it Chromium 156 hung past any timeout on about half the exported pages (measured: 3 hangs in 5
-# runs, none in 9 with it).
+# what renders WebGL here: headless Chromium with SwiftShader (CPU) behind --enable-unsafe-swiftshader;
+# --run-all-compositor-stages-before-draw keeps the compositor in step with the virtual time
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--no-first-run", "--disable-quic", "--disable-sync",
                   "--enable-unsafe-swiftshader", "--run-all-compositor-stages-before-draw",
                   "--window-size=1200,800"]
-# a screenshot takes 3-12 s here (2 cores, loaded); the limit only guards against a hang
-SCREENSHOT_TIMEOUT = 180.0
+# A screenshot takes 3-12 s here (2 cores, loaded). Now and then Chromium 156's virtual time never
+# runs out, whatever the page (idle, past any limit: 3 in 5 runs of one page without the flag above,
+# still now and then with it under load): such an attempt is ended after 60 s and tried again.
+SCREENSHOT_TIMEOUT = 60.0
+SCREENSHOT_ATTEMPTS = 3
 
 
 def screenshot(url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
     """RGB (800 x 1200 x 3, 0..255) of ``url`` after ``budget_ms`` of virtual time."""
-    profile = tempfile.mkdtemp(prefix="twin-chromium-")
-    try:
-        subprocess.run([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
-                        f"--virtual-time-budget={budget_ms}", f"--screenshot={out}", url],
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=SCREENSHOT_TIMEOUT,
-                       check=True)
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-    return np.round(255 * matplotlib.image.imread(out)[:, :, :3]).astype(int)
+    for _ in range(SCREENSHOT_ATTEMPTS):
+        profile = tempfile.mkdtemp(prefix="twin-chromium-")
+        browser = subprocess.Popen([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
+                                    f"--virtual-time-budget={budget_ms}", f"--screenshot={out}", url],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        try:
+            code = browser.wait(timeout=SCREENSHOT_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            os.killpg(browser.pid, signal.SIGKILL)  # the browser and its helper processes
+            browser.wait()
+            continue
+        finally:
+            shutil.rmtree(profile, ignore_errors=True)
+        assert code == 0, f"chromium exited with {code} on {url}"
+        return np.round(255 * matplotlib.image.imread(out)[:, :, :3]).astype(int)
+    pytest.fail(f"chromium hung {SCREENSHOT_ATTEMPTS} times on {url}")
 
 
 def regions(image):
