@@ -187,12 +187,12 @@ def eucentre():
 
 
 @pytest.fixture(scope="session")
-def el_centro_compensation(eucentre):
+def el_centro_compensation():
     """`twin.compensate` of the bundled El Centro on EUCENTRE with its defaults (servo drive, noise
     identification), run once for the tests that read it (test_compensation, test_readme)."""
     import twin
 
-    return twin.compensate(eucentre, twin.el_centro(), drive="servo")
+    return twin.compensate(twin.Facility.eucentre(), twin.el_centro(), drive="servo")
 
 
 def record_head(seconds):

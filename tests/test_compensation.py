@@ -108,9 +108,12 @@ def synthetic_high_frequency():
 
 
 @pytest.mark.parametrize("which", ["el_centro", "synthetic"])
-def test_servo_meets_the_bar(eucentre, el_centro_compensation, which):
-    record = twin.el_centro() if which == "el_centro" else synthetic_high_frequency()
-    comp = el_centro_compensation if which == "el_centro" else twin.compensate(eucentre, record, drive="servo")
+def test_servo_meets_the_bar(eucentre, which, request):
+    if which == "el_centro":
+        record, comp = twin.el_centro(), request.getfixturevalue("el_centro_compensation")
+    else:
+        record = synthetic_high_frequency()
+        comp = twin.compensate(eucentre, record, drive="servo")
     h = comp.history
     assert np.all(h[1:] <= 1.10 * h[:-1])
     assert h[comp.best] <= 0.05 and h[comp.best] < 0.25 * h[0]
