@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import math
+import os
 import sys
 import traceback
 from pathlib import Path
@@ -62,6 +64,7 @@ def load_record(path):
 
 
 def _simulate(args) -> int:
+    _check_folder(args.out, "--out")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
     record = load_record(args.record)
     if args.record is None:
@@ -132,6 +135,8 @@ def _modes(args) -> int:
 
 
 def _frf(args) -> int:
+    if args.plots:
+        _check_folder(args.out, "--out")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
     if not 0 < args.f_min < args.f_max or args.points < 2:
         raise ValueError(f"--f-min {args.f_min:g} --f-max {args.f_max:g} --points {args.points}: "
@@ -152,6 +157,10 @@ def _frf(args) -> int:
 
 
 def _view(args) -> int:
+    if args.html is not None:
+        _check_folder(Path(args.html).parent, "--html")
+        if Path(args.html).is_dir():
+            raise ValueError(f"--html {args.html}: is a folder; give the HTML file's path")
     from . import viz  # lazy: meshcat and pinocchio.visualize
 
     facility = _with_specimen(load_facility(args.facility), args.specimen)
@@ -178,12 +187,22 @@ def _estimate(args) -> int:
 
     from .measurements import read_measurements
 
+    _check_folder(args.out, "--out")
+    names = [p.strip() for p in args.parameters.split(",") if p.strip()]
+    if not names:
+        raise ValueError(f"--parameters {args.parameters!r}: names no parameter (comma-separated names, "
+                         f"default {default_of(estimate, 'parameters')})")
     facility = load_facility(args.facility)
     record = load_record(args.record)
     measurements = read_measurements(args.measurements)
-    names = [p.strip() for p in args.parameters.split(",") if p.strip()]
-    found = estimate(facility, record, measurements, parameters=names, drive=args.drive, scale=args.scale,
-                     smoother=not args.no_smoother, input=args.input)
+    try:
+        found = estimate(facility, record, measurements, parameters=names, drive=args.drive, scale=args.scale,
+                         smoother=not args.no_smoother, input=args.input)
+    except ValueError as err:
+        message = str(err)
+        if "measurements span" not in message:
+            raise
+        raise ValueError(f"{args.measurements}: {message}") from None  # the file whose times miss the record
     out = Path(args.out)
     summary = {"parameters": found.parameters, "standard_errors": found.standard_errors,
                "nis_per_dof": found.nis_mean, "model_consistent": found.model_consistent,
@@ -204,6 +223,7 @@ def _estimate(args) -> int:
 def _compensate(args) -> int:
     from .records import at2_text, csv_text
 
+    _check_folder(args.out, "--out")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
     record = load_record(args.record)
     if args.record is None:
@@ -263,8 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("simulate", parents=[after_command],
                                   help="run a record on a facility; write response.csv and summary.json")
     _facility_and_record(run)
-    run.add_argument("--t-end", type=float, default=None, help="end of the run [s] (default: the record's)")
-    run.add_argument("--rtol", type=float, default=default_of(simulate, "rtol"),
+    run.add_argument("--t-end", type=POSITIVE, default=None, help="end of the run [s] (default: the record's)")
+    run.add_argument("--rtol", type=_number(0.0, 1.0), default=default_of(simulate, "rtol"),
                      help=f"integrator relative tolerance (default {default_of(simulate, 'rtol'):g})")
     run.add_argument("--specimen", default=None, metavar="FILE.toml",
                      help="a specimen file ([specimen]: a shear frame or a pier) on the top plate in place of the payload")
@@ -283,20 +303,20 @@ def build_parser() -> argparse.ArgumentParser:
     check = commands.add_parser("check", parents=[after_command],
                                   help="plan a test: predicted demands against the facility's limits")
     _facility_and_record(check)
-    check.add_argument("--mass", type=float, default=None,
+    check.add_argument("--mass", type=POSITIVE, default=None,
                        help="specimen mass [kg] (default: the facility's own specimen)")
-    check.add_argument("--height", type=float, default=None,
+    check.add_argument("--height", type=POSITIVE, default=None,
                        help="with --mass: specimen centre of mass above the plate [m] "
                             f"(default {DEFAULT_PAYLOAD_HEIGHT:g})")
-    check.add_argument("--footprint", type=float, nargs=2, default=None, metavar=("X", "Z"),
+    check.add_argument("--footprint", type=POSITIVE, nargs=2, default=None, metavar=("X", "Z"),
                        help="with --mass: specimen footprint along and across the stroke [m] "
                             "(default {:g} {:g})".format(*DEFAULT_PAYLOAD_FOOTPRINT))
     check.add_argument("--no-search", action="store_true", help="skip the search for the largest admissible scale")
     check.add_argument("--specimen", default=None, metavar="FILE.toml",
                        help="a specimen file ([specimen]) on the top plate in place of the payload")
-    check.add_argument("--drift-limit", type=float, default=None, metavar="M",
+    check.add_argument("--drift-limit", type=POSITIVE, default=None, metavar="M",
                        help="the specimen's admissible storey drift [m]")
-    check.add_argument("--floor-acceleration-limit", type=float, default=None, metavar="A",
+    check.add_argument("--floor-acceleration-limit", type=POSITIVE, default=None, metavar="A",
                        help="the specimen's admissible floor acceleration [m/s^2]")
     check.set_defaults(func=_check)
 
@@ -320,9 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     frf.add_argument("--output", default="table_acceleration",
                      help="the response: table_acceleration (default), stroke, or a channel name "
                           "(Q1, B_acc_x, valve_command ...)")
-    frf.add_argument("--f-min", type=float, default=0.5, help="lowest frequency [Hz] (default 0.5)")
-    frf.add_argument("--f-max", type=float, default=30.0, help="highest frequency [Hz] (default 30)")
-    frf.add_argument("--points", type=int, default=200, help="log-spaced frequencies (default 200)")
+    frf.add_argument("--f-min", type=POSITIVE, default=0.5, help="lowest frequency [Hz] (default 0.5)")
+    frf.add_argument("--f-max", type=POSITIVE, default=30.0, help="highest frequency [Hz] (default 30)")
+    frf.add_argument("--points", type=_number(2, include_low=True, integer=True), default=200, help="log-spaced frequencies (default 200)")
     frf.add_argument("--plots", action="store_true", help="also write a Bode plot PNG to OUT")
     frf.add_argument("--out", default="twin-results", help="output folder of --plots")
     frf.set_defaults(func=_frf)
@@ -331,15 +351,15 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="the facility in meshcat: live on 127.0.0.1, or --html FILE")
     _facility_and_record(view)
     view.add_argument("--animate", action="store_true", help="run the bundled record and animate it")
-    view.add_argument("--t-end", type=float, default=None, help="end of the run [s]")
+    view.add_argument("--t-end", type=POSITIVE, default=None, help="end of the run [s]")
     view.add_argument("--html", default=None, help="write one offline HTML file instead of serving")
-    view.add_argument("--exaggeration", type=float, default=None,
+    view.add_argument("--exaggeration", type=POSITIVE, default=None,
                       help="factor on the reaction mass's motion (the table strokes at true scale; "
                            "default the viewer's)")
-    view.add_argument("--duration", type=float, default=None, help="serve this long [s] (default: until Ctrl-C)")
+    view.add_argument("--duration", type=POSITIVE, default=None, help="serve this long [s] (default: until Ctrl-C)")
     view.add_argument("--specimen", default=None, metavar="FILE.toml",
                       help="a specimen file ([specimen]) on the top plate in place of the payload")
-    view.add_argument("--drift-exaggeration", type=float, default=None,
+    view.add_argument("--drift-exaggeration", type=POSITIVE, default=None,
                       help="factor on a specimen's drifts in the drawing [-] (default the viewer's)")
     view.set_defaults(func=_view)
 
@@ -361,19 +381,19 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="drive-signal iteration: the drive that makes the table reproduce the record")
     _facility_argument(iterate)
     iterate.add_argument("--record", default=None, help="PEER .AT2 or two-column file (default: El Centro 1940)")
-    iterate.add_argument("--scale", type=float, default=default_of(simulate, "scale"),
+    iterate.add_argument("--scale", type=POSITIVE, default=default_of(simulate, "scale"),
                          help="factor on the record's acceleration")
     iterate.add_argument("--drive", choices=DRIVES, default=default_of(compensate, "drive"),
                          help=f"the drive (default {default_of(compensate, 'drive')})")
     iterate.add_argument("--specimen", default=None, metavar="FILE.toml",
                          help="a specimen file ([specimen]) on the top plate in place of the payload")
     budget = default_of(compensate, "max_iterations")
-    iterate.add_argument("--max-iterations", type=int, default=budget, help=f"compensated runs at most (default {budget})")
-    iterate.add_argument("--iterations", type=int, dest="max_iterations", action=_DeprecatedOption,
+    iterate.add_argument("--max-iterations", type=_number(1, include_low=True, integer=True), default=budget, help=f"compensated runs at most (default {budget})")
+    iterate.add_argument("--iterations", type=_number(1, include_low=True, integer=True), dest="max_iterations", action=_DeprecatedOption,
                          help="deprecated name of --max-iterations")
-    iterate.add_argument("--tol", type=float, default=default_of(compensate, "tol"),
+    iterate.add_argument("--tol", type=_number(include_low=True), default=default_of(compensate, "tol"),
                          help=f"stop at this normalised RMS error (default {default_of(compensate, 'tol'):g})")
-    iterate.add_argument("--gain", type=float, default=default_of(compensate, "gain"),
+    iterate.add_argument("--gain", type=POSITIVE, default=default_of(compensate, "gain"),
                          help=f"alpha of the update (default {default_of(compensate, 'gain'):g})")
     iterate.add_argument("--identification", choices=("noise", "linear"), default=default_of(compensate, "identification"),
                          help="the FRF from a low-level noise run of the twin (default) or from its linear model")
@@ -394,6 +414,43 @@ class _DeprecatedOption(argparse.Action):
         new = "--" + self.dest.replace("_", "-")
         print(f"twin: {option_string} is deprecated; use {new}", file=sys.stderr)
         setattr(namespace, self.dest, values)
+
+
+def _check_folder(folder, option):
+    """Refuse ``option``'s ``folder`` (made when missing) before anything runs: a file, below a
+    file, or not writable."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{option} {folder}: is a file, not a folder")
+    existing = folder
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"{option} {folder}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {folder}: {existing} is not writable")
+
+
+def _number(low=0.0, high=math.inf, *, include_low=False, integer=False):
+    """An option's type: a finite number (``integer``: a whole one) in (low, high), low included
+    with ``include_low``; argparse names the option with the message."""
+    kind = "a whole number" if integer else "a finite number"
+    bounds = f"{'>=' if include_low else '>'} {low:g}" + ("" if high == math.inf else f" and < {high:g}")
+
+    def convert(text):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}") from None
+        if not (math.isfinite(value) and (value >= low if include_low else value > low) and value < high):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {kind} {bounds}")
+        return value
+
+    convert.__name__ = "integer" if integer else "number"
+    return convert
+
+
+POSITIVE = _number()
 
 
 def _with_specimen(facility, path):
@@ -420,13 +477,19 @@ def _facility_and_record(command):
                               f"(default {DEFAULT_DRIVE}); 'force': the table's mass times the reference acceleration; "
                               "'servo': the closed servo-hydraulic loop of the facility's [servo] (valve, "
                               "chambers, controller)")
-    command.add_argument("--scale", type=float, default=default_of(simulate, "scale"),
+    command.add_argument("--scale", type=POSITIVE, default=default_of(simulate, "scale"),
                          help="factor on the record's acceleration")
 
 
 def main(argv=None) -> int:
-    """Run the ``twin`` command on `argv` (default: ``sys.argv[1:]``); the exit code."""
-    args = build_parser().parse_args(argv)
+    """Run the ``twin`` command on `argv` (default: ``sys.argv[1:]``); the exit code (a bad
+    option too: argparse's message names it; ``--help`` and ``--version`` exit)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exit_:
+        if exit_.code in (0, None):
+            raise
+        return 2
     try:
         return args.func(args)
     except (FacilityError, RecordError, ValueError, OSError) as err:

@@ -102,28 +102,50 @@ _GAPS = ("", "nan", "NaN", "NA")
 
 
 def _rows(f, delimiter, header, path) -> list:
-    """The data rows below the header as floats (gaps NaN); a MeasurementError names the row,
-    its line and the column of a cell that is not a number, or a row of the wrong width."""
-    rows = []
+    """The data rows below the header as floats (gaps NaN), empty cells past the header's width
+    (trailing delimiters) dropped; a MeasurementError names the row, its line and the column of a
+    cell that is not a finite number, or a row of the wrong width."""
+    width, rows = len(header), []
     for k, line in enumerate(f, start=1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         cells = [c.strip() for c in line.rstrip("\r\n").split(delimiter)]
-        if len(cells) != len(header):
+        if len(cells) > width and not any(cells[width:]):
+            cells = cells[:width]  # trailing delimiters
+        if len(cells) != width:
             raise MeasurementError(f"{path}: row {k} (line {k + 1}) has {len(cells)} values, the header "
-                                   f"{len(header)} columns")
+                                   f"{width} columns")
         row = []
         for cell, column in zip(cells, header):
             if cell in _GAPS:
                 row.append(math.nan)
                 continue
             try:
-                row.append(float(cell))
+                value = float(cell)
             except ValueError:
+                value = math.inf
+            if not math.isfinite(value):
                 raise MeasurementError(f"{path}: row {k} (line {k + 1}), column {column!r}: {cell!r} is not a "
-                                       "number (a gap is an empty cell or 'nan')") from None
+                                       "finite number (a gap is an empty cell or 'nan')") from None
+            row.append(value)
         rows.append(row)
     return rows
+
+
+def _table(f, path):
+    """The header's cells and the data rows (n x columns) of an open CSV; the delimiter is the
+    header's first of ``,``, tab, ``;`` (else whitespace). Trailing delimiters (a spreadsheet's
+    empty columns) are dropped."""
+    header_line = f.readline()
+    while header_line and not header_line.strip():
+        header_line = f.readline()
+    if not header_line.strip():
+        raise MeasurementError(f"{path}: empty file (expected a header row)")
+    delimiter = next((d for d in (",", "\t", ";") if d in header_line), None)
+    header = [h.strip() for h in header_line.strip().split(delimiter)]
+    while len(header) > 1 and not header[-1]:
+        header.pop()
+    return header, np.array(_rows(f, delimiter, header, path), dtype=float).reshape(-1, len(header))
 
 
 def read_measurements(path, channels=None, units: Mapping[str, str] | None = None) -> Measurements:
@@ -145,23 +167,29 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
     """
     path = Path(path)
     units = dict(units or {})
-    with open(path, encoding="utf-8-sig") as f:
-        header_line = f.readline()
-        if not header_line.strip():
-            raise MeasurementError(f"{path}: empty file (expected a header row)")
-        delimiter = "," if "," in header_line else ("\t" if "\t" in header_line else ";" if ";" in header_line else None)
-        header = [h.strip() for h in header_line.strip().split(delimiter)]
-        data = np.array(_rows(f, delimiter, header, path), dtype=float).reshape(-1, len(header))
+    try:
+        with open(path, encoding="utf-8-sig") as f:
+            header, data = _table(f, path)
+    except OSError as err:
+        raise MeasurementError(f"{path}: cannot read the measurement file ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise MeasurementError(f"{path}: not a UTF-8 text file (byte {err.start}), so not a measurement CSV") from None
     parsed = []
-    for h in header:
+    for k, h in enumerate(header, start=1):
         m = _HEADER.match(h)
-        parsed.append((m.group("name"), m.group("unit")) if m else (h, None))
+        name, unit = (m.group("name"), m.group("unit")) if m else (h, None)
+        if not name:
+            raise MeasurementError(f"{path}: column {k} ({h!r}) has no name")
+        parsed.append((name, unit))
     if data.size == 0:
         raise MeasurementError(f"{path}: no data rows")
     names = [n for n, _ in parsed]
-    time_index = next((i for i, n in enumerate(names) if n.lower() in ("t", "time")), None)
-    if time_index is None:
+    times = [i for i, n in enumerate(names) if n.lower() in ("t", "time")]
+    if not times:
         raise MeasurementError(f"{path}: no time column (a header 't [s]', 't' or 'time'); columns are {names}")
+    if len(times) > 1:
+        raise MeasurementError(f"{path}: columns {[names[i] for i in times]} are both time; keep one")
+    time_index = times[0]
     mapping = _mapping(channels, names, time_index, path)
     out, out_units = {}, {}
     for i, (name, unit) in enumerate(parsed):
@@ -182,6 +210,8 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
             raise MeasurementError(f"{path}: column {name!r} ({target}) is in {unit!r} ({dimension}); the channel "
                                    f"is a {expected} ({SI[expected]})")
         values = data[:, i] * factor
+        if i != time_index and not np.any(np.isfinite(values)):
+            raise MeasurementError(f"{path}: column {name!r} has no values (every cell a gap)")
         if i == time_index:
             t = values
         else:
@@ -217,14 +247,15 @@ def _check_times(t, path):
     steps = np.diff(t)
     if not np.all(steps > 0):
         k = int(np.flatnonzero(~(steps > 0))[0] + 1)
-        raise MeasurementError(f"{path}: row {k + 1} (line {k + 2}): t = {t[k]!r} s does not follow "
-                               f"{t[k - 1]!r} s; times must increase")
-    dt = (t[-1] - t[0]) / (t.size - 1)
-    # a thousandth of a step: far above the rounding of a file printed to 10 digits, far below a
+        raise MeasurementError(f"{path}: row {k + 1} (line {k + 2}): t = {float(t[k])!r} s does not follow "
+                               f"{float(t[k - 1])!r} s; times must increase")
+    # the median step (the step of most rows: the odd one out is the row named), within a
+    # thousandth of a step: far above the rounding of a file printed to 10 digits, far below a
     # dropped or doubled sample
+    dt = float(np.median(steps))
     uneven = np.flatnonzero(np.abs(steps - dt) > 1e-3 * dt)
     if uneven.size:
         k = int(uneven[0] + 1)
-        raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {t[k]!r} s after "
-                               f"{t[k - 1]!r} s, a step of {t[k] - t[k - 1]!r} s against {dt!r} s; resample "
-                               "the file on an even grid")
+        raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {float(t[k])!r} s "
+                               f"after {float(t[k - 1])!r} s, a step of {float(t[k] - t[k - 1]):.6g} s against "
+                               f"{dt:.6g} s; resample the file on an even grid")

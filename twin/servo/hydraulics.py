@@ -125,7 +125,8 @@ class Servo:
     controller_rate / 2``): the spool follows the held command, a staircase of the controller's
     period, and a spool faster than half the rate follows its steps rather than the command
     the controller can shape (nor could the controller read, let alone damp, a mode there); nor
-    may it wait more than `MAX_DELAY_PERIODS` periods.
+    may it wait more than `MAX_DELAY_PERIODS` periods. The pressure high-pass's corner lies below
+    that Nyquist frequency too, and the cavitation pressure below the supply.
     """
 
     supply_pressure: float
@@ -169,6 +170,10 @@ class Servo:
         if not self.supply_pressure > self.return_pressure:
             raise ValueError(f"servo: supply_pressure = {self.supply_pressure!r} Pa must exceed "
                              f"return_pressure = {self.return_pressure!r} Pa")
+        if not self.cavitation_pressure < self.supply_pressure:
+            raise ValueError(f"servo: cavitation_pressure = {self.cavitation_pressure!r} Pa lies outside the accepted "
+                             f"range (0, supply_pressure = {self.supply_pressure!r} Pa): the oil releases its air "
+                             "well below the supply (about atmospheric pressure)")
         if self.controller_rate > MAX_CONTROLLER_RATE:
             raise ValueError(f"servo: controller_rate = {self.controller_rate!r} Hz lies outside the accepted range "
                              f"(0, {MAX_CONTROLLER_RATE:g}] Hz (no shaking-table controller ticks faster; "
@@ -179,6 +184,10 @@ class Servo:
                              f"(0, {nyquist:g}] Hz: a valve faster than the controller's Nyquist frequency "
                              f"(controller_rate / 2, controller_rate = {self.controller_rate!r} Hz) follows the steps "
                              "of its held command")
+        if not self.pressure_highpass < nyquist:
+            raise ValueError(f"servo: pressure_highpass = {self.pressure_highpass!r} Hz lies outside the accepted range "
+                             f"(0, {nyquist:g}) Hz: a digital filter's corner lies below the controller's Nyquist "
+                             f"frequency (controller_rate / 2, controller_rate = {self.controller_rate!r} Hz)")
         longest = MAX_DELAY_PERIODS / self.controller_rate
         if self.valve_delay > longest:
             raise ValueError(f"servo: valve_delay = {self.valve_delay!r} s lies outside the accepted range "

@@ -2,6 +2,7 @@
 read into a `ShearFrame` or a `Cantilever`; errors name the file and the field."""
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -33,8 +34,10 @@ def read_specimen(path):
             config = tomllib.load(f)
     except OSError as err:
         raise FacilityError(f"{path}: cannot read the specimen file ({err.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+    except tomllib.TOMLDecodeError as err:
         raise FacilityError(f"{path}: malformed TOML ({err})") from None
+    except UnicodeDecodeError as err:
+        raise FacilityError(f"{path}: not a UTF-8 text file (byte {err.start}), so not TOML") from None
     if not isinstance(config.get("specimen"), dict):
         raise FacilityError(f"{path}: no [specimen] table")
     return specimen_from_table(config["specimen"], str(path))
@@ -59,15 +62,34 @@ def specimen_from_table(table: dict, where: str):
               for name, unit in units.items()}
     law = table.get("hysteresis")
     law_units = {"alpha": "-", "n": "-", "beta": f"1/{length}^n", "gamma": f"1/{length}^n", "A": "-"}
-    if law is not None and (not isinstance(law, dict) or sorted(set(law) - set(law_units) - {"source"})):
-        raise FacilityError(f"{where}: field 'specimen.hysteresis' must be a table of {sorted(law_units)}")
+    if law is not None:
+        if not isinstance(law, dict):
+            raise FacilityError(f"{where}: field 'specimen.hysteresis' = {law!r} must be a table "
+                                f"([specimen.hysteresis]) of {sorted(law_units)}")
+        unknown = sorted(set(law) - set(law_units) - {"source"})
+        if unknown:
+            raise FacilityError(f"{where}: unknown field(s) {', '.join(f'specimen.hysteresis.{k}' for k in unknown)} "
+                                f"(expected some of {sorted(law_units)})")
+        numbers = {name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis")
+                   for name, unit in law_units.items() if name in law or name != "A"}
+        try:
+            values["hysteresis"] = BoucWen(**numbers)
+        except ValueError as err:
+            raise FacilityError(f"{where}: {_field_message(err, 'specimen.hysteresis')}") from None
     try:
-        if law is not None:
-            values["hysteresis"] = BoucWen(**{name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis")
-                                              for name, unit in law_units.items() if name in law or name != "A"})
         return cls(**values)
     except ValueError as err:
-        raise FacilityError(f"{where}: {err}") from None
+        raise FacilityError(f"{where}: {_field_message(err, 'specimen')}") from None
+
+
+def _field_message(err, prefix) -> str:
+    """A specimen type's or `BoucWen`'s ``"<Type>: name = value ..."`` as the file's field
+    ``"field '<prefix>.name' = value ..."``."""
+    message = str(err)
+    named = re.match(r"(\w+): (\w+) = ", message)
+    if named:
+        return f"field '{prefix}.{named[2]}' = {message[named.end():]}"
+    return f"field '{prefix}': {message.split(': ', 1)[-1]}"
 
 
 def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=True):

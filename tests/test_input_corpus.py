@@ -1,0 +1,542 @@
+"""A corpus of malformed inputs: specimen files, `[servo]` tables, measurement CSVs and CLI
+options. Each is refused with exit 2 (the CLI) or the API's exception, a message naming the
+file and the field, row, column or option with the offending value, no traceback and nothing
+written; or, where a user expects it to read (a BOM, CRLF, ``;``, trailing commas), it gives
+the numbers of the clean file."""
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import twin
+from conftest import record_head
+from twin.cli import main
+from twin.errors import FacilityError
+from twin.measurements import MeasurementError, read_measurements
+from twin.records import RecordError, at2_text, read_record
+from twin.specimens import read_specimen
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+FRAME = (MODELS / "specimens" / "three_storey_frame.toml").read_text()
+EUCENTRE = (MODELS / "eucentre.toml").read_text().replace(
+    'urdf = "urdf/eucentre.urdf"', f'urdf = "{(MODELS / "urdf" / "eucentre.urdf").as_posix()}"')
+
+
+def run_cli(argv, capsys):
+    """``twin argv`` in-process: (exit code, stderr); argparse's refusals exit through SystemExit."""
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exit_:
+        code = exit_.code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    return code, err
+
+
+def assert_refused(code, err, *fragments):
+    assert code == 2, err
+    for fragment in fragments:
+        assert fragment in err, f"{fragment!r} not in {err!r}"
+
+
+def assert_nothing_in(folder):
+    folder = Path(folder)
+    assert not folder.exists() or not any(folder.iterdir()), sorted(folder.iterdir())
+
+
+@pytest.fixture(scope="module")
+def short_record(tmp_path_factory):
+    """A 2 s head of El Centro as an AT2 file."""
+    path = tmp_path_factory.mktemp("record") / "short.AT2"
+    path.write_text(at2_text(record_head(2.0)))
+    return path
+
+
+# --------------------------------------------------------------------------- specimen files
+
+def frame(old, new):
+    assert old in FRAME, old
+    return FRAME.replace(old, new)
+
+
+PIER = """[specimen]
+kind = "cantilever"
+mass = { value = 20e3, unit = "kg" }
+height = { value = 4.0, unit = "m" }
+stiffness = { value = 5e8, unit = "N m/rad" }
+damping_ratio = { value = 0.02, unit = "-" }
+"""
+
+SPECIMENS = {
+    "no specimen table": ("[structure]\nkind = 'shear_frame'\n", ("no [specimen] table",)),
+    "specimen not a table": ("specimen = 3\n", ("[specimen]",)),
+    "unknown kind": (frame('kind = "shear_frame"', 'kind = "tower"'), ("specimen.kind", "'tower'")),
+    "missing kind": (frame('kind = "shear_frame"\n', ""), ("specimen.kind", "None")),
+    "missing masses": (frame('masses = { value = [20e3, 20e3, 15e3], unit = "kg" }\n', ""), ("specimen.masses",)),
+    "missing damping": (frame('damping_ratio = { value = 0.02, unit = "-" }\n', ""), ("specimen.damping_ratio",)),
+    "extra key": (frame("[specimen.hysteresis]", 'colour = "red"\n[specimen.hysteresis]'), ("specimen.colour",)),
+    "typo of a key": (frame("stiffnesses =", "stifnesses ="), ("specimen.stifnesses",)),
+    "masses in tonnes": (frame('15e3], unit = "kg"', '15e3], unit = "t"'), ("specimen.masses.unit", "'t'", "'kg'")),
+    "stiffness a mass": (frame('2.0e7], unit = "N/m"', '2.0e7], unit = "kg"'), ("specimen.stiffnesses.unit", "'kg'")),
+    "heights in mm": (frame('9.0], unit = "m"', '9.0], unit = "mm"'), ("specimen.heights.unit", "'mm'")),
+    "no unit": (frame('value = 0.02, unit = "-"', "value = 0.02"), ("specimen.damping_ratio.unit", "None")),
+    "bare number": (frame('damping_ratio = { value = 0.02, unit = "-" }', "damping_ratio = 0.02"),
+                    ("specimen.damping_ratio", "'value'")),
+    "no value": (frame('damping_ratio = { value = 0.02, unit = "-" }', 'damping_ratio = { unit = "-" }'),
+                 ("specimen.damping_ratio", "'value'")),
+    "text masses": (frame("[20e3, 20e3, 15e3]", '"heavy"'), ("specimen.masses", "'heavy'")),
+    "text in masses": (frame("[20e3, 20e3, 15e3]", '[20e3, "x", 15e3]'), ("specimen.masses", "'x'")),
+    "text damping": (frame("value = 0.02", 'value = "0.02"'), ("specimen.damping_ratio", "'0.02'")),
+    "boolean damping": (frame("value = 0.02", "value = true"), ("specimen.damping_ratio", "True")),
+    "nan mass": (frame("[20e3, 20e3, 15e3]", "[20e3, nan, 15e3]"), ("specimen.masses", "nan")),
+    "inf stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, inf, 2.0e7]"), ("specimen.stiffnesses", "inf")),
+    "negative mass": (frame("[20e3, 20e3, 15e3]", "[20e3, -20e3, 15e3]"), ("specimen.masses", "-20000.0")),
+    "zero mass": (frame("[20e3, 20e3, 15e3]", "[20e3, 0.0, 15e3]"), ("specimen.masses", "0.0")),
+    "zero stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, 0, 2.0e7]"), ("specimen.stiffnesses", "0")),
+    "negative stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, -2.5e7, 2.0e7]"), ("specimen.stiffnesses",)),
+    "zero height": (frame("[3.0, 6.0, 9.0]", "[0.0, 6.0, 9.0]"), ("specimen.heights", "0.0")),
+    "negative height": (frame("[3.0, 6.0, 9.0]", "[-3.0, 6.0, 9.0]"), ("specimen.heights", "-3.0")),
+    "heights not increasing": (frame("[3.0, 6.0, 9.0]", "[3.0, 9.0, 6.0]"), ("specimen.heights", "increasing")),
+    "damping one": (frame("value = 0.02", "value = 1.0"), ("specimen.damping_ratio", "1.0", "[0, 1)")),
+    "damping negative": (frame("value = 0.02", "value = -0.05"), ("specimen.damping_ratio", "-0.05")),
+    "damping in percent": (frame("value = 0.02", "value = 2.0"), ("specimen.damping_ratio", "2.0")),
+    "lengths differ": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, 2.5e7]"), ("specimen", "3 masses and 2 stiffnesses")),
+    "heights short": (frame("[3.0, 6.0, 9.0]", "[3.0, 6.0]"), ("specimen.heights",)),
+    "empty masses": (frame("[20e3, 20e3, 15e3]", "[]"), ("specimen.masses", "[]")),
+    "nested masses": (frame("[20e3, 20e3, 15e3]", "[[20e3], [20e3], [15e3]]"), ("specimen.masses",)),
+    "bouc-wen alpha 2": (frame("alpha = { value = 0.1", "alpha = { value = 2.0"),
+                         ("specimen.hysteresis.alpha", "2.0")),
+    "bouc-wen n 0.5": (frame("n = { value = 1.0", "n = { value = 0.5"), ("specimen.hysteresis.n", "0.5")),
+    "bouc-wen A negative": (frame("A = { value = 1.0", "A = { value = -1.0"), ("specimen.hysteresis.A", "-1.0")),
+    "bouc-wen beta nan": (frame("beta = { value = 25.0", "beta = { value = nan"), ("specimen.hysteresis.beta", "nan")),
+    "bouc-wen grows": (frame("beta = { value = 25.0", "beta = { value = -30.0"), ("specimen.hysteresis", "beta + gamma")),
+    "bouc-wen unit": (frame('gamma = { value = 25.0, unit = "1/m^n"', 'gamma = { value = 25.0, unit = "1/m"'),
+                      ("specimen.hysteresis.gamma.unit", "'1/m'")),
+    "bouc-wen typo": (frame("gamma =", "gama ="), ("specimen.hysteresis.gama",)),
+    "bouc-wen missing beta": (frame('beta = { value = 25.0, unit = "1/m^n" }\n', ""), ("specimen.hysteresis.beta",)),
+    "bouc-wen not a table": (frame("[specimen.hysteresis]\nalpha", "[specimen.hysteresis_]\nalpha")
+                             .replace("[specimen.hysteresis_]", "hysteresis = 3\n[other]"), ("specimen.hysteresis", "3")),
+    "toml syntax": (frame("masses = {", "masses = {{"), ("malformed TOML",)),
+    "unclosed array": (frame("[20e3, 20e3, 15e3]", "[20e3, 20e3"), ("malformed TOML",)),
+    "empty file": ("", ("no [specimen] table",)),
+    "not utf-8": (b"[specimen]\nkind = \"shear\xff\xfe\"\n", ("UTF-8",)),
+    "pier negative height": (PIER.replace("value = 4.0", "value = -4.0"), ("specimen.height", "-4.0")),
+    "pier missing stiffness": (PIER.replace('stiffness = { value = 5e8, unit = "N m/rad" }\n', ""),
+                               ("specimen.stiffness",)),
+    "pier stiffness in N/m": (PIER.replace('unit = "N m/rad"', 'unit = "N/m"'), ("specimen.stiffness.unit", "'N/m'")),
+    "pier frame's key": (PIER + 'masses = { value = [1.0], unit = "kg" }\n', ("specimen.masses",)),
+}
+
+
+def write(path, text):
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    return path
+
+
+@pytest.mark.parametrize("case", SPECIMENS)
+def test_specimen_file_refused(case, tmp_path, capsys):
+    text, fragments = SPECIMENS[case]
+    path = write(tmp_path / "specimen.toml", text)
+    with pytest.raises(FacilityError) as error:
+        read_specimen(path)
+    message = str(error.value)
+    assert str(path) in message and all(f in message for f in fragments), message
+    out = tmp_path / "out"
+    code, err = run_cli(["simulate", "--specimen", path, "--t-end", "0.1", "--out", out, "--quiet"], capsys)
+    assert_refused(code, err, str(path), *fragments)
+    assert_nothing_in(out)
+
+
+def test_pier_that_cannot_stand_refused(tmp_path, capsys):
+    path = write(tmp_path / "pier.toml", PIER.replace("value = 5e8", "value = 5e5"))
+    code, err = run_cli(["modes", "--specimen", path], capsys)
+    assert_refused(code, err, str(path), "stiffness", "500000.0", "P-Delta")
+
+
+@pytest.mark.parametrize("where", ["missing", "directory"])
+def test_specimen_path_refused(where, tmp_path, capsys):
+    path = tmp_path / "frame.toml"
+    if where == "directory":
+        path.mkdir()
+    with pytest.raises(FacilityError, match=re.escape(str(path))):
+        read_specimen(path)
+    code, err = run_cli(["modes", "--specimen", path], capsys)
+    assert_refused(code, err, str(path), "cannot read")
+
+
+def test_specimen_file_that_reads_is_the_bundled_frame(tmp_path):
+    """CRLF line ends and a BOM-free copy read as the bundled file (the negative control)."""
+    path = write(tmp_path / "frame.toml", FRAME.replace("\n", "\r\n"))
+    assert read_specimen(path) == read_specimen(MODELS / "specimens" / "three_storey_frame.toml")
+
+
+# --------------------------------------------------------------------------- [servo] tables
+
+def servo_file(tmp_path, field=None, *, value=None, unit=None, drop=False, rename=None, text=None):
+    """The bundled EUCENTRE facility file with its [servo.field] changed, written to tmp_path."""
+    body = EUCENTRE if text is None else text
+    if field is not None:
+        block = re.compile(rf'\[servo\.{field}\]\nvalue = (?P<value>[^\n]*)\nunit = (?P<unit>[^\n]*)\n'
+                           r'(?P<source>source = [^\n]*\n)?')
+        found = block.search(body)
+        assert found, field
+        if drop:
+            new = ""
+        else:
+            new = (f"[servo.{rename or field}]\nvalue = {found['value'] if value is None else value}\n"
+                   f"unit = {found['unit'] if unit is None else unit}\n{found['source'] or ''}")
+        body = body[:found.start()] + new + body[found.end():]
+    return write(tmp_path / "facility.toml", body)
+
+
+GAINS = "".join(f"[servo.{name}]\nvalue = {value}\nunit = \"{unit}\"\n" for name, value, unit in (
+    ("displacement_gain", 2.0, "1/m"), ("velocity_gain", 0.1, "s/m"), ("acceleration_gain", 0.0, "s^2/m"),
+    ("velocity_feedforward", 0.5, "s/m"), ("acceleration_feedforward", 0.0, "s^2/m"),
+    ("jerk_feedforward", 0.0, "s^3/m"), ("pressure_gain", 0.0, "1/Pa")))
+
+SERVOS = {
+    "supply missing": (dict(field="supply_pressure", drop=True), ("servo.supply_pressure", "missing")),
+    "area missing": (dict(field="piston_area", drop=True), ("servo.piston_area", "missing")),
+    "rated flow missing": (dict(field="rated_flow", drop=True), ("servo.rated_flow",)),
+    "supply in MPa": (dict(field="supply_pressure", unit='"MPa"'), ("servo.supply_pressure.unit", "'MPa'", "'Pa'")),
+    "area in m": (dict(field="piston_area", unit='"m"'), ("servo.piston_area.unit", "'m'", "'m^2'")),
+    "rate in kHz": (dict(field="controller_rate", unit='"kHz"'), ("servo.controller_rate.unit", "'kHz'")),
+    "delay in ms": (dict(field="valve_delay", unit='"ms"'), ("servo.valve_delay.unit", "'ms'")),
+    "flow a volume": (dict(field="rated_flow", unit='"m^3"'), ("servo.rated_flow.unit", "'m^3'")),
+    "no unit": (dict(field="bulk_modulus", unit='""'), ("servo.bulk_modulus.unit", "''")),
+    "text supply": (dict(field="supply_pressure", value='"21 MPa"'), ("servo.supply_pressure.value", "'21 MPa'")),
+    "boolean damping": (dict(field="valve_damping", value="true"), ("servo.valve_damping.value", "True")),
+    "nan bulk": (dict(field="bulk_modulus", value="nan"), ("servo.bulk_modulus.value", "nan")),
+    "inf flow": (dict(field="rated_flow", value="inf"), ("servo.rated_flow.value", "inf")),
+    "negative area": (dict(field="piston_area", value="-0.105"), ("servo.piston_area.value", "-0.105")),
+    "negative leakage": (dict(field="leakage", value="-1e-11"), ("servo.leakage.value", "-1e-11")),
+    "negative friction": (dict(field="coulomb_friction", value="-2e3"), ("servo.coulomb_friction.value", "-2000")),
+    "zero area": (dict(field="piston_area", value="0.0"), ("piston_area", "0.0", "> 0")),
+    "zero bulk": (dict(field="bulk_modulus", value="0"), ("bulk_modulus", "0", "> 0")),
+    "zero half stroke": (dict(field="half_stroke", value="0.0"), ("half_stroke", "0.0")),
+    "zero rate": (dict(field="controller_rate", value="0.0"), ("controller_rate", "0.0")),
+    "zero valve frequency": (dict(field="valve_frequency", value="0.0"), ("valve_frequency", "0.0")),
+    "rate 10 MHz": (dict(field="controller_rate", value="1e7"), ("controller_rate", "10000000.0", "Hz")),
+    "valve past Nyquist": (dict(field="valve_frequency", value="600.0"), ("valve_frequency", "600.0", "Nyquist")),
+    "return above supply": (dict(field="return_pressure", value="25e6"), ("return_pressure", "25000000.0",
+                                                                         "supply_pressure")),
+    "return equals supply": (dict(field="return_pressure", value="21e6"), ("return_pressure", "21000000.0")),
+    "delay of many periods": (dict(field="valve_delay", value="0.5"), ("valve_delay", "0.5", "periods")),
+    "flow compensation 0.5": (dict(field="flow_compensation", value="0.5"), ("flow_compensation", "0.5")),
+    "cavitation above supply": (dict(field="cavitation_pressure", value="30e6"), ("cavitation_pressure", "30000000.0",
+                                                                                  "supply_pressure")),
+    "high-pass past Nyquist": (dict(field="pressure_highpass", value="600.0"), ("pressure_highpass", "600.0")),
+    "typo suply": (dict(field="supply_pressure", rename="suply_pressure"), ("servo.suply_pressure",)),
+    "typo in a quantity": (dict(text=EUCENTRE.replace('[servo.leakage]\nvalue = 1.0e-11\nunit = "m^3/(s Pa)"\n',
+                                                      '[servo.leakage]\nvalue = 1.0e-11\nunits = "m^3/(s Pa)"\n')),
+                           ("servo.leakage.units",)),
+    "gains partly given": (dict(text=EUCENTRE + GAINS.split("[servo.acceleration_gain]")[0]),
+                           ("acceleration_gain", "all seven gains")),
+    "gain negative": (dict(text=EUCENTRE + GAINS.replace("value = 2.0", "value = -2.0")),
+                      ("servo.displacement_gain.value", "-2.0")),
+    "gain unit": (dict(text=EUCENTRE + GAINS.replace('"1/m"', '"1/mm"')), ("servo.displacement_gain.unit", "'1/mm'")),
+    "servo not a table": (dict(text=EUCENTRE.split("[servo.supply_pressure]")[0].replace(
+        "\n[gravity]", 'servo = "moog"\n[gravity]')), ("servo", "'moog'")),
+    "servo value not a table": (dict(text=EUCENTRE.replace('[servo.leakage]\nvalue = 1.0e-11\nunit = "m^3/(s Pa)"\n'
+                                                           'source = "', 'servo.leakage = 3\n[other]\ns = "')),
+                                ("unknown field", "'other'")),
+    "typo at the top": (dict(text=EUCENTRE.replace('name = "', 'nme = "', 1)), ("'nme'",)),
+    "typo in actuator": (dict(text=EUCENTRE.replace("[actuator.oil_column_damping]", "[actuator.oil_colum_damping]")),
+                         ("actuator.oil_colum_damping",)),
+    "typo in limits": (dict(text=EUCENTRE.replace("[limits.velocity]", "[limits.velocty]")), ("limits.velocty",)),
+    "typo in a sensor": (dict(text=EUCENTRE.replace("[sensors.A]\n", "[sensors.A]\nz = 1.0\n")), ("sensors.A.z",)),
+    "typo in a spring": (dict(text=EUCENTRE.replace("[[soil.springs]]\n", "[[soil.springs]]\nkk = [1]\n", 1)),
+                         ("soil.springs[0].kk",)),
+    "typo in soil": (dict(text=EUCENTRE.replace("[[soil.springs]]", "[[soil.spring]]")), ("soil.spring",)),
+}
+
+
+@pytest.mark.parametrize("case", SERVOS)
+def test_servo_table_refused(case, tmp_path, capsys):
+    edit, fragments = SERVOS[case]
+    path = servo_file(tmp_path, **edit)
+    with pytest.raises(FacilityError) as error:
+        twin.Facility.from_files(None, path)
+    message = str(error.value)
+    assert str(path) in message and all(f in message for f in fragments), message
+    code, err = run_cli(["modes", "--facility", path, "--drive", "servo"], capsys)
+    assert_refused(code, err, str(path), *fragments)
+
+
+def test_servo_table_that_reads_is_the_bundled_one(tmp_path):
+    """The negative control: the copy with the absolute URDF path reads as the bundled facility."""
+    assert twin.Facility.from_files(None, servo_file(tmp_path)).servo == twin.Facility.bundled("eucentre").servo
+
+
+def test_servo_drive_needs_a_servo_table(tmp_path, capsys):
+    path = servo_file(tmp_path, text=EUCENTRE.split("# The closed-loop drive")[0])
+    out = tmp_path / "out"
+    code, err = run_cli(["simulate", "--facility", path, "--drive", "servo", "--t-end", "0.1", "--out", out,
+                         "--quiet"], capsys)
+    assert_refused(code, err, "servo")
+    assert_nothing_in(out)
+
+
+# --------------------------------------------------------------------------- measurement CSVs
+
+CLEAN = "t [s],Q4 [mm],A_acc_x [m/s^2]\n" + "".join(f"{0.01 * k:.2f},{k % 7},{0.1 * (k % 5):.1f}\n"
+                                                   for k in range(100))
+
+
+def csv_rows(*rows, header="t [s],Q4 [mm],A_acc_x [m/s^2]"):
+    return "\n".join([header, *rows]) + "\n"
+
+
+MEASUREMENTS = {
+    "header without units": (CLEAN.replace("t [s],Q4 [mm],A_acc_x [m/s^2]", "t [s],Q4,A_acc_x [m/s^2]"),
+                             ("column 'Q4'", "no unit")),
+    "time without unit": (CLEAN.replace("t [s]", "t"), ("column 't'", "no unit")),
+    "unknown unit": (CLEAN.replace("Q4 [mm]", "Q4 [furlong]"), ("column 'Q4'", "'furlong'")),
+    "wrong dimension": (CLEAN.replace("Q4 [mm]", "Q4 [m/s]"), ("column 'Q4'", "'m/s'", "length")),
+    "time in metres": (CLEAN.replace("t [s]", "t [m]"), ("column 't'", "'m'")),
+    "acceleration in m": (CLEAN.replace("A_acc_x [m/s^2]", "A_acc_x [m]"), ("column 'A_acc_x'", "'m'")),
+    "duplicate column": (CLEAN.replace("A_acc_x [m/s^2]", "Q4 [m]"), ("'Q4'", "twice")),
+    "no time column": (CLEAN.replace("t [s]", "u [s]"), ("no time column",)),
+    "two time columns": (CLEAN.replace("A_acc_x [m/s^2]", "time [s]"), ("'time'", "time")),
+    "empty column name": (CLEAN.replace("A_acc_x [m/s^2]", "[m/s^2]"), ("column 3", "no name")),
+    "uneven steps": (csv_rows("0,1,2", "0.01,1,2", "0.03,1,2", "0.04,1,2"), ("row 3", "uneven", "0.03")),
+    "non-increasing": (csv_rows("0,1,2", "0.01,1,2", "0.01,1,2", "0.02,1,2"), ("row 3", "0.01", "increase")),
+    "decreasing": (csv_rows("0.02,1,2", "0.01,1,2", "0,1,2"), ("row 2", "increase")),
+    "missing time": (csv_rows("0,1,2", ",1,2", "0.02,1,2"), ("row 2", "time is missing")),
+    "nan time": (csv_rows("0,1,2", "nan,1,2", "0.02,1,2"), ("row 2", "time")),
+    "text in a cell": (csv_rows("0,1,2", "0.01,abc,2", "0.02,1,2"), ("row 2", "column 'Q4 [mm]'", "'abc'")),
+    "decimal comma": (csv_rows("0;1,5;2", "0,01;1;2", header="t [s];Q4 [mm];A_acc_x [m/s^2]"),
+                      ("row 1", "'1,5'")),
+    "inf in a cell": (csv_rows("0,1,2", "0.01,inf,2", "0.02,1,2"), ("row 2", "column 'Q4 [mm]'", "'inf'")),
+    "short row": (csv_rows("0,1,2", "0.01,1", "0.02,1,2"), ("row 2", "2 values", "3 columns")),
+    "long row": (csv_rows("0,1,2", "0.01,1,2,3", "0.02,1,2"), ("row 2", "4 values")),
+    "empty file": ("", ("empty file",)),
+    "blank lines only": ("\n\n\n", ("empty file",)),
+    "only a header": (csv_rows(), ("no data rows",)),
+    "one row": (csv_rows("0,1,2"), ("2 rows", "1")),
+    "all-NaN column": (csv_rows("0,nan,2", "0.01,,2", "0.02,nan,2"), ("column 'Q4'", "no values")),
+    "unclosed bracket": (CLEAN.replace("Q4 [mm]", "Q4 [mm"), ("'Q4 [mm'",)),
+    "not utf-8": (b"t [s],Q4 [\xb5m]\n0,1\n0.01,2\n", ("UTF-8",)),
+    "binary": (b"\x00\x01\x02\x03PK\x03\x04", ("measurement",)),
+}
+
+
+@pytest.mark.parametrize("case", MEASUREMENTS)
+def test_measurement_csv_refused(case, tmp_path, capsys, short_record):
+    text, fragments = MEASUREMENTS[case]
+    path = write(tmp_path / "measured.csv", text)
+    with pytest.raises(MeasurementError) as error:
+        read_measurements(path)
+    message = str(error.value)
+    assert str(path) in message and all(f in message for f in fragments), message
+    out = tmp_path / "out"
+    code, err = run_cli(["estimate", path, "--record", short_record, "--out", out], capsys)
+    assert_refused(code, err, str(path), *fragments)
+    assert_nothing_in(out)
+
+
+@pytest.mark.parametrize("case, text, fragments", [
+    ("times past the record", "".join(f"{100 + 0.01 * k:.2f},0.0\n" for k in range(50)),
+     ("100.0-100.5 s", "record 0.0-2.0 s", "no overlap")),
+    ("times before the record", "".join(f"{-10 + 0.01 * k:.2f},0.0\n" for k in range(50)),
+     ("-10.0--9.5 s", "record 0.0-2.0 s", "no overlap")),
+    ("a column that is no channel", "".join(f"{0.01 * k:.2f},0.0\n" for k in range(50)),
+     ("A_acc_z",)),
+])
+def test_measurements_the_estimate_refuses(case, text, fragments, tmp_path, capsys, short_record):
+    column = "A_acc_z [m/s^2]" if "channel" in case else "Q4 [m]"
+    path = write(tmp_path / "measured.csv", f"t [s],{column}\n{text}")
+    out = tmp_path / "out"
+    code, err = run_cli(["estimate", path, "--record", short_record, "--out", out], capsys)
+    assert_refused(code, err, str(path), *fragments)
+    assert_nothing_in(out)
+
+
+@pytest.mark.parametrize("case, transform", [
+    ("BOM", lambda text: "\ufeff" + text),
+    ("CRLF", lambda text: text.replace("\n", "\r\n")),
+    ("semicolons", lambda text: text.replace(",", ";")),
+    ("tabs", lambda text: text.replace(",", "\t")),
+    ("trailing commas", lambda text: text.replace("\n", ",\n")),
+    ("spaces after commas", lambda text: text.replace(",", ", ")),
+    ("comment and blank lines", lambda text: text.replace("\n", "\n# a note\n\n", 1)),
+    ("BOM, CRLF and trailing commas", lambda text: "\ufeff" + text.replace("\n", ",\r\n")),
+])
+def test_measurement_csv_variants_read_as_the_clean_file(case, transform, tmp_path):
+    clean = read_measurements(write(tmp_path / "clean.csv", CLEAN))
+    variant = read_measurements(write(tmp_path / "variant.csv", transform(CLEAN)))
+    np.testing.assert_array_equal(variant.t, clean.t)
+    assert variant.names == clean.names == ("Q4", "A_acc_x") and variant.units == clean.units
+    for name in clean.names:
+        np.testing.assert_array_equal(variant.channels[name], clean.channels[name])
+    assert clean.channels["Q4"][3] == 3e-3 and clean.t[99] == pytest.approx(0.99, abs=1e-15)  # mm -> m
+
+
+@pytest.mark.parametrize("where", ["missing", "directory"])
+def test_measurement_path_refused(where, tmp_path, capsys, short_record):
+    path = tmp_path / "measured.csv"
+    if where == "directory":
+        path.mkdir()
+    with pytest.raises(MeasurementError, match=re.escape(str(path))):
+        read_measurements(path)
+    code, err = run_cli(["estimate", path, "--record", short_record, "--out", tmp_path / "out"], capsys)
+    assert_refused(code, err, str(path))
+
+
+# --------------------------------------------------------------------------- CLI options
+
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory):
+    path = tmp_path_factory.mktemp("measured") / "measured.csv"
+    path.write_text("t [s],Q4 [m]\n" + "".join(f"{0.01 * k:.2f},0.0\n" for k in range(50)))
+    return path
+
+
+def _record_files(folder):
+    text = at2_text(record_head(2.0))
+    lines = text.splitlines(keepends=True)
+    files = {
+        "empty": "",
+        "garbage": "this is not a record\nat all\n",
+        "binary": b"\x89PNG\r\n\x1a\n\x00\x00",
+        "bad units": "".join(lines[:2]) + "ACCELERATION TIME SERIES IN UNITS OF MM\n" + "".join(lines[3:]),
+        "npts mismatch": "".join(lines[:3]) + re.sub(r"NPTS=\s*\d+", "NPTS= 9999", lines[3]) + "".join(lines[4:]),
+        "bad dt": "".join(lines[:3]) + re.sub(r"DT=\s*[0-9.]+", "DT= -0.01", lines[3]) + "".join(lines[4:]),
+        "text value": "".join(lines[:5]) + "0.1 abc 0.2\n" + "".join(lines[6:]),
+        "nan value": "".join(lines[:5]) + "0.1 nan 0.2\n" + "".join(lines[6:]),
+    }
+    return {name: write(folder / f"{name.replace(' ', '_')}.AT2", body) for name, body in files.items()}
+
+
+RECORD_FRAGMENTS = {"empty": ("empty",), "garbage": (), "binary": (), "bad units": ("line 3", "'MM'"),
+                    "npts mismatch": ("9999",), "bad dt": ("line 4", "DT"), "text value": ("'abc'",),
+                    "nan value": ("line 6",)}
+
+
+@pytest.mark.parametrize("case", RECORD_FRAGMENTS)
+def test_record_file_refused(case, tmp_path, capsys):
+    path = _record_files(tmp_path)[case]
+    with pytest.raises(RecordError) as error:
+        read_record(path)
+    assert str(path) in str(error.value) and all(f in str(error.value) for f in RECORD_FRAGMENTS[case])
+    out = tmp_path / "out"
+    code, err = run_cli(["simulate", "--record", path, "--out", out, "--quiet"], capsys)
+    assert_refused(code, err, str(path), *RECORD_FRAGMENTS[case])
+    assert_nothing_in(out)
+
+
+def options(tmp_path, short_record, measured):
+    """(argv, fragments) of each refused option; OUT is tmp_path / "out"."""
+    out = tmp_path / "out"
+    run = ["simulate", "--record", short_record, "--quiet", "--out", out]
+    est = ["estimate", measured, "--record", short_record, "--out", out]
+    a_file = tmp_path / "a_file.txt"
+    return {
+        "scale negative": (run + ["--scale", "-1"], ("--scale", "-1")),
+        "scale zero": (run + ["--scale", "0"], ("--scale", "0")),
+        "scale nan": (run + ["--scale", "nan"], ("--scale", "nan")),
+        "scale inf": (run + ["--scale", "inf"], ("--scale", "inf")),
+        "scale text": (run + ["--scale", "big"], ("--scale", "'big'")),
+        "t-end zero": (run + ["--t-end", "0"], ("--t-end", "0")),
+        "t-end negative": (run + ["--t-end", "-3"], ("--t-end", "-3")),
+        "t-end nan": (run + ["--t-end", "nan"], ("--t-end", "nan")),
+        "rtol zero": (run + ["--rtol", "0"], ("--rtol", "0")),
+        "rtol negative": (run + ["--rtol=-1e-6"], ("--rtol", "-1e-6")),
+        "rtol one": (run + ["--rtol", "1"], ("--rtol", "1")),
+        "rtol nan": (run + ["--rtol", "nan"], ("--rtol", "nan")),
+        "unknown drive": (run + ["--drive", "hydraulic"], ("--drive", "'hydraulic'")),
+        "unknown kernel": (run + ["--kernel", "gpu"], ("--kernel", "'gpu'")),
+        "facility file missing": (run + ["--facility", tmp_path / "nowhere.toml"], ("nowhere.toml",)),
+        "facility unknown name": (run + ["--facility", "pavia"], ("'pavia'", "eucentre")),
+        "facility a directory": (run + ["--facility", tmp_path], (str(tmp_path),)),
+        "record missing": (run + ["--record", tmp_path / "nowhere.AT2"], ("nowhere.AT2", "no such file")),
+        "record a directory": (run + ["--record", tmp_path], (str(tmp_path), "directory")),
+        "specimen missing": (run + ["--specimen", tmp_path / "frame.toml"], ("frame.toml",)),
+        "out an existing file": (["simulate", "--record", short_record, "--quiet", "--out", a_file],
+                                 ("--out", str(a_file), "not a folder")),
+        "out below a file": (["simulate", "--record", short_record, "--quiet", "--out", a_file / "run"],
+                             ("--out", str(a_file / "run"))),
+        "check mass negative": (["check", "--record", short_record, "--mass", "-5", "--no-search"],
+                                ("mass", "-5")),
+        "check mass zero": (["check", "--record", short_record, "--mass", "0", "--no-search"], ("mass", "0")),
+        "check mass nan": (["check", "--record", short_record, "--mass", "nan", "--no-search"], ("mass", "nan")),
+        "check height negative": (["check", "--record", short_record, "--mass", "1e4", "--height", "-1",
+                                   "--no-search"], ("height", "-1")),
+        "check footprint zero": (["check", "--record", short_record, "--mass", "1e4", "--footprint", "0", "2",
+                                  "--no-search"], ("footprint", "0")),
+        "check footprint one number": (["check", "--record", short_record, "--mass", "1e4", "--footprint", "2"],
+                                       ("--footprint",)),
+        "check height without mass": (["check", "--record", short_record, "--height", "2", "--no-search"],
+                                      ("--height", "--mass")),
+        "check drift limit without specimen": (["check", "--record", short_record, "--drift-limit", "0.01",
+                                                "--no-search"], ("--drift-limit", "--specimen")),
+        "check drift limit negative": (["check", "--record", short_record, "--specimen",
+                                        MODELS / "specimens" / "three_storey_frame.toml", "--drift-limit", "-0.01",
+                                        "--no-search"], ("--drift-limit", "-0.01")),
+        "frf unknown output": (["frf", "--output", "Q9", "--points", "3"], ("'Q9'",)),
+        "frf f-min above f-max": (["frf", "--f-min", "10", "--f-max", "1"], ("--f-min", "10")),
+        "frf one point": (["frf", "--points", "1"], ("--points", "1")),
+        "frf f-max nan": (["frf", "--f-max", "nan"], ("--f-max", "nan")),
+        "estimate unknown parameter": (est + ["--parameters", "horizontal_stifness"], ("'horizontal_stifness'",)),
+        "estimate no parameter": (est + ["--parameters", ","], ("--parameters",)),
+        "estimate scale zero": (est + ["--scale", "0"], ("--scale", "0")),
+        "estimate servo drive": (est + ["--drive", "servo"], ("servo",)),
+        "estimate measurements missing": (["estimate", tmp_path / "nowhere.csv", "--record", short_record,
+                                           "--out", out], ("nowhere.csv",)),
+        "compensate no iteration": (["compensate", "--record", short_record, "--max-iterations", "0", "--out", out,
+                                     "--no-plots"], ("--max-iterations", "0")),
+        "compensate tol negative": (["compensate", "--record", short_record, "--tol", "-0.1", "--out", out,
+                                     "--no-plots"], ("--tol", "-0.1")),
+        "compensate gain zero": (["compensate", "--record", short_record, "--gain", "0", "--out", out,
+                                  "--no-plots"], ("--gain", "0")),
+        "compensate scale nan": (["compensate", "--record", short_record, "--scale", "nan", "--out", out,
+                                  "--no-plots"], ("--scale", "nan")),
+        "view html below a file": (["view", "--html", a_file / "view.html"], ("--html", str(a_file), "not a folder")),
+        "view html a folder": (["view", "--html", tmp_path], ("--html", str(tmp_path), "folder")),
+        "view t-end negative": (["view", "--animate", "--t-end", "-1", "--html", tmp_path / "v.html"],
+                                ("--t-end", "-1")),
+        "view duration negative": (["view", "--duration", "-5"], ("--duration", "-5")),
+        "view exaggeration nan": (["view", "--exaggeration", "nan", "--html", tmp_path / "v.html"],
+                                  ("--exaggeration", "nan")),
+        "modes servo without servo": (["modes", "--drive", "servo", "--facility", tmp_path / "facility.toml"],
+                                      ("servo",)),
+        "unknown command": (["simulat"], ("'simulat'",)),
+        "unknown option": (run + ["--sacle", "2"], ("--sacle",)),
+    }
+
+
+OPTION_CASES = list(options(Path("/x"), Path("/r"), Path("/m")))
+
+
+@pytest.mark.parametrize("case", OPTION_CASES)
+def test_cli_option_refused(case, tmp_path, capsys, short_record, measured):
+    write(tmp_path / "a_file.txt", "x")
+    servo_file(tmp_path, text=EUCENTRE.split("# The closed-loop drive")[0])
+    argv, fragments = options(tmp_path, short_record, measured)[case]
+    code, err = run_cli(argv, capsys)
+    assert_refused(code, err, *[str(f) for f in fragments])
+    assert_nothing_in(tmp_path / "out")
+    assert not (tmp_path / "v.html").exists()
+
+
+def test_a_refused_run_leaves_earlier_results_untouched(tmp_path, capsys, short_record):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "response.csv").write_text("earlier run\n")
+    bad = write(tmp_path / "frame.toml", frame("value = 0.02", "value = 1.5"))
+    code, err = run_cli(["simulate", "--record", short_record, "--specimen", bad, "--out", out, "--quiet"], capsys)
+    assert_refused(code, err, str(bad), "damping_ratio")
+    assert sorted(p.name for p in out.iterdir()) == ["response.csv"]
+    assert (out / "response.csv").read_text() == "earlier run\n"
+
+
+def test_a_valid_short_run_is_written(tmp_path, capsys, short_record):
+    """The negative control of the option cases: the same command line with good values runs, a
+    --t-end past the record's 2 s included (the drive holds: the free decay, `twin.simulate`)."""
+    out = tmp_path / "out"
+    code, _ = run_cli(["simulate", "--record", short_record, "--t-end", "2.5", "--scale", "0.5", "--out", out,
+                       "--quiet", "--kernel", "compiled"], capsys)
+    assert code == 0 and (out / "response.csv").is_file()
+    assert math.isclose(float((out / "response.csv").read_text().splitlines()[-1].split(",")[0]), 2.5)
