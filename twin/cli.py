@@ -52,8 +52,9 @@ def default_of(function, name: str):
 
 def load_facility(spec: str) -> Facility:
     """A bundled facility by name (``eucentre``, ``eucentre_rocking``, ...; an unknown name is an
-    error listing them) or the path of a facility ``.toml`` file."""
-    if Path(spec).suffix == ".toml":
+    error listing them) or the path of a facility ``.toml`` file (any path that exists or has a
+    folder in it is read as a file)."""
+    if Path(spec).suffix == ".toml" or Path(spec).exists() or len(Path(spec).parts) > 1:
         return Facility.from_files(None, spec)
     return Facility.bundled(spec)
 
@@ -189,9 +190,9 @@ def _estimate(args) -> int:
 
     _check_folder(args.out, "--out")
     names = [p.strip() for p in args.parameters.split(",") if p.strip()]
-    if not names:
-        raise ValueError(f"--parameters {args.parameters!r}: names no parameter (comma-separated names, "
-                         f"default {default_of(estimate, 'parameters')})")
+    if not names or len(set(names)) < len(names):
+        raise ValueError(f"--parameters {args.parameters!r}: expected distinct comma-separated names "
+                         f"(default {','.join(default_of(estimate, 'parameters'))})")
     facility = load_facility(args.facility)
     record = load_record(args.record)
     measurements = read_measurements(args.measurements)

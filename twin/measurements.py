@@ -161,9 +161,11 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
     Returns
     -------
     Measurements
-        In SI units. Raises `MeasurementError` naming the column (unknown unit, a unit of the
-        wrong dimension for the channel, a column without a unit) or the row (uneven or
-        non-increasing sampling, a missing time).
+        In SI units. Raises `MeasurementError` naming the file and the column (unknown unit, a
+        unit of the wrong dimension for the channel, a column without a unit or a name, one
+        that is all gaps, two time columns) or the row (a cell that is not a finite number, a
+        row of the wrong width, uneven or non-increasing sampling, a missing time). A BOM, CRLF
+        line ends and trailing delimiters read as the clean file.
     """
     path = Path(path)
     units = dict(units or {})

@@ -2,7 +2,6 @@
 read into a `ShearFrame` or a `Cantilever`; errors name the file and the field."""
 from __future__ import annotations
 
-import re
 import sys
 from pathlib import Path
 
@@ -40,6 +39,10 @@ def read_specimen(path):
         raise FacilityError(f"{path}: not a UTF-8 text file (byte {err.start}), so not TOML") from None
     if not isinstance(config.get("specimen"), dict):
         raise FacilityError(f"{path}: no [specimen] table")
+    unknown = sorted(set(config) - {"specimen"})
+    if unknown:
+        raise FacilityError(f"{path}: unknown field(s) {', '.join(repr(k) for k in unknown)} beside [specimen] "
+                            "(a specimen file holds the [specimen] table and its [specimen.hysteresis])")
     return specimen_from_table(config["specimen"], str(path))
 
 
@@ -83,13 +86,9 @@ def specimen_from_table(table: dict, where: str):
 
 
 def _field_message(err, prefix) -> str:
-    """A specimen type's or `BoucWen`'s ``"<Type>: name = value ..."`` as the file's field
-    ``"field '<prefix>.name' = value ..."``."""
-    message = str(err)
-    named = re.match(r"(\w+): (\w+) = ", message)
-    if named:
-        return f"field '{prefix}.{named[2]}' = {message[named.end():]}"
-    return f"field '{prefix}': {message.split(': ', 1)[-1]}"
+    """A specimen type's or `BoucWen`'s ``"<Type>: name = value ..."`` as the file's table:
+    ``"[<prefix>] name = value ..."``."""
+    return f"[{prefix}] {str(err).split(': ', 1)[-1]}"
 
 
 def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=True):
