@@ -362,6 +362,8 @@ def test_measurements_the_estimate_refuses(case, text, fragments, tmp_path, caps
     ("tabs", lambda text: text.replace(",", "\t")),
     ("trailing commas", lambda text: text.replace("\n", ",\n")),
     ("spaces after commas", lambda text: text.replace(",", ", ")),
+    ("quoted cells", lambda text: "".join(",".join(f'"{c}"' for c in line.split(",")) + "\n"
+                                          for line in text.splitlines())),
     ("comment and blank lines", lambda text: text.replace("\n", "\n# a note\n\n", 1)),
     ("BOM, CRLF and trailing commas", lambda text: "\ufeff" + text.replace("\n", ",\r\n")),
 ])

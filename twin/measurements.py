@@ -109,7 +109,7 @@ def _rows(f, delimiter, header, path) -> list:
     for k, line in enumerate(f, start=1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
-        cells = [c.strip() for c in line.rstrip("\r\n").split(delimiter)]
+        cells = [_cell(c) for c in line.rstrip("\r\n").split(delimiter)]
         if len(cells) > width and not any(cells[width:]):
             cells = cells[:width]  # trailing delimiters
         if len(cells) != width:
@@ -132,6 +132,12 @@ def _rows(f, delimiter, header, path) -> list:
     return rows
 
 
+def _cell(text: str) -> str:
+    """A cell without its blanks and a spreadsheet's enclosing double quotes."""
+    text = text.strip()
+    return text[1:-1].strip() if len(text) >= 2 and text[0] == text[-1] == '"' else text
+
+
 def _table(f, path):
     """The header's cells and the data rows (n x columns) of an open CSV; the delimiter is the
     header's first of ``,``, tab, ``;`` (else whitespace). Trailing delimiters (a spreadsheet's
@@ -142,7 +148,7 @@ def _table(f, path):
     if not header_line.strip():
         raise MeasurementError(f"{path}: empty file (expected a header row)")
     delimiter = next((d for d in (",", "\t", ";") if d in header_line), None)
-    header = [h.strip() for h in header_line.strip().split(delimiter)]
+    header = [_cell(h) for h in header_line.strip().split(delimiter)]
     while len(header) > 1 and not header[-1]:
         header.pop()
     return header, np.array(_rows(f, delimiter, header, path), dtype=float).reshape(-1, len(header))
@@ -165,7 +171,7 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
         unit of the wrong dimension for the channel, a column without a unit or a name, one
         that is all gaps, two time columns) or the row (a cell that is not a finite number, a
         row of the wrong width, uneven or non-increasing sampling, a missing time). A BOM, CRLF
-        line ends and trailing delimiters read as the clean file.
+        line ends, quoted cells and trailing delimiters read as the clean file.
     """
     path = Path(path)
     units = dict(units or {})
