@@ -123,10 +123,11 @@ def _rows(f, delimiter, header, path) -> list:
             try:
                 value = float(cell)
             except ValueError:
-                value = math.inf
-            if not math.isfinite(value):
                 raise MeasurementError(f"{path}: row {k} (line {k + 1}), column {column!r}: {cell!r} is not a "
-                                       "finite number (a gap is an empty cell or 'nan')") from None
+                                       "number (a gap is an empty cell or 'nan')") from None
+            if not math.isfinite(value):
+                raise MeasurementError(f"{path}: row {k} (line {k + 1}), column {column!r}: {cell!r} is not "
+                                       "finite (a gap is an empty cell or 'nan')")
             row.append(value)
         rows.append(row)
     return rows
