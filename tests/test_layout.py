@@ -103,11 +103,6 @@ LAYERS = (
     ("twin.viz",),
     ("twin.cli", "twin.__main__", "twin"),  # the command line and the package's face
 )
-# Imports the other branches of issue 18 remove (package edge -> owner); each must still exist,
-# so the list can only shrink. Empty once those branches are merged.
-PENDING = {
-    ("twin.results", "twin.viz"): "unassigned: Result.to_html's lazy import of twin.viz",
-}
 
 
 def _imports(path, module):
@@ -170,7 +165,7 @@ def test_no_import_cycle():
 
 
 def test_no_import_cycle_between_packages():
-    edges = {edge: where for edge, where in _package_edges().items() if edge not in PENDING}
+    edges = _package_edges()
     graph = {}
     for a, b in edges:
         graph.setdefault(a, set()).add(b)
@@ -184,13 +179,8 @@ def test_layers_import_only_downwards():
     packages = {_package(m) for m in MODULES}
     assert packages <= set(layer), f"packages in no layer: {sorted(packages - set(layer))}"
     upward = [line for (a, b), where in sorted(_package_edges().items())
-              if layer[b] > layer[a] and (a, b) not in PENDING for line in where]
+              if layer[b] > layer[a] for line in where]
     assert upward == [], "upward imports:\n" + "\n".join(upward)
-
-
-def test_pending_edges_still_exist():
-    gone = sorted(set(PENDING) - set(_package_edges()))
-    assert gone == [], f"{gone} no longer imported: remove them from PENDING"
 
 
 def test_the_checks_see_a_cycle_and_an_upward_import():

@@ -46,7 +46,7 @@ def run(facility):
 @pytest.fixture(scope="module")
 def exported(run, tmp_path_factory):
     path = tmp_path_factory.mktemp("html") / "run.html"
-    return run.to_html(path, exaggeration=EXAGGERATION)
+    return viz.export_html(run.facility, run, path, exaggeration=EXAGGERATION)
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,8 @@ def yielding_run():
 @pytest.fixture(scope="module")
 def frame_exported(frame_run, tmp_path_factory):
     path = tmp_path_factory.mktemp("html") / "frame.html"
-    return frame_run.to_html(path, exaggeration=EXAGGERATION, drift_exaggeration=DRIFT_EXAGGERATION)
+    return viz.export_html(frame_run.facility, frame_run, path, exaggeration=EXAGGERATION,
+                       drift_exaggeration=DRIFT_EXAGGERATION)
 
 
 def embedded_commands(html: str) -> list[dict]:
@@ -267,7 +268,7 @@ def test_export_of_a_two_body_facility_without_dashpots_or_sensors(tmp_path):
         1e6, 1e7, 1e5, 1e5, (1.0, 2.0), springs=[(-3.0, -1.0, 0.0, 1e8), (3.0, -1.0, math.pi / 2, 1e8)],
         oil_column_stiffness=1e7, oil_column_damping=1e5)
     result = twin.simulate(facility, twin.el_centro(), t_end=1.0)
-    commands = embedded_commands(result.to_html(tmp_path / "two_body.html").read_text())
+    commands = embedded_commands(viz.export_html(result.facility, result, tmp_path / "two_body.html").read_text())
     animation = animation_of(commands)
     assert sorted(animation) == ["/meshcat/twin/facility/visuals/reaction_mass_0",
                                  "/meshcat/twin/facility/visuals/table_0",
@@ -356,9 +357,9 @@ def test_physics_never_imports_the_viewer():
 def test_failed_export_leaves_no_file(run, tmp_path):
     path = tmp_path / "bad.html"
     with pytest.raises(ValueError, match="exaggeration = nan"):
-        run.to_html(path, exaggeration=math.nan)
+        viz.export_html(run.facility, run, path, exaggeration=math.nan)
     with pytest.raises(ValueError, match="max_frames = 0"):
-        run.to_html(path, max_frames=0)
+        viz.export_html(run.facility, run, path, max_frames=0)
     assert list(tmp_path.iterdir()) == []
 
 

@@ -81,7 +81,9 @@ def _simulate(args) -> int:
         for path in save_run_plots(result, out / "plots"):
             print(f"wrote {path}")
     if args.html:
-        print(f"wrote {result.to_html(out / 'animation.html')}")
+        from .viz import export_html  # lazy: meshcat and pinocchio.visualize
+
+        print(f"wrote {export_html(result.facility, result, out / 'animation.html')}")
     stats = result.stats
     print(f"{facility.name} | {record.name} x{args.scale:g} | drive {args.drive} | "
           f"{result.t[-1]:.2f} s simulated in {stats['wall_time_s']:.2f} s")

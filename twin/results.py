@@ -254,16 +254,6 @@ class Result:
     def _write_json(self, f):
         json.dump(self.summary(), f, indent=2, allow_nan=False)
 
-    def to_html(self, path, *, exaggeration: float | None = None, **options) -> Path:
-        """Write the run as one self-contained HTML animation (`twin.viz.export_html`, which
-        takes ``options``): the reaction mass's motion ``exaggeration`` [-] times larger
-        (default `twin.viz.EXAGGERATION`), the table's stroke at true scale."""
-        from . import viz  # lazy: meshcat and pinocchio.visualize add 0.3-0.45 s to `import twin`
-
-        if exaggeration is not None:
-            options["exaggeration"] = exaggeration
-        return viz.export_html(self.facility, self, path, **options)
-
 
 def format_limit_table(checks) -> str:
     """The limit checks as aligned text lines (used by the CLI)."""
