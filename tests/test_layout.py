@@ -13,17 +13,9 @@ import twin
 
 PACKAGE = Path(twin.__file__).parent
 
-PUBLIC_MODULES = [
-    "twin", "twin.files", "twin.records", "twin.records.readers", "twin.records.processing",
-    "twin.sensors", "twin.tracking", "twin.planning", "twin.analysis.calibration",
-    "twin.analysis.sensitivity", "twin.analysis.sweep", "twin.analysis.modes", "twin.analytic",
-    "twin.analytic.paper", "twin.analytic.rigid_body", "twin.analytic.design_model", "twin.viz",
-    "twin.viz.plots", "twin.viz.scene", "twin.viz.server", "twin.viz.viewer", "twin.errors", "twin.dynamics",
-    "twin.dynamics.engine", "twin.coordinates", "twin.channels", "twin.dynamics.equilibrium", "twin.dynamics.linear",
-    "twin.force_elements", "twin.force_elements.soil", "twin.force_elements.soil_parameters",
-    "twin.force_elements.joints", "twin.force_elements.hysteresis", "twin.force_elements.slide",
-    "twin.analysis.linearize",
-]
+MODULES = {".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__"): p
+           for p in PACKAGE.glob("**/*.py")}
+PUBLIC_MODULES = sorted(m for m in MODULES if m != "twin.__main__")  # every module, each with its __all__
 
 # result type -> the module that defines it
 RESULT_TYPES = {
@@ -31,6 +23,8 @@ RESULT_TYPES = {
     "Plan": "twin.planning", "Calibration": "twin.analysis.calibration",
     "Tracking": "twin.tracking", "ReferenceMotion": "twin.records.processing",
     "FrequencyResponse": "twin.analysis.modes", "Sensitivity": "twin.analysis.sensitivity",
+    "Sweep": "twin.analysis.sweep", "Compensation": "twin.analysis.compensation", "Estimate": "twin.estimation.result",
+    "LinearSystem": "twin.dynamics.linear", "Result": "twin.results",
 }
 
 
@@ -86,8 +80,6 @@ def test_moved_names_keep_their_old_homes():
     assert analysis.linearize.linearize is twin.linearize
 
 
-MODULES = {".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__"): p
-           for p in PACKAGE.glob("**/*.py")}
 
 # twin's packages from the bottom up (a top-level module is its own package): a package imports
 # only from its own layer (without a cycle) or from a lower one, lazily inside a function or not.
