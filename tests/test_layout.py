@@ -22,7 +22,7 @@ RESULT_TYPES = {
     "Mode": "twin.analysis.modes", "LinearModel": "twin.dynamics.linear",
     "Plan": "twin.planning", "Calibration": "twin.analysis.calibration",
     "Tracking": "twin.tracking", "ReferenceMotion": "twin.records.processing",
-    "FrequencyResponse": "twin.analysis.modes", "Sensitivity": "twin.analysis.sensitivity",
+    "FrequencyResponse": "twin.analysis.frequency_response", "Sensitivity": "twin.analysis.sensitivity",
     "Sweep": "twin.analysis.sweep", "Compensation": "twin.analysis.compensation", "Estimate": "twin.estimation.result",
     "LinearSystem": "twin.dynamics.linear", "Result": "twin.results",
 }
@@ -43,12 +43,13 @@ def test_twin_exports_the_result_types():
         assert getattr(twin, name) is getattr(importlib.import_module(home), name)
 
 
-def test_records_reexports_readers_processing_and_writers():
+def test_records_reexports_its_modules():
     from twin import records
-    from twin.records import processing, readers, writers
+    from twin.records import processing, readers, spectra, writers
 
-    assert set(records.__all__) == set(readers.__all__) | set(processing.__all__) | set(writers.__all__)
-    for module in (readers, processing, writers):
+    modules = (readers, processing, spectra, writers)
+    assert set(records.__all__) == set().union(*(m.__all__ for m in modules))
+    for module in modules:
         for name in module.__all__:
             assert getattr(records, name) is getattr(module, name)
 

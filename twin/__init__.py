@@ -11,7 +11,8 @@ from .analysis.calibration import Calibration, calibrate
 from .analysis.compensation import Compensation, compensate
 from .analysis.equilibrium import static_equilibrium
 from .analysis.linearize import DiscreteLinearModel, LinearModel, LinearSystem, default_tuning, linearize
-from .analysis.modes import FrequencyResponse, Mode, frequency_response, modes
+from .analysis.frequency_response import FrequencyResponse, frequency_response
+from .analysis.modes import Mode, modes
 from .analysis.sensitivity import Sensitivity, sensitivity
 from .analysis.sweep import Sweep, sweep
 from .drive import Drive, make_drive

@@ -19,7 +19,8 @@ import numpy as np
 
 from . import __version__
 from .analysis.compensation import compensate
-from .analysis.modes import format_frequency_response, format_modes, frequency_response, modes
+from .analysis.frequency_response import format_frequency_response, frequency_response
+from .analysis.modes import format_modes, modes
 from .channels import channels as channel_registry
 from .drive import DEFAULT_DRIVE, DRIVES
 from .energy import audit_text

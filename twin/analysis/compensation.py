@@ -11,7 +11,7 @@ practised"). `compensate` does it on the twin:
    coherence ``|G_xy|^2 / (G_xx G_yy)`` (Bendat & Piersol, Random Data, ch. 9); or ``"linear"``,
    the linear model (`twin.linearize`) as the sampled drive and output see it, with the
    first-order hold between samples and its aliases
-   (`twin.analysis.modes.sampled_frequency_response`); or a given
+   (`twin.analysis.frequency_response.sampled_frequency_response`); or a given
    `IdentifiedFRF`.
 2. **Regularised inverse** ``H+ = conj(H) / (|H|^2 + eps^2)``, ``eps`` = ``regularisation`` x
    max |H| in the band, set to 0 outside ``band`` and where the coherence is below
@@ -50,7 +50,7 @@ from ..dynamics import SLIDE_INDEX
 from ..records import Record, baseline_correct, reference_motion
 from ..simulation import simulate
 from ..tracking import Tracking, tracking_of
-from .modes import HOLD_ALIASES, sampled_frequency_response
+from .frequency_response import HOLD_ALIASES, sampled_frequency_response
 
 __all__ = ["Compensation", "CompensationError", "IDENTIFICATIONS", "IdentifiedFRF", "band_limited_noise",
            "compensate", "identify_frf", "inverse_filter"]
@@ -245,7 +245,7 @@ def identify_frf(facility, dt: float, *, drive: str = DEFAULT_DRIVE, identificat
 
     identification : "noise" (a run under `band_limited_noise` of RMS ``level`` [m/s^2] in
     ``band`` [Hz] over ``duration`` [s], H1 with Welch segments of about 1 / ``resolution`` s)
-    or "linear" (`twin.analysis.modes.sampled_frequency_response` on a grid of ``resolution`` up
+    or "linear" (`twin.analysis.frequency_response.sampled_frequency_response` on a grid of ``resolution`` up
     to the Nyquist frequency).
     """
     nyquist = 0.5 / dt

@@ -14,7 +14,7 @@ piston follows the stroke r and the oil column sits in series, ``F = k4 (r - Q4)
 (see `twin.drive`); the input is the pair ``u = (r [m], r' [m/s])``. The pair, not r alone:
 an acceleration responds to r' without lag (``D`` has an ``r'`` column), so no proper
 state-space model with input r exists; a transfer function from r is ``G_r(s) + s G_r'(s)``
-(`twin.analysis.modes.frequency_response` combines them). ``A`` is the same for both drives.
+(`twin.analysis.frequency_response.frequency_response` combines them). ``A`` is the same for both drives.
 
 The Jacobian is analytic: Pinocchio's ABA derivatives (``computeABADerivatives``, which hold
 ``tau`` constant) plus the derivatives of the forces the twin adds: the soil's resultant

@@ -1,10 +1,10 @@
 """Ground-motion records: reading them (`twin.records.readers`) and processing them into the
-reference motion the drives follow (`twin.records.processing`), and writing them
-(`twin.records.writers`). Every public name of the three is importable from here.
+reference motion the drives follow (`twin.records.processing`), their response spectra
+(`twin.records.spectra`), and writing them (`twin.records.writers`). Every public name of the
+four is importable from here.
 """
 from .processing import (
     BASELINES,
-    SPECTRUM_DAMPING,
     ReferenceMotion,
     bandpass,
     baseline_correct,
@@ -12,7 +12,6 @@ from .processing import (
     integrate_transfer,
     reference_motion,
     resample,
-    response_spectrum,
     scaled_to_pga,
 )
 from .readers import (
@@ -25,6 +24,7 @@ from .readers import (
     el_centro,
     read_record,
 )
+from .spectra import SPECTRUM_DAMPING, response_spectrum
 from .writers import at2_text, csv_text, write_at2, write_csv
 
 __all__ = [

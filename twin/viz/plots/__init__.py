@@ -14,7 +14,7 @@ Modules by domain: `histories` (a run's time histories, the notebooks' checks), 
 (records, spectra, tracking), `frequency` (Bode, impedances), `servo`, `compensation`,
 `estimation`, and `figures` (the figure, its saving, shared checks).
 """
-from ...records.processing import SPECTRUM_DAMPING
+from ...records.spectra import SPECTRUM_DAMPING
 from .compensation import compensation_history_figure, compensation_tracking_figure, identified_frf_figure
 from .estimation import estimate_figures, estimate_parameters_figure
 from .figures import new_figure, png_writer, save_figure

@@ -15,7 +15,7 @@ __all__ = ["bode_figure", "impedance_figure"]
 def bode_figure(responses: Mapping[str, object], *, mode_frequencies: Sequence[float] = (),
                 title: str | None = None) -> Figure:
     """Bode plots of frequency responses: magnitude (log-log) above phase [deg], one column per
-    `twin.analysis.modes.FrequencyResponse`, one curve per output.
+    `twin.analysis.frequency_response.FrequencyResponse`, one curve per output.
 
     responses : column title -> FrequencyResponse; mode_frequencies : [Hz] marked by grey lines
     (the modes' `frequency`).

@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ... import records
-from ...records.processing import SPECTRUM_DAMPING
+from ...records.spectra import SPECTRUM_DAMPING
 from ...units import UNITS
 from .figures import new_figure, _LINESTYLES, _caption, _draw_curves, _series, _title, _unit_text
 
