@@ -1,11 +1,35 @@
-"""Writing files atomically: a failed write never leaves a half-written or half-replaced file."""
+"""Files: writing them atomically (a failed write never leaves a half-written or half-replaced
+file) and reading the TOML files the model is described in (facility and specimen files)."""
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["write_atomic", "write_together"]
+from .errors import FacilityError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["read_toml", "write_atomic", "write_together"]
+
+
+def read_toml(path, what: str) -> dict:
+    """The TOML file ``path`` as a dict; a `twin.FacilityError` naming the file and ``what`` it
+    is (e.g. "facility file") when it cannot be read, is not UTF-8 or is not TOML."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except OSError as err:
+        raise FacilityError(f"{path}: cannot read the {what} ({err.strerror})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise FacilityError(f"{path}: malformed TOML ({err})") from None
+    except UnicodeDecodeError as err:
+        raise FacilityError(f"{path}: not a UTF-8 text file (byte {err.start}), so not TOML") from None
 
 
 def write_atomic(path, write) -> Path:

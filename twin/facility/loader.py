@@ -7,17 +7,12 @@ file and the field, never a silent default. See ``models/eucentre.toml``.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
+from ..files import read_toml
 from ..force_elements import ElementSet
 from ..servo.hydraulics import SERVO_UNITS, Servo
 from .values import LIMIT_UNITS, FacilityError, Limits, Sensor
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["read_config"]
 
@@ -28,7 +23,7 @@ def read_config(path: Path, *, urdf_required: bool) -> dict:
     oil_column_stiffness [N/m], oil_column_damping [N s/m], gravity [m/s^2], sensors (name ->
     `Sensor`), limits (`Limits`), structure (the ``[specimen]``: a `twin.ShearFrame`, a
     `twin.Cantilever`, or None)."""
-    config = _read_toml(path)
+    config = read_toml(path, "facility file")
     _check_schema(config, path)
     return dict(
         name=_field(config, "name", path, str) if "name" in config else path.stem,
@@ -73,18 +68,6 @@ def _specimen(config, path):
     if not isinstance(config["specimen"], dict):
         raise FacilityError(f"{path}: field 'specimen' must be a table ([specimen])")
     return specimen_from_table(config["specimen"], str(path))
-
-
-def _read_toml(path: Path) -> dict:
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except OSError as err:
-        raise FacilityError(f"{path}: cannot read the facility file ({err.strerror})") from None
-    except tomllib.TOMLDecodeError as err:
-        raise FacilityError(f"{path}: malformed TOML ({err})") from None
-    except UnicodeDecodeError as err:
-        raise FacilityError(f"{path}: not a UTF-8 text file (byte {err.start}), so not TOML") from None
 
 
 def _lookup(config, dotted, path, required=True):

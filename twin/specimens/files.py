@@ -2,17 +2,12 @@
 read into a `ShearFrame` or a `Cantilever`; errors name the file and the field."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from ..errors import FacilityError
+from ..files import read_toml
 from ..force_elements import BoucWen
 from .types import Cantilever, ShearFrame
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["read_specimen", "specimen_from_table"]
 
@@ -28,15 +23,7 @@ def read_specimen(path):
     """The specimen of a TOML file's ``[specimen]`` table (`specimen_from_table`); errors name
     the file and the field."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            config = tomllib.load(f)
-    except OSError as err:
-        raise FacilityError(f"{path}: cannot read the specimen file ({err.strerror})") from None
-    except tomllib.TOMLDecodeError as err:
-        raise FacilityError(f"{path}: malformed TOML ({err})") from None
-    except UnicodeDecodeError as err:
-        raise FacilityError(f"{path}: not a UTF-8 text file (byte {err.start}), so not TOML") from None
+    config = read_toml(path, "specimen file")
     if not isinstance(config.get("specimen"), dict):
         raise FacilityError(f"{path}: no [specimen] table")
     unknown = sorted(set(config) - {"specimen"})
