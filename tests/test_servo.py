@@ -492,6 +492,14 @@ SERVO_FILE_ERRORS = {
     "misspelt field": (r"\[servo.valve_damping\]", "[servo.valve_dampng]", r"unknown field\(s\) 'servo.valve_dampng'"),
     "value not a number": (r"(\[servo.valve_delay\]\nvalue = )0.0", r'\g<1>"none"',
                            r"field 'servo.valve_delay.value' = 'none' must be a finite number"),
+    "controller at 10 MHz": (r"(\[servo.controller_rate\]\nvalue = )1024.0", r"\g<1>1.0e7",
+                             r"\[servo\]: servo: controller_rate = 10000000.0 Hz lies outside the accepted range "
+                             r"\(0, 100000\] Hz"),
+    "valve past Nyquist": (r"(\[servo.valve_frequency\]\nvalue = )50.0", r"\g<1>5000.0",
+                           r"\[servo\]: servo: valve_frequency = 5000.0 Hz lies outside the accepted range \(0, 512\] Hz"),
+    "delay of many periods": (r"(\[servo.valve_delay\]\nvalue = )0.0", r"\g<1>2.0",
+                              r"\[servo\]: servo: valve_delay = 2.0 s lies outside the accepted range "
+                              r"\[0, 0.0976562\] s"),
 }
 
 

@@ -12,14 +12,11 @@ cached on the facility's values.
 import dataclasses
 import gc
 import math
-import re
 import weakref
 
 import pytest
 
 import twin
-from test_facility import model_copy
-from twin.facility import FacilityError
 from twin.servo import (MAX_CONTROLLER_RATE, MAX_DELAY_PERIODS, ControllerNumbers, Servo, ServoGains, ServoNumbers,
                         highpass_alpha, tuning)
 
@@ -80,24 +77,6 @@ def test_a_modified_facility_is_refused_before_any_run(eucentre, servo):
     # today's failure was deep in the integrator ("step size too small")
     with pytest.raises(ValueError, match=r"servo: controller_rate = 10000000.0 Hz lies outside"):
         eucentre.modified(servo=dataclasses.replace(servo, controller_rate=1e7), note="10 MHz controller")
-
-
-FILE_ERRORS = {
-    "controller at 10 MHz": (r"(\[servo.controller_rate\]\nvalue = )1024.0", r"\g<1>1.0e7",
-                             r"controller_rate = 10000000.0 Hz lies outside the accepted range \(0, 100000\] Hz"),
-    "valve past Nyquist": (r"(\[servo.valve_frequency\]\nvalue = )50.0", r"\g<1>5000.0",
-                           r"valve_frequency = 5000.0 Hz lies outside the accepted range \(0, 512\] Hz"),
-    "delay of many periods": (r"(\[servo.valve_delay\]\nvalue = )0.0", r"\g<1>2.0",
-                              r"valve_delay = 2.0 s lies outside the accepted range \[0, 0.0976562\] s"),
-}
-
-
-@pytest.mark.parametrize("case", FILE_ERRORS)
-def test_servo_file_out_of_range_names_file_field_and_range(tmp_path, case):
-    old, new, message = FILE_ERRORS[case]
-    _, toml_path = model_copy(tmp_path, toml_edits=[(old, new)])
-    with pytest.raises(FacilityError, match=re.escape(str(toml_path)) + r": \[servo\]: servo: " + message):
-        twin.Facility.from_files(None, toml_path)
 
 
 def test_number_packs_are_named_from_the_parameters(servo):
