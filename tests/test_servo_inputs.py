@@ -3,7 +3,7 @@ facility file's [servo]), the number packs the kernels take named, and the defau
 cached on the facility's values.
 
 - Each range's refusal names the field, the value and the accepted range, from the Python API
-  and from the file (which also names the file); the bounds themselves are accepted.
+  (from the file, which also names the file: tests/test_servo.py); the bounds are accepted.
 - `ServoNumbers` and `ControllerNumbers` against the parameters they are derived from, field
   by field (the kernels' agreement, tests/test_kernel.py, checks their order).
 - The tuning cache: two equal facilities built separately are tuned once, a copy with another
