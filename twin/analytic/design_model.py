@@ -202,12 +202,13 @@ def solve_time_domain(t, force, moment, *, mass, inertia, soil, rtol=1e-8) -> De
     units = np.concatenate([scale, scale * np.sqrt(np.diag(K) / np.diag(M))])
     Au = A * units[None, :] / units[:, None]  # the state scaled by `units`, one scalar atol
     Bu = np.vstack([np.zeros((2, 2)), Minv]) / units[:, None]
+    b0, b1 = loads[:-1] @ Bu.T, slopes @ Bu.T  # Bu (loads[k] + (time - t[k]) slopes[k]), per piece
 
     last = t.size - 2
 
     def rhs(time_, z):
         k = min(max(int((time_ - t[0]) / dt), 0), last)  # the loads' piece (continuous at the joins)
-        return Au @ z + Bu @ (loads[k] + (time_ - t[k]) * slopes[k])
+        return Au @ z + (b0[k] + (time_ - t[k]) * b1[k])
 
     states = integrate_on_grid(rhs, np.zeros(4), t, rtol=rtol, atol=rtol) * units
     qdd = states @ A[2:].T + loads @ Minv.T

@@ -147,7 +147,8 @@ def _checked(params: TwoBodyParameters):
 
 def _evaluate(params, q, qd, as_printed, actuator_arm):
     xbar, ybar = (float(v) for v in actuator_arm)
-    return _compiled(bool(as_printed))(*q, *qd, *_checked(params).scalars(), xbar, ybar,
+    # Python floats: the compiled arithmetic on NumPy scalars is ~4x slower
+    return _compiled(bool(as_printed))(*q.tolist(), *qd.tolist(), *_checked(params).scalars(), xbar, ybar,
                                        *params.spring_moments, *params.dashpot_moments)
 
 

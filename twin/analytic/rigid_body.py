@@ -89,10 +89,12 @@ class TwoBodyParameters:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"TwoBodyParameters: {name} = {value!r} must be finite and > 0")
+            object.__setattr__(self, name, float(value))
         for name in ("oil_column_stiffness", "oil_column_damping", "gravity"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"TwoBodyParameters: {name} = {value!r} must be finite and >= 0")
+            object.__setattr__(self, name, float(value))
         offset = tuple(float(v) for v in self.table_offset)
         if len(offset) != 2 or not all(np.isfinite(offset)):
             raise ValueError(f"TwoBodyParameters: table_offset = {self.table_offset!r} must be 2 finite "
@@ -114,7 +116,7 @@ class TwoBodyParameters:
         return dataclasses.replace(self, **changes)
 
     def scalars(self) -> tuple:
-        """(m_I, I_I, m_II, I_II, g, k4, d4) in the order of `Symbols.constants`."""
+        """(m_I, I_I, m_II, I_II, g, k4, d4) in the order of `Symbols.constants` (Python floats)."""
         return (self.reaction_mass_mass, self.reaction_mass_inertia, self.table_mass,
                 self.table_inertia, self.gravity, self.oil_column_stiffness, self.oil_column_damping)
 
@@ -291,7 +293,8 @@ def inverse_dynamics(params: TwoBodyParameters, q, qd, qdd) -> np.ndarray:
 
 
 def _evaluate(params, q, qd):
-    return _compiled()(*q, *qd, *params.scalars(), *params.table_offset,
+    # Python floats: the compiled arithmetic on NumPy scalars is ~4x slower
+    return _compiled()(*q.tolist(), *qd.tolist(), *params.scalars(), *params.table_offset,
                        *params.spring_moments, *params.dashpot_moments)
 
 
