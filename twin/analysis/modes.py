@@ -20,8 +20,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 
 from ..drive import DEFAULT_DRIVE
 from ..dynamics import SLIDE_INDEX
@@ -77,7 +75,9 @@ def modes(system, *, drive: str = DEFAULT_DRIVE) -> list:
     delayed commands ("controller"); the energy shares stay the coordinates' kinetic ones.
     """
     model = system if isinstance(system, LinearSystem) else linearize(system, drive=drive)
-    eigenvalues, left, vectors = scipy.linalg.eig(model.A, left=True)
+    from scipy.linalg import eig  # imported here: scipy.linalg costs 0.3 s at import
+
+    eigenvalues, left, vectors = eig(model.A, left=True)
     if model.discrete:
         keep = np.abs(eigenvalues) > 1e-12
         eigenvalues, left, vectors = np.log(eigenvalues[keep]) / model.dt, left[:, keep], vectors[:, keep]
@@ -136,7 +136,9 @@ def _name_shifts(found, shifts, names, left, right):
     columns = [k for _, k in shifts]
     product = np.abs(left[:, columns].conj() * right[:, columns])
     share = product[rows] / product.sum(axis=0)
-    for r, c in zip(*scipy.optimize.linear_sum_assignment(-share)):
+    from scipy.optimize import linear_sum_assignment  # imported here: scipy.optimize costs 0.2 s at import
+
+    for r, c in zip(*linear_sum_assignment(-share)):
         if share[r, c] > 1e-3:
             index = shifts[c][0]
             found[index] = replace(found[index], name=names[rows[r]])

@@ -6,7 +6,6 @@ import math
 from typing import Mapping, NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from ..channels import channels as channel_registry
 from ..dynamics.equilibrium import static_equilibrium
@@ -421,6 +420,8 @@ class Estimator:
         """Take the measurements ``values`` (channel -> value, SI; NaN skipped) at ``t`` [s]:
         predict to ``t`` if the filter is behind, then correct. Returns the normalised
         innovations (channel -> value)."""
+        from scipy.linalg import cho_solve  # imported here: scipy.linalg costs 0.3 s at import
+
         if t > self.t + 1e-12:
             self.predict(t)
         names = [k for k, v in values.items() if v is not None and math.isfinite(v)]
@@ -441,7 +442,7 @@ class Estimator:
         Cxz = dx.T @ dz / Z.shape[0]
         L = _cholesky(S)
         nu = y - zm
-        gain = scipy.linalg.cho_solve((L, True), Cxz.T).T  # S's factor, once
+        gain = cho_solve((L, True), Cxz.T).T  # S's factor, once
         self.mean = self.mean + gain @ nu
         cov = self.cov - gain @ S @ gain.T
         self.cov = 0.5 * (cov + cov.T)

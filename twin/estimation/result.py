@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from scipy.stats import chi2
 
 from ..force_elements.soil_parameters import soil_variant
 from ..drive import slide_force
@@ -106,6 +105,8 @@ class Estimate:
     @property
     def consistency(self) -> Consistency:
         """`Consistency` of the model with the data, from ``nis`` and ``nis_dof``."""
+        from scipy.stats import chi2  # imported here: scipy.stats costs 0.4 s at import
+
         dof = int(self.nis_dof.sum())
         tail = 0.5 * (1.0 - CONSISTENCY_LEVEL)
         expected = (float(chi2.ppf(tail, dof)) / dof, float(chi2.isf(tail, dof)) / dof)

@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import ode
 
 from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
 from ..servo.controller import controller_command, event_grid, flow_compensation, highpass_step, table_acceleration_x
@@ -259,6 +258,8 @@ def integrate_on_grid(rhs, y0, t_out, *, rtol, atol, method="dopri5", progress=F
     ``sample_callback(i, y)`` at each grid time ``t_out[i]`` with the state there (y is the
     integrated one, from i = 0). ``first_step`` [s]: every interval's first step (0: the
     integrator's own guess)."""
+    from scipy.integrate import ode  # imported here: scipy.integrate costs 0.5 s at import
+
     solver = ode(rhs).set_integrator(method, rtol=rtol, atol=atol, nsteps=MAX_STEPS_PER_SAMPLE, first_step=first_step)
     if step_callback is not None:
         solver.set_solout(step_callback)

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
 from .readers import Record, RecordError
 
@@ -73,9 +72,10 @@ def integrate(acc, dt):
     a = np.asarray(acc, dtype=float)
     if a.ndim < 1 or a.shape[0] < 1:
         raise RecordError(f"integrate: acc needs at least 1 sample on axis 0, got shape {a.shape}")
-    vel = cumulative_trapezoid(a, dx=step, axis=0, initial=0.0)
+    start = np.zeros((1,) + a.shape[1:])
+    vel = np.concatenate([start, np.cumsum(step * (a[1:] + a[:-1]) / 2.0, axis=0)])  # the trapezoid: exact here
     steps = step * vel[:-1] + step * step * (2.0 * a[:-1] + a[1:]) / 6.0
-    disp = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(steps, axis=0)])
+    disp = np.concatenate([start, np.cumsum(steps, axis=0)])
     return vel, disp
 
 

@@ -35,7 +35,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, matrix_balance
 
 from ..channels import channels as channel_registry
 from ..dynamics import SLIDE_INDEX
@@ -217,6 +216,8 @@ def sampled_plant(plant: LinearModel, dt: float, delay: float = 0.0):
     A = plant.A * scale[None, :] / scale[:, None]
     B = plant.B / scale[:, None]
 
+    from scipy.linalg import expm  # imported here: scipy.linalg costs 0.3 s at import
+
     def hold(span):
         block = np.zeros((n + m, n + m))
         block[:n, :n], block[:n, n:] = A * span, B * span
@@ -234,6 +235,8 @@ def sampled_plant(plant: LinearModel, dt: float, delay: float = 0.0):
 def _state_scale(A) -> np.ndarray:
     """Per-state scale factors balancing ``A``'s rows and columns (scipy's ``matrix_balance``,
     permutation off): powers of two, so the similarity is exact in floating point."""
+    from scipy.linalg import matrix_balance
+
     _, (scale, _) = matrix_balance(A, permute=False, separate=True)
     return scale
 
