@@ -538,12 +538,20 @@ def test_comparison_figure_overlays_runs_and_names_bad_channels(facility, run):
 
 needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(),
                                     reason="/usr/bin/chromium is absent (apt-get install -y chromium)")
+# The window: SwiftShader's cost grows with its pixels (measured per screenshot, CPU seconds of the
+# browser's processes: 14 at 1200 x 800, 7 at 800 x 533, 6 at 600 x 400, 2 for an empty page). At
+# 600 x 400 the 24 m block still spans ~565 px: the colour regions' thresholds are those set at
+# 1200 x 800 times PX2, the lean's times PX (measured here: table 1620 px against 750, concrete
+# 30300 against 15000, green at the peak 875 against 125 and 0 at rest, the lean 12.4 px against 7.5).
+WIDTH, HEIGHT = 600, 400
+PX = WIDTH / 1200  # lengths [px] against the 1200 x 800 view the checks were first measured in
+PX2 = PX * PX  # areas [px^2] likewise
 # what renders WebGL here: headless Chromium with SwiftShader (CPU) behind --enable-unsafe-swiftshader;
 # --run-all-compositor-stages-before-draw keeps the compositor in step with the virtual time
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--no-first-run", "--disable-quic", "--disable-sync",
                   "--enable-unsafe-swiftshader", "--run-all-compositor-stages-before-draw",
-                  "--window-size=1200,800"]
+                  f"--window-size={WIDTH},{HEIGHT}"]
 # A screenshot takes 3-12 s here (2 cores, loaded). Now and then Chromium 156's virtual time never
 # runs out, whatever the page (idle, past any limit: 3 in 5 runs of one page without the flag above,
 # still now and then with it under load): such an attempt is ended after 60 s and tried again.
@@ -552,7 +560,7 @@ SCREENSHOT_ATTEMPTS = 3
 
 
 def screenshot(url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
-    """RGB (800 x 1200 x 3, 0..255) of ``url`` after ``budget_ms`` of virtual time."""
+    """RGB (HEIGHT x WIDTH x 3, 0..255) of ``url`` after ``budget_ms`` of virtual time."""
     for _ in range(SCREENSHOT_ATTEMPTS):
         profile = tempfile.mkdtemp(prefix="twin-chromium-")
         browser = subprocess.Popen([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
@@ -583,11 +591,11 @@ def check_scene(image):
     """The reaction mass across the middle, the table on top of it, right of its centre (the
     table's centre sits 3 m towards +x on the 24 m block)."""
     blue, grey, _ = regions(image)
-    assert blue.sum() > 3000 and grey.sum() > 60000, (blue.sum(), grey.sum())
+    assert blue.sum() > 3000 * PX2 and grey.sum() > 60000 * PX2, (blue.sum(), grey.sum())
     by, bx = np.nonzero(blue)
     gy, gx = np.nonzero(grey)
     assert np.ptp(gx) > 0.5 * image.shape[1]  # the 24 m block spans most of the view
-    assert by.mean() < gy.mean() and abs(np.percentile(by, 98) - np.percentile(gy, 2)) < 15
+    assert by.mean() < gy.mean() and abs(np.percentile(by, 98) - np.percentile(gy, 2)) < 15 * PX
     assert 0.05 < (bx.mean() - gx.mean()) / np.ptp(gx) < 0.25  # 3 m / 24 m = 0.125
 
 
@@ -611,17 +619,18 @@ def paused_at(page: Path, t: float, out: Path) -> Path:
 def test_browser_plays_the_exported_file(run, exported, tmp_path):
     rest = screenshot(paused_at(exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
     check_scene(rest)
-    assert regions(rest)[2].sum() < 50  # at t = 0 no element is loaded beyond its static force
+    assert regions(rest)[2].sum() < 50 * PX2  # at t = 0 no element is loaded beyond its static force
     # at the largest reaction-mass excursion the compressed springs turn green
     peak = float(run.t[np.argmax(np.abs(run.q[:, 0] - run.equilibrium[0]))])
     at_peak = screenshot(paused_at(exported, peak, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
     check_scene(at_peak)
-    assert regions(at_peak)[2].sum() > 500, "no element is drawn in compression at the peak"
+    assert regions(at_peak)[2].sum() > 500 * PX2, "no element is drawn in compression at the peak"
     # left alone, the page plays: a few (virtual) seconds in, the elements have changed colour
     playing = screenshot(exported.as_uri(), tmp_path / "playing.png")
     check_scene(playing)
     changed = np.abs(playing - rest).max(axis=2) > 30
-    assert changed[400:560].sum() > 1000  # image rows of the soil elements (from the screenshots)
+    soil = slice(round(400 * PX), round(560 * PX))  # image rows of the soil elements (from the screenshots)
+    assert changed[soil].sum() > 1000 * PX2
 
 
 def floor_pixels_mask(image):
@@ -650,17 +659,18 @@ def test_browser_shows_the_frame_leaning_with_its_drifts(frame_run, frame_export
     at = float(frame_run.t[k] - frame_run.t[0])
     peak = screenshot(paused_at(frame_exported, at, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
     at_rest, at_peak = floor_pixels(rest), floor_pixels(peak)
-    assert len(at_rest) == len(at_peak) == 3 and min(map(len, at_rest)) > 200  # three floors drawn
+    assert len(at_rest) == len(at_peak) == 3 and min(map(len, at_rest)) > 200 * PX2  # three floors drawn
     table_columns = np.nonzero(regions(rest)[0])[1]
     assert all(table_columns.min() < f.mean() < table_columns.max() for f in at_rest)  # over it
     # at the peak the top floor has moved against the bottom one by the drawn 30 x (top minus bottom
-    # displacement, ~2.4 cm) ~ 0.7 m, ~25 px at the view's ~35 px/m (the 24 m block spans ~840 px);
+    # displacement, ~2.4 cm) ~ 0.7 m, ~25 px at a 1200 px view's ~35 px/m (the 24 m block spans ~840 px);
     # the table's stroke moves both alike and the drawn rocking adds < 0.1 m at 9 m. Perspective
     # offsets the floors alike in both images (measured 8 px), so the change is the lean; 15 px
-    # is more than a 10x drawing gives, towards the sign of the displacement (+x is right)
+    # is more than a 10x drawing gives (~8 px), towards the sign of the displacement (+x is right);
+    # all in pixels of 1200 px, x PX in this window
     lean = [(f[0].mean() - f[-1].mean()) for f in (at_rest, at_peak)]
     relative = top[k] - frame_run.specimen_response.displacement[k, 0]
-    assert np.sign(lean[1] - lean[0]) == np.sign(relative) and abs(lean[1] - lean[0]) > 15, (lean, relative)
+    assert np.sign(lean[1] - lean[0]) == np.sign(relative) and abs(lean[1] - lean[0]) > 15 * PX, (lean, relative)
 
 
 # --- the notebooks' figures -------------------------------------------------------------------
