@@ -10,14 +10,16 @@ from twin.analytic import TwoBodyParameters, integrate, rigid_body
 
 # The twin at its default rtol 1e-6 against a reference at rtol 1e-11 (DOP853): the twin's own
 # integration error, measured 0.86e-6 of the peak (Q1), 0.69e-6 (Q3), 0.63e-6 (Q4) on the whole
-# El Centro record and below that on its first 15 s; the baseline correction alone changes the
-# response by 1.5e-5 of the peak, so a run that still corrected the record fails by 15x.
+# El Centro record, the same on its first 10 s (used here: the reference's pure-Python right-hand
+# side costs ~0.45 s of CPU per second of record); the baseline correction alone changes the
+# response by 1.5e-5 of the peak on the whole record, 5e-3 on 15 s, 5e-2 on 10 s (measured), so
+# a run that still corrected the record fails by far more than the 5x asserted.
 BAR = 1e-6
 
 
 @pytest.fixture(scope="module")
 def raw_reference(eucentre):
-    record = record_head(15.0)
+    record = record_head(10.0)
     params = TwoBodyParameters.from_facility(eucentre)
     force = eucentre.table_mass * record.acc  # the force drive's F = m_II a(t), linear between samples
 

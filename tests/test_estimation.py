@@ -21,6 +21,11 @@ CHANNELS = [f"{s}_acc_{a}" for s in "ABC" for a in "xy"] + ["Q4"]
 TRUTH = {"horizontal_stiffness": 1.1, "vertical_stiffness": 0.9, "horizontal_damping": 1.2, "vertical_damping": 0.85}
 
 
+def head(m, n):
+    """The first ``n`` samples of the measurements ``m``."""
+    return Measurements(m.t[:n], {k: v[:n] for k, v in m.channels.items()}, m.units)
+
+
 def _write(path, text):
     path.write_text(text)
     return path
@@ -133,7 +138,7 @@ def test_estimate_recovers_the_soil_consistently(campaign, tmp_path):
 @needs_kernel
 def test_consistency_is_the_chi_square_band_or_the_adequate_bound(campaign):
     f, record, truth, m = campaign
-    short = Measurements(m.t[:201], {k: v[:201] for k, v in m.channels.items()}, m.units)
+    short = head(m, 201)
     found = estimate(f, record, short, parameters=list(TRUTH), tune=False, smoother=False)
     rng = np.random.default_rng(5)
     dof = np.full(short.t.size, len(CHANNELS))
@@ -194,11 +199,14 @@ def test_a_column_that_is_no_channel_is_refused_by_name(campaign, column):
 
 @needs_kernel
 def test_smoother_beats_the_filter(campaign):
+    # the campaign's first 6 s (El Centro's strong motion): the RTS pass uses every later sample
+    # whatever the span (measured: smoother / filter RMS error in Q3 0.28 over 6 s)
     f, record, truth, m = campaign
+    m = head(m, 601)
     errors = {}
     for smoother in (False, True):
         found = estimate(f, record, m, parameters=list(TRUTH), smoother=smoother, tune=False)
-        a, b = truth.channels()["Q3"][0], found.result.channels()["Q3"][0]
+        a, b = truth.channels()["Q3"][0][:601], found.result.channels()["Q3"][0]
         errors[smoother] = np.sqrt(np.mean((a - b) ** 2))
     assert errors[True] < errors[False]
 
@@ -213,18 +221,29 @@ def test_update_names_a_channel_it_cannot_predict():
 
 
 @needs_kernel
-def test_cli_estimate(campaign, tmp_path):
+def test_cli_estimate(campaign, tmp_path, monkeypatch):
+    import functools
     import json
 
+    import twin.cli
     from twin.cli import main
 
     f, record, truth, m = campaign
-    short = Measurements(m.t[:801], {k: v[:801] for k, v in m.channels.items()}, m.units)
+    short = head(m, 801)
     path = short.to_csv(tmp_path / "measured.csv")
     # the campaign's soil has its vertical stiffness and dampings off the nominal too (TRUTH):
     # estimating the horizontal stiffness alone leaves a model that does not explain the data
     # (measured: NIS per degree of freedom 1.54 over 5607, the bound 1.3; with the vertical
     # stiffness estimated too, 0.51), which the run says and its summary records
+    found = []  # the first run's estimate, which the second run (same file, same options) reuses
+
+    @functools.wraps(estimate)  # the parser reads estimate's defaults
+    def once(*args, **kwargs):
+        if not found:
+            found.append(estimate(*args, **kwargs))
+        return found[0]
+
+    monkeypatch.setattr(twin.cli, "estimate", once)
     with pytest.warns(UserWarning, match=r"the model does not explain the measurements: NIS per degree of "
                                          r"freedom 1\.\d+ over 5607 degrees of freedom, expected 0\.9\d+-1\.0\d+"):
         code = main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(tmp_path / "out"),
@@ -235,13 +254,12 @@ def test_cli_estimate(campaign, tmp_path):
     summary = json.loads((tmp_path / "out" / "estimate.json").read_text())
     assert summary["model_consistent"] is False
     assert summary["consistency"]["nis_per_dof"] > summary["consistency"]["bound"] == 1.3
-    # a run that cannot write one of its files writes none of them
+    # a run that cannot write one of its files writes none of them (its estimate: the first run's)
     failing = tmp_path / "failing"
     failing.mkdir()
     (failing / "plots").write_text("a file where the plots' folder would go")
-    with pytest.warns(UserWarning, match="does not explain"):
-        assert main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(failing),
-                     "--plots"]) != 0
+    assert main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(failing),
+                 "--plots"]) != 0
     assert sorted(p.name for p in failing.iterdir()) == ["plots"]
 
 
@@ -252,7 +270,7 @@ def test_cli_estimate_with_the_measured_force(force_campaign, tmp_path):
     from twin.cli import main
 
     *_, with_force = force_campaign
-    short = Measurements(with_force.t[:801], {k: v[:801] for k, v in with_force.channels.items()}, with_force.units)
+    short = head(with_force, 801)
     code = main(["estimate", str(short.to_csv(tmp_path / "measured.csv")), "--parameters", "horizontal_stiffness",
                  "--input", "actuator_force", "--out", str(tmp_path / "out")])
     assert code == 0
@@ -421,24 +439,28 @@ def force_campaign():
 
 @needs_kernel
 def test_measured_force_as_input_is_unbiased_where_the_record_drive_is_wrong(force_campaign, tmp_path):
+    # the campaign's first 6 s (El Centro's strong motion: the soil's and the oil column's terms
+    # at their largest). Measured over 12 s: kh 1.1013 +- 0.0019, kv 0.8997 +- 0.0007, dh 1.1998
+    # +- 0.0016, dv 0.8508 +- 0.0008 (all within 0.12 % and 1 standard error); over 6 s: within
+    # 0.12 % and 1 standard error too, the record's drive 95 % off at worst, Q1 1.0 % RMS off by the
+    # force and 46 % by the drive
     f, record, smooth, truth, measured, with_force = force_campaign
-    with_force = read_measurements(with_force.to_csv(tmp_path / "measured.csv"))
+    measured = head(measured, 601)
+    with_force = read_measurements(head(with_force, 601).to_csv(tmp_path / "measured.csv"))
     by_force = estimate(f, record, with_force, parameters=list(TRUTH), input="actuator_force")
-    # measured: kh 1.1013 +- 0.0019, kv 0.8997 +- 0.0007, dh 1.1998 +- 0.0016, dv 0.8508 +- 0.0008
-    # (all within 0.12 % and 1 standard error); 1.4 s for 12 s of data
     for name, value in TRUTH.items():
         assert abs(by_force.parameters[name] / value - 1) < 0.05, (name, by_force.parameters[name])
         assert abs(by_force.parameters[name] - value) < 3 * by_force.standard_errors[name], name
     assert by_force.stats["input"] == "actuator_force"
     assert "actuator_force" not in by_force.innovations  # the input is not also a measurement
     assert by_force.noise["actuator_force"] > 0
-    # the record's drive (the very record the truth ran, k4 the nominal's): measured kh +105 %,
+    # the record's drive (the very record the truth ran, k4 the nominal's): measured over 12 s: kh +105 %,
     # kv +75 %, Q1 47 % RMS off
     by_drive = estimate(f, smooth, measured, parameters=list(TRUTH), drive="stroke")
     worst = {k: max(abs(e.parameters[n] / v - 1) for n, v in TRUTH.items()) for k, e in (("force", by_force),
                                                                                          ("drive", by_drive))}
     assert worst["drive"] > 0.1 and worst["force"] < 0.2 * worst["drive"], worst
-    a = truth.channels()["Q1"][0][::10]
+    a = truth.channels()["Q1"][0][::10][:601]
     errors = {k: np.sqrt(np.mean((e.result.channels()["Q1"][0] - a) ** 2)) / np.sqrt(np.mean(a * a))
               for k, e in (("force", by_force), ("drive", by_drive))}
     assert errors["force"] < 0.02 and errors["force"] < errors["drive"], errors
@@ -447,8 +469,11 @@ def test_measured_force_as_input_is_unbiased_where_the_record_drive_is_wrong(for
 @needs_kernel
 def test_measured_force_linear_between_samples_is_biased(force_campaign):
     """Why the spline: the chord of the force between 100 Hz samples is ~4 % off at the oil
-    column's 11 Hz; measured kh +3.3 % (18 standard errors) linearly, +0.12 % with the spline."""
+    column's 11 Hz; measured kh +3.3 % (18 standard errors) linearly, +0.12 % with the spline
+    over 12 s; over the first 6 s, used here (a bias's z grows as sqrt(span)), +3.3 % (13.6
+    standard errors) linearly, +0.05 % (0.2) with the spline."""
     f, record, _, _, _, with_force = force_campaign
+    with_force = head(with_force, 601)
     linear = estimate(f, record, with_force, parameters=list(TRUTH), input="actuator_force",
                       force_upsampling=1, smoother=False, tune=False)
     spline = estimate(f, record, with_force, parameters=list(TRUTH), input="actuator_force",
