@@ -270,7 +270,7 @@ def test_cli_estimate_with_the_measured_force(force_campaign, tmp_path):
     from twin.cli import main
 
     *_, with_force = force_campaign
-    short = head(with_force, 401)  # the CLI's --input reaches the estimate: 4 s show it
+    short = head(with_force, 801)
     code = main(["estimate", str(short.to_csv(tmp_path / "measured.csv")), "--parameters", "horizontal_stiffness",
                  "--input", "actuator_force", "--out", str(tmp_path / "out")])
     assert code == 0
