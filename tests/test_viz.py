@@ -106,8 +106,11 @@ def listening_ports(pid) -> set:
         return set()
 
 
-def port_listened(port: int) -> bool:
-    return any(c.laddr.port == port and c.status == psutil.CONN_LISTEN
+def port_listened(port: int, parent_pid: int) -> bool:
+    """Whether ``port`` is still listened on by anything but another parent's meshcat server (a
+    test in the other xdist worker may start one on the port a stopped server freed)."""
+    others = {pid for pid, parent in meshcat_servers().items() if parent != str(parent_pid)}
+    return any(c.laddr.port == port and c.status == psutil.CONN_LISTEN and c.pid not in others
                for c in psutil.net_connections(kind="tcp"))
 
 
@@ -124,14 +127,19 @@ def wait_gone(pid, timeout=10.0) -> bool:
     return False
 
 
-def servers_of(parent_pid) -> list:
-    """meshcat server processes started for ``parent_pid`` (by their --parent-pid argument)."""
-    out = []
+def meshcat_servers() -> dict:
+    """pid -> the --parent-pid argument of every meshcat server process running."""
+    out = {}
     for p in psutil.process_iter(["cmdline"]):
         cmd = p.info["cmdline"] or []
-        if "--parent-pid" in cmd[:-1] and cmd[cmd.index("--parent-pid") + 1] == str(parent_pid):
-            out.append(p.pid)
+        if "--parent-pid" in cmd[:-1]:
+            out[p.pid] = cmd[cmd.index("--parent-pid") + 1]
     return out
+
+
+def servers_of(parent_pid) -> list:
+    """meshcat server processes started for ``parent_pid`` (by their --parent-pid argument)."""
+    return [pid for pid, parent in meshcat_servers().items() if parent == str(parent_pid)]
 
 
 # --- scene ------------------------------------------------------------------------------------
@@ -376,7 +384,7 @@ def test_server_starts_reuses_and_stops_cleanly():
     finally:
         server.stop()
     assert wait_gone(pid, 1.0)
-    assert not any(port_listened(a.port) for a in ports)
+    assert not any(port_listened(a.port, os.getpid()) for a in ports)
 
 
 def test_live_server_replays_the_animation_after_the_objects(facility, run):
@@ -422,7 +430,7 @@ def test_killed_parent_leaves_no_server():
         parent.kill()  # SIGKILL: no atexit, no handler runs in the parent
         parent.wait()
     assert wait_gone(int(pid), 5.0), "the server outlived its SIGKILLed parent"
-    assert not port_listened(url_port(url))
+    assert not port_listened(url_port(url), parent.pid)
 
 
 def test_cli_like_runs_leave_no_server():
@@ -442,7 +450,7 @@ def test_cli_like_runs_leave_no_server():
         assert parents["None"].wait(30) == 128 + signal.SIGTERM  # our handler ran: SystemExit(143)
         assert parents["1.0"].wait(30) == 0
         for stop, (url, (server,)) in seen.items():
-            assert wait_gone(server, 5.0) and not port_listened(url_port(url)), stop
+            assert wait_gone(server, 5.0) and not port_listened(url_port(url), parents[stop].pid), stop
     finally:
         for parent in parents.values():
             parent.kill()  # no-op once exited; the servers follow a killed parent

@@ -26,17 +26,21 @@ from __future__ import annotations
 
 import io
 import math
+import warnings
 from dataclasses import dataclass
 
-import meshcat
-import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 import umsgpack
-from meshcat.path import Path as MeshcatPath
-from pinocchio.visualize import MeshcatVisualizer
 
-from ..analysis.equilibrium import static_equilibrium
+with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.eventloop.ioloop
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import meshcat
+    import meshcat.geometry as mg
+    from meshcat.path import Path as MeshcatPath
+    from pinocchio.visualize import MeshcatVisualizer
+
+from ..dynamics.equilibrium import static_equilibrium
 from ..dynamics import pinocchio_configuration
 from ..force_elements import element_forces
 from ..sensors import point_kinematics

@@ -14,12 +14,16 @@ import html as html_text
 import io
 import sys
 import time
+import warnings
 from pathlib import Path
 
-import meshcat
 import umsgpack
-from meshcat.servers.tree import SceneTree, find_node
-from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
+
+with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.eventloop.ioloop
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import meshcat
+    from meshcat.servers.tree import SceneTree, find_node
+    from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 
 from ..files import write_atomic
 from .scene import DRIFT_EXAGGERATION, EXAGGERATION, MAX_FPS, MAX_FRAMES, Scene
