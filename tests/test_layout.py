@@ -13,8 +13,10 @@ import twin
 
 PACKAGE = Path(twin.__file__).parent
 
-MODULES = {".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__"): p
-           for p in PACKAGE.glob("**/*.py")}
+# the package's modules; twin.models, in an installed twin, is the bundled facility files (data)
+MODULES = {name: p for p in PACKAGE.glob("**/*.py")
+           if not (name := ".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__"))
+           .startswith("twin.models")}
 PUBLIC_MODULES = sorted(m for m in MODULES if m != "twin.__main__")  # every module, each with its __all__
 
 # result type -> the module that defines it
