@@ -439,14 +439,16 @@ def force_campaign():
 
 @needs_kernel
 def test_measured_force_as_input_is_unbiased_where_the_record_drive_is_wrong(force_campaign, tmp_path):
-    # the campaign's first 6 s (El Centro's strong motion: the soil's and the oil column's terms
-    # at their largest). Measured over 12 s: kh 1.1013 +- 0.0019, kv 0.8997 +- 0.0007, dh 1.1998
-    # +- 0.0016, dv 0.8508 +- 0.0008 (all within 0.12 % and 1 standard error); over 6 s: within
-    # 0.12 % and 1 standard error too, the record's drive 95 % off at worst, Q1 1.0 % RMS off by the
-    # force and 46 % by the drive
+    # the campaign's first 3 s (El Centro's strong motion: the soil's and the oil column's terms
+    # at their largest; the tuning's window then spans all of it). Measured over 12 s: kh 1.1013
+    # +- 0.0019, kv 0.8997 +- 0.0007, dh 1.1998 +- 0.0016, dv 0.8508 +- 0.0008 (all within 0.12 %
+    # and 1 standard error); over 6 s: within 0.12 % and 1 standard error too, the record's drive
+    # 95 % off at worst, Q1 1.0 % RMS off by the force and 46 % by the drive; over 3 s: within
+    # 0.12 % and 0.8 standard error, the drive 72 % off at worst, Q1 0.8 % and 40 % RMS off, the
+    # drive's tuning the same search (NIS/dof 238 without disturbance, 2.6 at level 30, 0.66 at 100)
     f, record, smooth, truth, measured, with_force = force_campaign
-    measured = head(measured, 601)
-    with_force = read_measurements(head(with_force, 601).to_csv(tmp_path / "measured.csv"))
+    measured = head(measured, 301)
+    with_force = read_measurements(head(with_force, 301).to_csv(tmp_path / "measured.csv"))
     by_force = estimate(f, record, with_force, parameters=list(TRUTH), input="actuator_force")
     for name, value in TRUTH.items():
         assert abs(by_force.parameters[name] / value - 1) < 0.05, (name, by_force.parameters[name])
@@ -460,7 +462,7 @@ def test_measured_force_as_input_is_unbiased_where_the_record_drive_is_wrong(for
     worst = {k: max(abs(e.parameters[n] / v - 1) for n, v in TRUTH.items()) for k, e in (("force", by_force),
                                                                                          ("drive", by_drive))}
     assert worst["drive"] > 0.1 and worst["force"] < 0.2 * worst["drive"], worst
-    a = truth.channels()["Q1"][0][::10][:601]
+    a = truth.channels()["Q1"][0][::10][:301]
     errors = {k: np.sqrt(np.mean((e.result.channels()["Q1"][0] - a) ** 2)) / np.sqrt(np.mean(a * a))
               for k, e in (("force", by_force), ("drive", by_drive))}
     assert errors["force"] < 0.02 and errors["force"] < errors["drive"], errors
