@@ -9,6 +9,8 @@ table's prismatic joint (Q4), then the specimen's.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["COORDINATES", "REACTION_MASS_JOINT", "ROTATION_INDEX", "SLIDE_INDEX", "TABLE_JOINT", "coordinates",
@@ -40,6 +42,8 @@ def state_vector(value, name: str, size: int = 4) -> np.ndarray:
     if v.shape != (size,):
         coordinates = ", ".join(f"Q{i + 1}" for i in range(size))
         raise ValueError(f"{name}: expected {size} values (one per {coordinates}), got shape {v.shape}")
-    if not np.all(np.isfinite(v)):
+    # the sum of squares is finite only if every value is (it may overflow for huge finite ones:
+    # then each is checked); cheaper than the element-wise check on every call of a model
+    if not math.isfinite(v.dot(v)) and not np.isfinite(v).all():
         raise ValueError(f"{name} = {v.tolist()}: values must be finite")
     return v

@@ -11,6 +11,7 @@ column (`twin.force_elements.slide_force`) and any joint forces enter as joint f
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -137,6 +138,16 @@ class Dynamics:
         return forces
 
 
+@functools.lru_cache(maxsize=8)
+def _rnea_workspace(model):
+    """A Pinocchio data of ``model`` and its external forces (zero but the reaction mass's, which
+    `inverse_dynamics` sets before each RNEA): built once per model, not on every call."""
+    fext = pin.StdVec_Force()
+    for _ in range(model.njoints):
+        fext.append(pin.Force.Zero())
+    return model.createData(), fext
+
+
 def inverse_dynamics(facility, q, qd, qdd, actuator_force: float = 0.0) -> np.ndarray:
     """Generalised forces on Q [N, N, N m, N, ...] for which the twin moves with ``qdd``.
 
@@ -154,10 +165,7 @@ def inverse_dynamics(facility, q, qd, qdd, actuator_force: float = 0.0) -> np.nd
         raise ValueError(f"q, qd, qdd: expected equal shapes ({nv},) or (n_times x {nv}), got "
                          f"{q.shape}, {qd.shape}, {qdd.shape}")
     model = facility.model
-    data = model.createData()
-    fext = pin.StdVec_Force()
-    for _ in range(model.njoints):
-        fext.append(pin.Force.Zero())
+    data, fext = _rnea_workspace(model)
     forces = np.empty_like(q)
     for n, (Q, Qd, Qdd) in enumerate(zip(q, qd, qdd)):
         c, s = math.cos(Q[2]), math.sin(Q[2])
@@ -166,8 +174,8 @@ def inverse_dynamics(facility, q, qd, qdd, actuator_force: float = 0.0) -> np.nd
         fx, fy, mz = soil_wrench(facility.spring_sums, facility.dashpot_sums, Q[0], Q[1], c, s,
                                  Qd[0], Qd[1], Qd[2])
         fext[REACTION_MASS_JOINT] = pin.Force(np.array([*to_body(c, s, fx, fy), 0.0, 0.0, 0.0, mz]))
-        tau = pin.rnea(model, data, pinocchio_configuration(Q), np.r_[vx, vy, Qd[2:]],
-                       np.r_[ax + Qd[2] * vy, ay - Qd[2] * vx, Qdd[2:]], fext)
+        tau = pin.rnea(model, data, pinocchio_configuration(Q), np.concatenate(((vx, vy), Qd[2:])),
+                       np.concatenate(((ax + Qd[2] * vy, ay - Qd[2] * vx), Qdd[2:])), fext)
         forces[n, :2] = to_world(c, s, tau[0], tau[1])
         forces[n, 2:] = tau[2:]
         forces[n, SLIDE_INDEX] -= slide_force(actuator_force, Q[3], Qd[3], facility.oil_column_stiffness,
