@@ -13,7 +13,9 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     notebook = nbformat.read(path, as_version=4)
-    client = nbclient.NotebookClient(notebook, timeout=600, kernel_name="python3",
+    # a fresh kernel per notebook; once its last cell has replied (all outputs in), it is killed:
+    # a graceful shutdown only spends ~1 s of CPU tearing down its interpreter
+    client = nbclient.NotebookClient(notebook, timeout=600, kernel_name="python3", shutdown_kernel="immediate",
                                      resources={"metadata": {"path": str(path.parent)}})
     client.execute()  # raises CellExecutionError on the first failing cell or assertion
 
