@@ -46,6 +46,18 @@ def assert_nothing_in(folder):
     assert not folder.exists() or not any(folder.iterdir()), sorted(folder.iterdir())
 
 
+def assert_file_refused(path, read, error, fragments, argv, capsys):
+    """``read(path)`` raises ``error`` naming the file and ``fragments``; so does the command
+    ``twin argv`` (its --out, the last argument, left empty)."""
+    with pytest.raises(error) as raised:
+        read(path)
+    message = str(raised.value)
+    assert str(path) in message and all(f in message for f in fragments), message
+    code, err = run_cli(argv, capsys)
+    assert_refused(code, err, str(path), *fragments)
+    assert_nothing_in(argv[-1])
+
+
 @pytest.fixture(scope="module")
 def short_record(tmp_path_factory):
     """A 2 s head of El Centro as an AT2 file."""
@@ -140,14 +152,8 @@ def write(path, text):
 def test_specimen_file_refused(case, tmp_path, capsys):
     text, fragments = SPECIMENS[case]
     path = write(tmp_path / "specimen.toml", text)
-    with pytest.raises(FacilityError) as error:
-        read_specimen(path)
-    message = str(error.value)
-    assert str(path) in message and all(f in message for f in fragments), message
-    out = tmp_path / "out"
-    code, err = run_cli(["simulate", "--specimen", path, "--t-end", "0.1", "--out", out, "--quiet"], capsys)
-    assert_refused(code, err, str(path), *fragments)
-    assert_nothing_in(out)
+    assert_file_refused(path, read_specimen, FacilityError, fragments,
+                        ["simulate", "--specimen", path, "--t-end", "0.1", "--quiet", "--out", tmp_path / "out"], capsys)
 
 
 def test_pier_that_cannot_stand_refused(tmp_path, capsys):
@@ -328,14 +334,8 @@ MEASUREMENTS = {
 def test_measurement_csv_refused(case, tmp_path, capsys, short_record):
     text, fragments = MEASUREMENTS[case]
     path = write(tmp_path / "measured.csv", text)
-    with pytest.raises(MeasurementError) as error:
-        read_measurements(path)
-    message = str(error.value)
-    assert str(path) in message and all(f in message for f in fragments), message
-    out = tmp_path / "out"
-    code, err = run_cli(["estimate", path, "--record", short_record, "--out", out], capsys)
-    assert_refused(code, err, str(path), *fragments)
-    assert_nothing_in(out)
+    assert_file_refused(path, read_measurements, MeasurementError, fragments,
+                        ["estimate", path, "--record", short_record, "--out", tmp_path / "out"], capsys)
 
 
 @pytest.mark.parametrize("case, text, fragments", [

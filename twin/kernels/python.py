@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
+from ..dynamics import ROTATION_INDEX, SLIDE_INDEX, Dynamics, pinocchio_configuration, pinocchio_velocity
 from ..servo.controller import controller_command, event_grid, flow_compensation, highpass_step, table_acceleration_x
 from ..servo.hydraulics import servo_rates
 from ..servo.reference import reference_at
@@ -229,10 +229,10 @@ class PythonKernel:
                 # run's first; after an interval, its last accepted step's final stage, as the
                 # compiled kernel's first-same-as-last stage), and Q'' does not depend on the command
                 qdd = self._last_rate[nv:2 * nv]
-                th, w = self.q_eq[2] + z[2], z[nv + 2]
+                th, w = self.q_eq[ROTATION_INDEX] + z[ROTATION_INDEX], z[nv + ROTATION_INDEX]
                 stroke, stroke_rate = self.q_eq[SLIDE_INDEX] + z[SLIDE_INDEX], z[nv + SLIDE_INDEX]
-                a = table_acceleration_x(math.cos(th), math.sin(th), px + stroke, py, qdd[0], w, qdd[2], stroke_rate,
-                                         qdd[SLIDE_INDEX])
+                a = table_acceleration_x(math.cos(th), math.sin(th), px + stroke, py, qdd[0], w, qdd[ROTATION_INDEX],
+                                         stroke_rate, qdd[SLIDE_INDEX])
                 dp = z[pa] - z[pb]
                 memory["filtered"] = highpass_step(alpha, memory["filtered"], dp, memory["previous"])
                 memory["previous"] = dp
