@@ -9,13 +9,14 @@ Quick start::
 """
 from .analysis.calibration import Calibration, calibrate
 from .analysis.compensation import Compensation, compensate
-from .analysis.equilibrium import static_equilibrium
-from .analysis.linearize import DiscreteLinearModel, LinearModel, LinearSystem, default_tuning, linearize
+from .analysis.linearize import linearize
 from .analysis.frequency_response import FrequencyResponse, frequency_response
 from .analysis.modes import Mode, modes
 from .analysis.sensitivity import Sensitivity, sensitivity
 from .analysis.sweep import Sweep, sweep
 from .drive import Drive, make_drive
+from .dynamics import static_equilibrium
+from .dynamics.linear import LinearModel, LinearSystem
 from .energy import EnergyAudit
 from .estimation import Estimate, Estimator, estimate
 from .facility import Facility, FacilityError, Limits, PayloadInertia, Sensor, Specimen
@@ -25,6 +26,8 @@ from .planning import Payload, Plan, plan
 from .records import Record, RecordError, ReferenceMotion, el_centro, read_record, reference_motion
 from .results import LimitCheck, Peak, Result
 from .servo import Servo, ServoGains, ServoHistory
+from .servo.loop import DiscreteLinearModel
+from .servo.tuning import default_tuning
 from .simulation import simulate
 from .specimens import Cantilever, RigidBlock, ShearFrame, SpecimenResponse
 from .tracking import Tracking, table_tracking

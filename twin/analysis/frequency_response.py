@@ -11,7 +11,9 @@ import numpy as np
 
 from ..drive import DEFAULT_DRIVE
 from ..records import integrate_transfer
-from .linearize import LinearModel, LinearSystem, linearize, reference_vector
+from ..dynamics.linear import LinearModel, LinearSystem
+from ..servo.loop import reference_vector
+from .linearize import linearize
 
 __all__ = ["FrequencyResponse", "HOLD_ALIASES", "INPUT_UNITS", "OUTPUT_ALIASES", "format_frequency_response",
            "frequency_response", "sampled_frequency_response"]

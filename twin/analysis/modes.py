@@ -26,7 +26,8 @@ from ..dynamics import SLIDE_INDEX
 from .frequency_response import (  # noqa: F401  (their former home)
     HOLD_ALIASES, OUTPUT_ALIASES, FrequencyResponse, format_frequency_response, frequency_response,
     sampled_frequency_response)
-from .linearize import LinearSystem, linearize
+from ..dynamics.linear import LinearSystem
+from .linearize import linearize
 
 __all__ = ["MOTION_NAMES", "Mode", "format_modes", "free_decay", "modes"]
 

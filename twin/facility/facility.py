@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from ..dynamics import REACTION_MASS_JOINT, TABLE_JOINT, Dynamics, state_vector
 from ..force_elements import ElementSet, HystereticSpring, JointDamping, JointElements, JointSpringDashpot, LinearSoil
+from ..specimens import Cantilever, ShearFrame, with_specimen
 from ..errors import renamed_keywords
 from .loader import read_config
 from .parameters import checked_parameters
@@ -217,8 +218,6 @@ class Facility:
                 raise FacilityError(f"{where}: servo = {servo!r} must be a twin.Servo or None")
         structure = kwargs.get("structure")
         if structure is not None:
-            from ..specimens import Cantilever, ShearFrame
-
             if not isinstance(structure, (ShearFrame, Cantilever)):
                 raise FacilityError(f"{where}: structure = {structure!r} must be a twin.ShearFrame, a "
                                     "twin.Cantilever or None")
@@ -276,8 +275,6 @@ class Facility:
         `twin.RigidBlock`) on its top plate in place of the rigid payload: a flexible one's
         storeys (or base rotation) become joints of the URDF, its springs and damping joint
         elements, and runs report its response (`Result.specimen_response`)."""
-        from ..specimens import with_specimen
-
         return with_specimen(self, specimen)
 
     def accelerations(self, q, qd, actuator_force: float = 0.0, *, external=None) -> np.ndarray:

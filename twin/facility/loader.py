@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..files import read_toml
 from ..force_elements import ElementSet
+from ..specimens import specimen_from_table
 from ..servo.hydraulics import SERVO_UNITS, Servo
 from .values import LIMIT_UNITS, FacilityError, Limits, Sensor
 
@@ -63,8 +64,6 @@ def _specimen(config, path):
     """The ``[specimen]`` table as a `twin.ShearFrame` or `twin.Cantilever` (None without one)."""
     if "specimen" not in config:
         return None
-    from ..specimens import specimen_from_table  # the specimens module needs the facility's values
-
     if not isinstance(config["specimen"], dict):
         raise FacilityError(f"{path}: field 'specimen' must be a table ([specimen])")
     return specimen_from_table(config["specimen"], str(path))
