@@ -1,6 +1,6 @@
 """Drive-signal iteration against issue 13's bar, on records that are not in this repository.
 
-    python bench/compensation.py [--records DIR] [--iterations 8] [--drive servo]
+    python bench/compensation.py [--records DIR] [--max-iterations 8] [--drive servo]
 
 EUCENTRE (`twin.Facility.eucentre()`, the 60 t payload), the servo drive by default. Records:
 every PEER ``.AT2`` file in ``--records`` (default ``/work/shared/records`` when it exists;
@@ -9,7 +9,7 @@ high-frequency record (`synthetic_high_frequency`: band-limited noise 5-40 Hz at
 build-up/strong-motion/decay envelope, PGA 0.6 g). For each: the compensation's history, the
 final peak ratio, the largest growth of the error from one iteration to the next, the replay
 of ``.drive_signal`` through `twin.simulate` with its default processing, and the wall time. The bar:
-NRMSE <= 0.05, peak ratio in [0.97, 1.03] within ``--iterations``, growth <= 10 %, replay
+NRMSE <= 0.05, peak ratio in [0.97, 1.03] within ``--max-iterations``, growth <= 10 %, replay
 reproducing, <= 30 s.
 """
 import argparse
@@ -35,9 +35,9 @@ def synthetic_high_frequency(*, dt=0.002, duration=20.0, band=(5.0, 40.0), pga=0
                        source="bench/compensation.py synthetic_high_frequency")
 
 
-def measure(facility, record, *, drive, iterations):
+def measure(facility, record, *, drive, max_iterations):
     started = time.perf_counter()
-    comp = twin.compensate(facility, record, drive=drive, max_iterations=iterations)
+    comp = twin.compensate(facility, record, drive=drive, max_iterations=max_iterations)
     elapsed = time.perf_counter() - started
     target = twin.reference_motion(record).acc
     replay = twin.simulate(facility, comp.drive_signal, drive=drive)
@@ -52,7 +52,7 @@ def measure(facility, record, *, drive, iterations):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--records", type=Path, default=DEFAULT_RECORDS)
-    parser.add_argument("--iterations", type=int, default=8)
+    parser.add_argument("--max-iterations", type=int, default=8)
     parser.add_argument("--drive", default="servo", choices=("servo", "stroke", "force"))
     args = parser.parse_args(argv)
     facility = twin.Facility.eucentre()
@@ -61,7 +61,7 @@ def main(argv=None):
     records.append(synthetic_high_frequency())
     passed = True
     for record in records:
-        m = measure(facility, record, drive=args.drive, iterations=args.iterations)
+        m = measure(facility, record, drive=args.drive, max_iterations=args.max_iterations)
         ok = (m["final"] <= 0.05 and 0.97 <= m["peak"] <= 1.03 and m["growth"] <= 1.10
               and abs(m["replay"] - m["final"]) <= 1e-6 + 1e-3 * m["final"] and m["time"] <= 30)
         passed &= ok
