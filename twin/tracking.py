@@ -233,11 +233,11 @@ def virtual_sensor_table(result, *, accelerations=("A", "B", "C"), velocities=("
     geophones [mm/s], horizontal and vertical, as aligned text."""
     lines = [f"{'sensor':<8}{'label':<13}{'quantity':<14}{'unit':<7}"
              f"{'horiz +':>10}{'horiz -':>10}{'vert +':>10}{'vert -':>10}"]
-    for names, kind, unit, factor in ((accelerations, "acceleration", "m/s^2", 1.0),
+    for names, kind, shown, factor in ((accelerations, "acceleration", "m/s^2", 1.0),
                                       (velocities, "velocity", "mm/s", 1e3)):
         for name in names:
             history = getattr(_sensor(result, name), kind) * factor
             label = result.facility.sensors[name].label
             cells = "".join(f"{v:>+10.3f}" for axis in (0, 1) for v in (history[:, axis].max(), history[:, axis].min()))
-            lines.append(f"{name:<8}{label:<13}{kind:<14}{unit:<7}{cells}")
+            lines.append(f"{name:<8}{label:<13}{kind:<14}{shown:<7}{cells}")
     return "\n".join(lines)

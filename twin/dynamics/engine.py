@@ -17,8 +17,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ..coordinates import REACTION_MASS_JOINT, ROTATION_INDEX, SLIDE_INDEX, TABLE_JOINT
-
+from ..coordinates import REACTION_MASS_JOINT, ROTATION_INDEX, SLIDE_INDEX
 from ..force_elements import slide_force, soil_dissipation, soil_wrench
 
 __all__ = ["Dynamics", "inverse_dynamics",
