@@ -2,6 +2,7 @@
 records package's re-exports, and an import graph without cycles.
 """
 import ast
+import functools
 import importlib
 import subprocess
 import sys
@@ -102,6 +103,10 @@ LAYERS = (
 )
 
 
+ON_ONE_WORKER = pytest.mark.xdist_group("import_graph")  # the tests that parse the modules, on one worker
+
+
+@functools.cache  # each module parsed once, when a test first asks (not at collection)
 def _imports(path, module):
     """``(imported twin module, line)`` for every import of ``module`` (file ``path``), at the top
     or lazily."""
@@ -118,7 +123,9 @@ def _imports(path, module):
     return {(name, line) for name, line in found if name in MODULES and name != module}
 
 
-GRAPH = {module: {name for name, _ in _imports(path, module)} for module, path in MODULES.items()}
+def _graph():
+    """``{module: the twin modules it imports}``."""
+    return {module: {name for name, _ in _imports(path, module)} for module, path in MODULES.items()}
 
 
 def _package(module: str) -> str:
@@ -154,13 +161,16 @@ def _package_edges():
     return edges
 
 
+@ON_ONE_WORKER
 def test_no_import_cycle():
     # lazy imports count: a cycle held together by one is still a cycle (results -> viz ->
     # results was one until write_atomic left results)
-    assert _cycles(GRAPH) == []
-    assert "twin.coordinates" in GRAPH["twin.viz.plots.histories"]  # the graph does see imports
+    graph = _graph()
+    assert _cycles(graph) == []
+    assert "twin.coordinates" in graph["twin.viz.plots.histories"]  # the graph does see imports
 
 
+@ON_ONE_WORKER
 def test_no_import_cycle_between_packages():
     edges = _package_edges()
     graph = {}
@@ -171,6 +181,7 @@ def test_no_import_cycle_between_packages():
                                     for c in cycles)
 
 
+@ON_ONE_WORKER
 def test_layers_import_only_downwards():
     layer = {package: i for i, packages in enumerate(LAYERS) for package in packages}
     packages = {_package(m) for m in MODULES}
@@ -180,6 +191,7 @@ def test_layers_import_only_downwards():
     assert upward == [], "upward imports:\n" + "\n".join(upward)
 
 
+@ON_ONE_WORKER
 def test_the_checks_see_a_cycle_and_an_upward_import():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
     assert ("twin.simulation", "twin.records") in _package_edges()  # a lazy import inside a function too:

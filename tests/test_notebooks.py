@@ -1,33 +1,49 @@
-"""Every notebook in notebooks/ runs top to bottom: their cells assert their own checks."""
+"""Every notebook in notebooks/ runs top to bottom: their cells assert their own checks.
+
+The cells run in this worker's interpreter, each notebook in a fresh namespace with the
+notebook's folder as the working directory, as a kernel would run them: a kernel per notebook
+cost ~2.5 s of start-up and imports each (10 notebooks, ~25 s of the suite's CPU). Their
+committed outputs come from a real kernel: ``jupyter nbconvert --to notebook --execute
+--inplace notebooks/*.ipynb``.
+"""
+import json
 from pathlib import Path
 
 import pytest
 
-nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
-
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
 
+def code_cells(path: Path) -> list:
+    """The source of each code cell of the notebook at ``path``, in order."""
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    return ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path, tmp_path, monkeypatch):
-    monkeypatch.setenv("MPLBACKEND", "Agg")
-    notebook = nbformat.read(path, as_version=4)
-    # a fresh kernel per notebook; once its last cell has replied (all outputs in), it is killed:
-    # a graceful shutdown only spends ~1 s of CPU tearing down its interpreter
-    client = nbclient.NotebookClient(notebook, timeout=600, kernel_name="python3", shutdown_kernel="immediate",
-                                     resources={"metadata": {"path": str(path.parent)}})
-    client.execute()  # raises CellExecutionError on the first failing cell or assertion
+def test_notebook_runs(path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    monkeypatch.chdir(path.parent)
+    namespace = {"__name__": "__main__"}
+    try:
+        for k, source in enumerate(code_cells(path)):
+            exec(compile(source, f"{path.name}, code cell {k + 1}", "exec"), namespace)
+    finally:
+        plt.close("all")
 
 
 def test_notebooks_are_committed_with_outputs():
     for path in NOTEBOOKS:
-        notebook = nbformat.read(path, as_version=4)
-        code = [c for c in notebook.cells if c.cell_type == "code" and c.source.strip()]
+        cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+        code = [c for c in cells if c["cell_type"] == "code" and "".join(c["source"]).strip()]
         assert code, f"{path.name} has no code"
         assert all(c.get("execution_count") for c in code), f"{path.name}: a code cell was not executed"
         outputs = [o for c in code for o in c.get("outputs", [])]
         assert not [o for o in outputs if o.get("output_type") == "error"], f"{path.name}: committed with an error"
         # every notebook draws its figures through twin.viz.plots: they must be in the file
         assert any("image/png" in o.get("data", {}) for o in outputs), f"{path.name}: no figure committed"
-        assert "matplotlib" not in "".join(c.source for c in code), f"{path.name}: plots belong in twin.viz.plots"
+        assert "matplotlib" not in "".join(code_cells(path)), f"{path.name}: plots belong in twin.viz.plots"

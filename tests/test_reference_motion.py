@@ -72,26 +72,35 @@ def assert_close(got, expected, what):
     assert error <= TOL * peak, f"{what}: off by {error:.3g}, {error / peak:.3g} of the peak {peak:.3g}"
 
 
-def records():
-    """Short records at dt = 0.01 s (El Centro's first 3 s), 0.005 s and 1/1024 s (resampled)."""
+RESAMPLED = {"0.01": None, "0.005": 0.005, "1/1024": 1 / 1024}  # name -> dt [s] (None: as recorded)
+NAMES = tuple(RESAMPLED)
+# one worker makes the resampled records once for the whole module
+pytestmark = pytest.mark.xdist_group("reference_motion")
+
+
+@functools.cache
+def record_named(name):
+    """El Centro whole ("el_centro"), or its first 3 s at dt = 0.01 s, resampled to 0.005 s and
+    1/1024 s (made on first use: the resampling takes ~1 s, not spent at collection)."""
+    if name == "el_centro":
+        return twin.el_centro()
     head = record_head(3.0)
-    return {"0.01": head, "0.005": resample(head, 0.005), "1/1024": resample(head, 1 / 1024)}
-
-
-RECORDS = records()
+    return head if RESAMPLED[name] is None else resample(head, RESAMPLED[name])
 
 
 @pytest.mark.parametrize("baseline", ["polynomial", None])
-@pytest.mark.parametrize("record", [twin.el_centro(), *RECORDS.values()], ids=["el_centro", *RECORDS])
-def test_reference_motion_is_the_exact_integral(record, baseline):
+@pytest.mark.parametrize("name", ["el_centro", *NAMES])
+def test_reference_motion_is_the_exact_integral(name, baseline):
+    record = record_named(name)
     ref = twin.reference_motion(record, baseline=baseline)
     d, v, _ = exact_integrals(ref.dt, ref.acc, ref.t)
     assert_close(ref.disp, d, "disp")
     assert_close(ref.vel, v, "vel")
 
 
-@pytest.mark.parametrize("record", [twin.el_centro(), *RECORDS.values()], ids=["el_centro", *RECORDS])
-def test_baseline_correction_ends_at_rest_on_the_exact_integral(record):
+@pytest.mark.parametrize("name", ["el_centro", *NAMES])
+def test_baseline_correction_ends_at_rest_on_the_exact_integral(name):
+    record = record_named(name)
     corrected = baseline_correct(record.acc, record.dt)
     d, v, _ = exact_integrals(record.dt, corrected, record.t)
     # Both end conditions to round-off. The fit cancels the uncorrected record's integrals,
@@ -110,7 +119,7 @@ def test_baseline_correction_ends_at_rest_on_the_exact_integral(record):
 
 @pytest.mark.parametrize("kind", ["stroke", "force", "servo"])
 def test_result_reference_stroke_is_the_exact_integral(eucentre, kind):
-    record = RECORDS["0.01"]
+    record = record_named("0.01")
     result = twin.simulate(eucentre, record, drive=kind)
     d, _, _ = exact_integrals(record.dt, result.reference_acceleration, result.t)
     assert_close(result.reference_stroke, d, f"{kind} run's reference_stroke")
@@ -118,7 +127,7 @@ def test_result_reference_stroke_is_the_exact_integral(eucentre, kind):
 
 
 def test_stroke_drive_commands_the_exact_stroke_at_the_samples(eucentre):
-    record = RECORDS["0.01"]
+    record = record_named("0.01")
     drive = make_drive(eucentre, record, "stroke")
     d, v, _ = exact_integrals(record.dt, drive.reference.acc, drive.t)
     expected = eucentre.oil_column_stiffness * d + eucentre.oil_column_damping * v
@@ -126,11 +135,11 @@ def test_stroke_drive_commands_the_exact_stroke_at_the_samples(eucentre):
     assert_close([drive.command_at(t) for t in drive.t], expected, "command_at at the samples")
 
 
-@pytest.mark.parametrize("name", list(RECORDS))
+@pytest.mark.parametrize("name", NAMES)
 def test_servo_reference_generator_is_the_exact_integral(eucentre, name):
     # at the ticks of a 1024 Hz controller, between samples for dt = 0.01 and 0.005 s, on them
     # for 1/1024 s; and at mid-intervals
-    ref = twin.reference_motion(RECORDS[name])
+    ref = twin.reference_motion(record_named(name))
     rate = eucentre.servo.controller_rate
     ticks = np.arange(int(np.floor(ref.t[-1] * rate + 1e-9)) + 1) / rate
     for times in (ticks, ref.t[:-1] + ref.dt / 2, ref.t):
@@ -139,7 +148,7 @@ def test_servo_reference_generator_is_the_exact_integral(eucentre, name):
             assert_close(column, expected, f"{what} at dt = {name}")
 
 
-@pytest.mark.parametrize("name", list(RECORDS))
+@pytest.mark.parametrize("name", NAMES)
 def test_servo_run_gives_its_controller_the_exact_reference(eucentre, name, monkeypatch):
     # what the kernel receives: the reference generator's values at the event grid's ticks
     from twin.kernels import compiled, python
@@ -153,7 +162,7 @@ def test_servo_run_gives_its_controller_the_exact_reference(eucentre, name, monk
 
     for kernel in (compiled, python):  # the Python kernel runs where the compiled one is missing
         monkeypatch.setattr(kernel, "reference_at", spy)
-    record = RECORDS[name]
+    record = record_named(name)
     result = twin.simulate(eucentre, record, drive="servo")
     times, told = seen[-1]  # the run's (a tuning of the servo before it may run the kernel too)
     rate = eucentre.servo.controller_rate
