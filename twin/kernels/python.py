@@ -78,16 +78,7 @@ class PythonKernel:
         nv = self._nv
         q = [a + b for a, b in zip(self.q_eq, z)]  # q_eq has nv values
         qd = z[nv:2 * nv]
-        force = self.drive.command_at(t)
-        if self._has_elements:
-            external, internal_rates, joint_power, hysteresis = self.elements.forces(q, qd, z[self._internal])
-        else:
-            external, internal_rates, joint_power, hysteresis = None, [], 0.0, 0.0
-        dynamics = self.dynamics
-        qdd = dynamics.accelerations(q, qd, force, external)
-        self._powers.append((dynamics.last_slide_force * qd[SLIDE_INDEX], dynamics.last_soil_power, joint_power,
-                             hysteresis, *_NO_HYDRAULICS))
-        return qd + qdd + internal_rates
+        return self._mechanics(q, qd, z, self.drive.command_at(t), _NO_HYDRAULICS)
 
     def _servo_rate(self, t, z) -> list:
         """`_rate` with the servo: the piston's force from the chambers, the spool and pressure rates."""
@@ -97,6 +88,12 @@ class PythonKernel:
         qd = z[nv:2 * nv]
         force, dx, dxd, dpa, dpb, hydraulic, _ = servo_rates(self._numbers, q[SLIDE_INDEX], qd[SLIDE_INDEX],
                                                           *z[self._servo], self.held)
+        self._last_rate = self._mechanics(q, qd, z, force, hydraulic) + [dx, dxd, dpa, dpb]
+        return self._last_rate
+
+    def _mechanics(self, q, qd, z, force, hydraulic) -> list:
+        """[qd, qdd, the elements' internal rates] under the actuator's ``force`` [N]; the energy
+        powers kept, the hydraulic ones ``hydraulic``."""
         if self._has_elements:
             external, internal_rates, joint_power, hysteresis = self.elements.forces(q, qd, z[self._internal])
         else:
@@ -105,8 +102,7 @@ class PythonKernel:
         qdd = dynamics.accelerations(q, qd, force, external)
         self._powers.append((dynamics.last_slide_force * qd[SLIDE_INDEX], dynamics.last_soil_power, joint_power,
                              hysteresis, *hydraulic))
-        self._last_rate = qd + qdd + internal_rates + [dx, dxd, dpa, dpb]
-        return self._last_rate
+        return qd + qdd + internal_rates
 
     def rhs(self, t: float, z) -> np.ndarray:
         """z' at (t [s], z (size,)): one evaluation, for checks."""

@@ -52,7 +52,7 @@ __all__ = ["DiscreteLinearModel", "REFERENCE_INPUTS", "SERVO_OUTPUTS", "closed_l
 
 # The servo plant's outputs beside the mechanical ones (`servo_plant`; their units the channels').
 SERVO_OUTPUTS = ("valve_opening", "pressure_a", "pressure_b", "actuator_force", "flow_a", "flow_b")
-_SERVO_STATE_UNITS = ("1", "1/s", "Pa", "Pa")
+_CHAMBER_PRESSURE_UNITS = ("Pa", "Pa")  # the servo state's p_a, p_b (the spool's depend on the valve)
 
 
 def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> LinearModel:
@@ -142,7 +142,7 @@ def servo_plant(facility, servo=None, *, stroke_rate_rms: float = 0.0) -> Linear
     x_names, x_units = state_names(facility)
     state_list = (*x_names, *ServoState._fields)
     spool_units = (servo.command_unit, f"{servo.command_unit}/s" if servo.command_unit != "1" else "1/s")
-    unit_list = (*x_units, *spool_units, *_SERVO_STATE_UNITS[2:])
+    unit_list = (*x_units, *spool_units, *_CHAMBER_PRESSURE_UNITS)
     keep = [i for i in moving_states(facility, size) if not (servo.valve_order == 1 and i == xd)]
     free = free_coordinates(facility)
     known = channel_registry(facility, servo=True)
