@@ -32,23 +32,24 @@ def point_kinematics(q, qd, qdd, p, pd=0.0, pdd=0.0):
     """Position [m], velocity [m/s], acceleration [m/s^2] (each n_times x 2) of a point.
 
     ``q, qd, qdd`` are (n_times x 4) histories; ``p`` is the point in the reaction-mass frame
-    [m] (2,) or (n_times x 2), ``pd, pdd`` its rates in that frame.
+    [m] (2,) or (n_times x 2), ``pd, pdd`` its rates in that frame. The leading axes broadcast:
+    ``q[:, None]`` (n_times x 1 x 4) with points ``p`` (n_points x 2) gives n_times x n_points x 2.
     """
     q, qd, qdd = (np.atleast_2d(a) for a in (q, qd, qdd))
-    c, s = np.cos(q[:, 2:3]), np.sin(q[:, 2:3])
+    c, s = np.cos(q[..., 2]), np.sin(q[..., 2])
 
     def rotate(v):
-        v = np.broadcast_to(np.asarray(v, dtype=float), (q.shape[0], 2))
-        return np.hstack([c * v[:, :1] - s * v[:, 1:], s * v[:, :1] + c * v[:, 1:]])
+        v = np.asarray(v, dtype=float)
+        return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
 
     def quarter(v):
-        return np.column_stack([-v[:, 1], v[:, 0]])
+        return np.stack([-v[..., 1], v[..., 0]], axis=-1)
 
     Rp = rotate(p)
-    w, wd = qd[:, 2:3], qdd[:, 2:3]
-    position = q[:, :2] + Rp
-    velocity = qd[:, :2] + w * quarter(Rp)
-    acceleration = qdd[:, :2] + wd * quarter(Rp) - w * w * Rp
+    w, wd = qd[..., 2:3], qdd[..., 2:3]
+    position = q[..., :2] + Rp
+    velocity = qd[..., :2] + w * quarter(Rp)
+    acceleration = qdd[..., :2] + wd * quarter(Rp) - w * w * Rp
     if not (np.isscalar(pd) and pd == 0 and np.isscalar(pdd) and pdd == 0):  # a point moving in the frame
         Rpd = rotate(pd)
         velocity = velocity + Rpd

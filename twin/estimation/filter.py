@@ -540,20 +540,19 @@ class Estimator:
 
     def _channels(self, t, q, qd, qdd, X, names):
         """The channels from absolute Q, Q', Q'' (N x nv) and the filter points X (N x n)."""
+        plan = self.channel_plan(names)
         out = np.empty((q.shape[0], len(names)))
-        points = {}  # the kinematics of each point once (twin.sensors.point_kinematics)
-
-        def kinematics(where):
-            if where not in points:
-                if where == "table":  # the table's point, as twin.Result.of_run
-                    points[where] = riding_point_kinematics(q, qd, qdd, self.table_point)
-                else:
-                    points[where] = point_kinematics(q, qd, qdd, where)
-            return points[where]
-
-        for j, (kind, where, axis) in enumerate(self.channel_plan(names)):
+        points = list(dict.fromkeys(where for kind, where, _ in plan if kind in ("velocity", "acceleration")))
+        kinematics = {}  # point -> (velocity, acceleration) (N x 2 each)
+        sensors = [p for p in points if p != "table"]
+        if sensors:  # every sensor's point at once (twin.sensors.point_kinematics: N x points x 2)
+            _, velocity, acceleration = point_kinematics(q[:, None], qd[:, None], qdd[:, None], np.array(sensors))
+            kinematics.update((p, (velocity[:, i], acceleration[:, i])) for i, p in enumerate(sensors))
+        if "table" in points:  # the table's point, as twin.Result.of_run
+            kinematics["table"] = riding_point_kinematics(q, qd, qdd, self.table_point)[1:]
+        for j, (kind, where, axis) in enumerate(plan):
             if kind in ("velocity", "acceleration"):
-                _, velocity, acceleration = kinematics(where)
+                velocity, acceleration = kinematics[where]
                 v = (acceleration if kind == "acceleration" else velocity)[:, axis]
             elif kind == "q":
                 v = X[:, where]  # about the equilibrium, as Result.channels
