@@ -89,7 +89,7 @@ def test_equilibrium_map_is_static_equilibrium():
     values = {"vertical_stiffness": 0.8, "stiffness_tilt": 0.4}
     row = e._base.copy()
     row[[SOIL_ORDER.index(n) for n in values]] = list(values.values())
-    offsets = e.equilibrium_map.offsets(row[None], e._base)[0]
+    offsets = e.equilibrium_map.offsets(row[None])[0]
     exact = twin.static_equilibrium(soil_variant(f, values)) - e.q_eq
     np.testing.assert_allclose(offsets, exact, atol=1e-10)
     assert np.abs(exact).max() > 1e-4  # the settlement does change
@@ -528,7 +528,7 @@ def test_force_driven_equilibria_hold_the_slide():
                   force=(t, np.full(t.size, static)))
     row = e._base.copy()
     row[[SOIL_ORDER.index("vertical_stiffness"), SOIL_ORDER.index("stiffness_tilt")]] = (0.8, 0.4)
-    offsets = e.equilibrium_map.offsets(row[None], e._base)
+    offsets = e.equilibrium_map.offsets(row[None])
     assert offsets[0, 3] == 0.0 and np.abs(offsets[0, :3]).max() > 1e-4
     K, C = e.soil.sums(row[None])
     z = np.zeros((2, e.layout.size))

@@ -381,11 +381,12 @@ class Estimator:
         nv = self.nv
         values, masses = self.parameter_values(X[:, self._th])
         K, C = self.soil.sums(values)
-        offsets = self.equilibrium_map.offsets(values, self._base, K, masses)
+        inertias = None if masses is None else self.payload.inertias(masses)
+        offsets = self.equilibrium_map.offsets(values, K, masses, inertias)
         z = np.zeros((X.shape[0], self.layout.size))
         z[:, :2 * nv] = X[:, :2 * nv]
         z[:, :nv] += offsets
-        return SigmaStates(z, K, C, offsets, None if masses is None else self.payload.inertias(masses))
+        return SigmaStates(z, K, C, offsets, inertias)
 
     def _sigma(self, mean, cov):
         L = _cholesky(cov)

@@ -144,7 +144,9 @@ class EquilibriumMap:
         self.U = U
         self._soil = soil
         self._kernel, self.size, self.t = kernel, size, t
-        K0, _ = soil.sums(np.array([[SOIL_START.get(n, 1.0) for n in SOIL_ORDER]]))
+        nominal = np.array([[SOIL_START.get(n, 1.0) for n in SOIL_ORDER]])
+        self.c0 = soil.spring_coefficients(nominal)           # (1, 3): the nominal's coefficients
+        K0, _ = soil.sums(nominal)
         self.a0 = kernel.rhs_batch(t, np.zeros((1, size)), K0, np.zeros((1, 10)))[0, nv:2 * nv]
         self.payload = payload
         if payload is not None:
@@ -164,41 +166,41 @@ class EquilibriumMap:
                                       payload.inertias(heavier), TABLE_JOINT)[:, nv:2 * nv]
         u = rates[0]
         forces = [np.einsum("kij,kj->ki", M0, u)] + [np.einsum("kij,kj->ki", M0, r - u) for r in rates[1:]]
-        c0 = self._soil.spring_coefficients(np.array([[SOIL_START.get(n, 1.0) for n in SOIL_ORDER]]))[0]
-        nominal = u + sum(c * (r - u) for c, r in zip(c0, rates[1:]))
+        nominal = u + sum(c * (r - u) for c, r in zip(self.c0[0], rates[1:]))
         forces.append((np.einsum("kij,kj->ki", M0 + payload.nominal * dM, rate)
                        - np.einsum("kij,kj->ki", M0, nominal)) / payload.nominal)
         self.F0 = np.array([f[0] for f in forces])               # (5, nv): u, 3 bases, mass
         self.G = np.array([((f[1:] - f[0]).T / steps) for f in forces])  # (5, nv, nv)
         self.M0, self.dM = M0[0], dM[0]
 
-    def offsets(self, values, nominal, K=None, masses=None):
-        """The offsets (N x nv) for soil ``values`` (N x 6) from those of ``nominal`` (6,);
-        ``K``: their spring sums (N x 10) when already known; ``masses`` (N,): the payload's [kg]
-        (needs the map's ``payload``; None: the nominal)."""
-        if masses is not None:
-            return self._offsets_with_mass(values, np.asarray(masses, dtype=float), K)
+    def offsets(self, values, K=None, masses=None, inertias=None):
+        """The offsets (N x nv) for soil ``values`` (N x 6) from the nominal's; ``K``: their spring
+        sums (N x 10) when already known; ``masses`` (N,): the payload's [kg] (needs the map's
+        ``payload``; None: the nominal), ``inertias`` their `PayloadMap.inertias` when known."""
         c = self._soil.spring_coefficients(values)
-        c0 = self._soil.spring_coefficients(nominal[None, :])
         f = self.free
-        A = self.U[None] + np.einsum("nb,bij->nij", c, self.W)
-        A_inv = np.linalg.inv(A[:, f[:, None], f[None, :]])
+        if masses is None:
+            A = self.U[None] + np.einsum("nb,bij->nij", c, self.W)
+            A_inv = np.linalg.inv(A[:, f[:, None], f[None, :]])
+            first = (self.c0 - c) @ self.w0
+        else:
+            A_inv, first = self._mass_step(c, np.asarray(masses, dtype=float))
+            inertias = self.payload.inertias(masses) if inertias is None else inertias
         delta = np.zeros((values.shape[0], self.nv))
-        delta[:, f] = np.einsum("nij,nj->ni", A_inv, ((c0 - c) @ self.w0)[:, f])
+        delta[:, f] = np.einsum("nij,nj->ni", A_inv, first[:, f])
         # a second Newton step on the exact accelerations (the rotation's nonlinearity)
         z = np.zeros((values.shape[0], self.size))
         z[:, :self.nv] = delta
         if K is None:
             K = self._soil.sums(values)[0]
-        residual = self._kernel.rhs_batch(self.t, z, K, np.zeros_like(K))[:, self.nv:2 * self.nv] - self.a0
-        delta[:, f] -= np.einsum("nij,nj->ni", A_inv, residual[:, f])
+        residual = self._kernel.rhs_batch(self.t, z, K, np.zeros_like(K), inertias, TABLE_JOINT)[:, self.nv:2 * self.nv]
+        delta[:, f] -= np.einsum("nij,nj->ni", A_inv, (residual - self.a0)[:, f])
         return delta
 
-    def _offsets_with_mass(self, values, masses, K):
-        """`offsets` with each point's payload mass: Newton on the free rows of Q'' = M(m)^-1 F (M
-        at the nominal equilibrium, affine in m), F and its Jacobian from `_mass_terms`; then a
-        step on the exact accelerations, as `offsets`."""
-        c = self._soil.spring_coefficients(values)
+    def _mass_step(self, c, masses):
+        """The first Newton step with each point's payload mass: on the free rows of Q'' = M(m)^-1 F
+        (M at the nominal equilibrium, affine in m), F and its Jacobian from `_mass_terms`. Returns
+        (the inverse of the free block of its Jacobian (N x f x f), its right-hand side (N x nv))."""
         dm = masses - self.payload.nominal
         weights = np.column_stack([np.ones_like(dm), c, dm])   # (N, 5): u, 3 bases, mass
         F0 = weights @ self.F0                                   # (N, nv)
@@ -206,13 +208,4 @@ class EquilibriumMap:
         B = np.linalg.inv(self.M0[None] + dm[:, None, None] * self.dM[None])
         f = self.free
         A_inv = np.linalg.inv((B @ G)[:, f[:, None], f[None, :]])
-        delta = np.zeros((values.shape[0], self.nv))
-        delta[:, f] = np.einsum("nij,nj->ni", A_inv, (self.a0 - np.einsum("nij,nj->ni", B, F0))[:, f])
-        z = np.zeros((values.shape[0], self.size))
-        z[:, :self.nv] = delta
-        if K is None:
-            K = self._soil.sums(values)[0]
-        inertias = self.payload.inertias(masses)
-        residual = self._kernel.rhs_batch(self.t, z, K, np.zeros_like(K), inertias, TABLE_JOINT)[:, self.nv:2 * self.nv]
-        delta[:, f] -= np.einsum("nij,nj->ni", A_inv, (residual - self.a0)[:, f])
-        return delta
+        return A_inv, self.a0 - np.einsum("nij,nj->ni", B, F0)
