@@ -40,21 +40,31 @@ def point_kinematics(q, qd, qdd, p, pd=0.0, pdd=0.0):
 
     def rotate(v):
         v = np.asarray(v, dtype=float)
-        return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+        return _pair(c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1])
 
     def quarter(v):
-        return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+        return _pair(-v[..., 1], v[..., 0])
 
     Rp = rotate(p)
+    SRp = quarter(Rp)
     w, wd = qd[..., 2:3], qdd[..., 2:3]
     position = q[..., :2] + Rp
-    velocity = qd[..., :2] + w * quarter(Rp)
-    acceleration = qdd[..., :2] + wd * quarter(Rp) - w * w * Rp
+    velocity = qd[..., :2] + w * SRp
+    acceleration = qdd[..., :2] + wd * SRp - w * w * Rp
     if not (np.isscalar(pd) and pd == 0 and np.isscalar(pdd) and pdd == 0):  # a point moving in the frame
         Rpd = rotate(pd)
         velocity = velocity + Rpd
         acceleration = acceleration + 2 * w * quarter(Rpd) + rotate(pdd)
     return position, velocity, acceleration
+
+
+def _pair(x, y) -> np.ndarray:
+    """(..., 2) from the components ``x`` and ``y`` (arrays of one shape); np.stack's work without
+    its overhead (the estimator calls this per sample)."""
+    out = np.empty(x.shape + (2,))
+    out[..., 0] = x
+    out[..., 1] = y
+    return out
 
 
 def riding_point_kinematics(q, qd, qdd, p, pd=0.0, pdd=0.0):
