@@ -465,8 +465,8 @@ class Estimator:
     def _substeps(self, a, b):
         if self.streamed:
             return np.array([a, b])
-        t = self.drive_input.t
-        inner = t[(t > a + 1e-9 * self.drive_dt) & (t < b - 1e-9 * self.drive_dt)]
+        t, tiny = self.drive_input.t, 1e-9 * self.drive_dt
+        inner = t[np.searchsorted(t, a + tiny, "right"):np.searchsorted(t, b - tiny, "left")]
         return np.concatenate([[a], inner, [b]])
 
     @property
@@ -572,7 +572,9 @@ class Estimator:
         """Take the measurements ``values`` (channel -> value, SI; NaN skipped) at ``t`` [s]:
         predict to ``t`` if the filter is behind, then correct. Returns the normalised
         innovations (channel -> value)."""
-        from scipy.linalg import cho_solve  # imported here: scipy.linalg costs 0.3 s at import
+        # LAPACK's Cholesky solve (scipy.linalg.cho_solve's without its checks, S's finiteness checked
+        # below); imported here: scipy.linalg costs 0.3 s at import
+        from scipy.linalg.lapack import dpotrs
 
         if self.streamed:
             values = dict(values)
@@ -607,16 +609,20 @@ class Estimator:
         Cxz = dx.T @ dz / Z.shape[0]
         if with_force:
             S, Cxz = self._with_force_noise(S, Cxz, g)
+        if not np.isfinite(S).all():
+            raise FloatingPointError(f"Estimator.update: at t = {t!r} s the predicted channels {names} are not all "
+                                     "finite (the model diverged)")
         L = _cholesky(S)
         nu = y - zm
-        gain = cho_solve((L, True), Cxz.T).T  # S's factor, once
+        gain = dpotrs(L, Cxz.T, lower=1)[0].T  # S's factor, once
         self.mean = self.mean + gain @ nu
         cov = self.cov - gain @ S @ gain.T
         self.cov = 0.5 * (cov + cov.T)
         white = np.linalg.solve(L, nu)
         nis = float(white @ white)
-        normalised = nu / np.sqrt(np.diag(S))
-        self.records.append(Update(t, tuple(names), normalised, nis, nu, np.diag(S) - r))
+        variance = S.diagonal()
+        normalised = nu / np.sqrt(variance)
+        self.records.append(Update(t, tuple(names), normalised, nis, nu, variance - r))
         return dict(zip(names, normalised.tolist()))
 
     def run(self, measurements: Measurements, names):

@@ -27,17 +27,11 @@ SOIL_START = {"stiffness_tilt": 0.0, "damping_tilt": 0.0}
 
 
 class _Basis(NamedTuple):
-    """One element set's three basis sums (10,) each and its `TiltBasis`."""
+    """One element set's three basis ``sums`` (3 x 10: horizontal, vertical, vertical weighted by
+    x / max|x|) and its `TiltBasis`."""
 
-    horizontal: np.ndarray
-    vertical: np.ndarray
-    vertical_tilt: np.ndarray
+    sums: np.ndarray
     tilt: TiltBasis
-
-    @property
-    def sums(self) -> np.ndarray:
-        """The three basis sums (3 x 10)."""
-        return np.array([self.horizontal, self.vertical, self.vertical_tilt])
 
 
 class SoilMap:
@@ -54,9 +48,8 @@ class SoilMap:
     @staticmethod
     def _basis(elements: ElementSet) -> _Basis:
         tilt = tilt_basis(elements)
-        H, V0, V1 = (linear_sums(elements, w) for w in ((~tilt.vertical).astype(float), tilt.vertical.astype(float),
-                                                         tilt.position))
-        return _Basis(H, V0, V1, tilt)
+        weights = ((~tilt.vertical).astype(float), tilt.vertical.astype(float), tilt.position)
+        return _Basis(np.array([linear_sums(elements, w) for w in weights]), tilt)
 
     @staticmethod
     def _coefficients(basis, h, v, tilt):
