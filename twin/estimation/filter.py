@@ -486,11 +486,13 @@ class Estimator:
         qdd = rate[:, nv:2 * nv]
         if self.nd:
             qdd[:, self.disturbed] += X[:, self._d]
-        Z = self._channels(t, q, qd, qdd, X, names)
         if not force_sensitivity:
-            return Z
-        pushed = self._channels(t, q[:1], qd[:1], qdd[:1] + self.force_gain, X[:1], names)
-        return Z, pushed[0] - Z[0]
+            return self._channels(t, q, qd, qdd, X, names)
+        # the first point once more, pushed by a newton, in the same call
+        q, qd, X = (np.concatenate([a, a[:1]]) for a in (q, qd, X))
+        qdd = np.concatenate([qdd, qdd[:1] + self.force_gain])
+        Z = self._channels(t, q, qd, qdd, X, names)
+        return Z[:-1], Z[-1] - Z[0]
 
     def _with_force_noise(self, S, Cxz, g):
         """The measured force's noise e at the sample (variance s^2) in the update: the predicted
