@@ -277,6 +277,23 @@ def test_point_kinematics_are_derivatives_of_the_position(moving):
     np.testing.assert_allclose(acceleration[2:-2], a_fd, rtol=0, atol=1e-7 * np.abs(acceleration).max())
 
 
+def test_point_kinematics_of_several_points_at_once_are_derivatives_of_their_positions():
+    """The estimator's form: Q histories (n x 1 x 4) with fixed points (3 x 2) broadcast to n x 3 x 2;
+    each point's velocity and acceleration against the stencils of its position (tolerances as above)."""
+    from twin.sensors import point_kinematics
+
+    h = 1e-3
+    q, qd, qdd = analytic_motion(np.arange(0.0, 3.0, h))
+    points = np.array([[-11.5, 2.0], [3.0, -1.5], [0.0, 0.0]])
+    position, velocity, acceleration = point_kinematics(q[:, None], qd[:, None], qdd[:, None], points)
+    assert position.shape == velocity.shape == acceleration.shape == (q.shape[0], 3, 2)
+    for i in range(3):
+        v_fd = five_point_derivative(position[:, i], h)
+        a_fd = five_point_second_derivative(position[:, i], h)
+        np.testing.assert_allclose(velocity[2:-2, i], v_fd, rtol=0, atol=1e-8 * np.abs(velocity).max())
+        np.testing.assert_allclose(acceleration[2:-2, i], a_fd, rtol=0, atol=1e-7 * np.abs(acceleration).max())
+
+
 def test_soil_potential_closed_form_matches_the_elements(rng):
     """Eq. (21) over the ten sums against the sum over the elements of k u^2 / 2 (Eq. (22))."""
     from conftest import random_two_body
