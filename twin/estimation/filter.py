@@ -612,8 +612,8 @@ class Estimator:
         if with_force:
             S, Cxz = self._with_force_noise(S, Cxz, g)
         if not np.isfinite(S).all():
-            raise FloatingPointError(f"Estimator.update: at t = {t!r} s the predicted channels {names} are not all "
-                                     "finite (the model diverged)")
+            raise ValueError(f"Estimator.update: at t = {t!r} s the predicted channels {names} are not all finite "
+                             "(the model diverged)")
         L = _cholesky(S)
         nu = y - zm
         gain = dpotrs(L, Cxz.T, lower=1)[0].T  # S's factor, once
