@@ -32,28 +32,39 @@ def point_kinematics(q, qd, qdd, p, pd=0.0, pdd=0.0):
     """Position [m], velocity [m/s], acceleration [m/s^2] (each n_times x 2) of a point.
 
     ``q, qd, qdd`` are (n_times x 4) histories; ``p`` is the point in the reaction-mass frame
-    [m] (2,) or (n_times x 2), ``pd, pdd`` its rates in that frame.
+    [m] (2,) or (n_times x 2), ``pd, pdd`` its rates in that frame. The leading axes broadcast:
+    ``q[:, None]`` (n_times x 1 x 4) with points ``p`` (n_points x 2) gives n_times x n_points x 2.
     """
     q, qd, qdd = (np.atleast_2d(a) for a in (q, qd, qdd))
-    c, s = np.cos(q[:, 2:3]), np.sin(q[:, 2:3])
+    c, s = np.cos(q[..., 2]), np.sin(q[..., 2])
 
     def rotate(v):
-        v = np.broadcast_to(np.asarray(v, dtype=float), (q.shape[0], 2))
-        return np.hstack([c * v[:, :1] - s * v[:, 1:], s * v[:, :1] + c * v[:, 1:]])
+        v = np.asarray(v, dtype=float)
+        return _pair(c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1])
 
     def quarter(v):
-        return np.column_stack([-v[:, 1], v[:, 0]])
+        return _pair(-v[..., 1], v[..., 0])
 
     Rp = rotate(p)
-    w, wd = qd[:, 2:3], qdd[:, 2:3]
-    position = q[:, :2] + Rp
-    velocity = qd[:, :2] + w * quarter(Rp)
-    acceleration = qdd[:, :2] + wd * quarter(Rp) - w * w * Rp
+    SRp = quarter(Rp)
+    w, wd = qd[..., 2:3], qdd[..., 2:3]
+    position = q[..., :2] + Rp
+    velocity = qd[..., :2] + w * SRp
+    acceleration = qdd[..., :2] + wd * SRp - w * w * Rp
     if not (np.isscalar(pd) and pd == 0 and np.isscalar(pdd) and pdd == 0):  # a point moving in the frame
         Rpd = rotate(pd)
         velocity = velocity + Rpd
         acceleration = acceleration + 2 * w * quarter(Rpd) + rotate(pdd)
     return position, velocity, acceleration
+
+
+def _pair(x, y) -> np.ndarray:
+    """(..., 2) from the components ``x`` and ``y`` (arrays of one shape); np.stack's work without
+    its overhead (the estimator calls this per sample)."""
+    out = np.empty(x.shape + (2,))
+    out[..., 0] = x
+    out[..., 1] = y
+    return out
 
 
 def riding_point_kinematics(q, qd, qdd, p, pd=0.0, pdd=0.0):

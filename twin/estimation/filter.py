@@ -381,11 +381,12 @@ class Estimator:
         nv = self.nv
         values, masses = self.parameter_values(X[:, self._th])
         K, C = self.soil.sums(values)
-        offsets = self.equilibrium_map.offsets(values, self._base, K, masses)
+        inertias = None if masses is None else self.payload.inertias(masses)
+        offsets = self.equilibrium_map.offsets(values, K, masses, inertias)
         z = np.zeros((X.shape[0], self.layout.size))
         z[:, :2 * nv] = X[:, :2 * nv]
         z[:, :nv] += offsets
-        return SigmaStates(z, K, C, offsets, None if masses is None else self.payload.inertias(masses))
+        return SigmaStates(z, K, C, offsets, inertias)
 
     def _sigma(self, mean, cov):
         L = _cholesky(cov)
@@ -464,8 +465,8 @@ class Estimator:
     def _substeps(self, a, b):
         if self.streamed:
             return np.array([a, b])
-        t = self.drive_input.t
-        inner = t[(t > a + 1e-9 * self.drive_dt) & (t < b - 1e-9 * self.drive_dt)]
+        t, tiny = self.drive_input.t, 1e-9 * self.drive_dt
+        inner = t[np.searchsorted(t, a + tiny, "right"):np.searchsorted(t, b - tiny, "left")]
         return np.concatenate([[a], inner, [b]])
 
     @property
@@ -485,11 +486,13 @@ class Estimator:
         qdd = rate[:, nv:2 * nv]
         if self.nd:
             qdd[:, self.disturbed] += X[:, self._d]
-        Z = self._channels(t, q, qd, qdd, X, names)
         if not force_sensitivity:
-            return Z
-        pushed = self._channels(t, q[:1], qd[:1], qdd[:1] + self.force_gain, X[:1], names)
-        return Z, pushed[0] - Z[0]
+            return self._channels(t, q, qd, qdd, X, names)
+        # the first point once more, pushed by a newton, in the same call
+        q, qd, X = (np.concatenate([a, a[:1]]) for a in (q, qd, X))
+        qdd = np.concatenate([qdd, qdd[:1] + self.force_gain])
+        Z = self._channels(t, q, qd, qdd, X, names)
+        return Z[:-1], Z[-1] - Z[0]
 
     def _with_force_noise(self, S, Cxz, g):
         """The measured force's noise e at the sample (variance s^2) in the update: the predicted
@@ -540,20 +543,19 @@ class Estimator:
 
     def _channels(self, t, q, qd, qdd, X, names):
         """The channels from absolute Q, Q', Q'' (N x nv) and the filter points X (N x n)."""
+        plan = self.channel_plan(names)
         out = np.empty((q.shape[0], len(names)))
-        points = {}  # the kinematics of each point once (twin.sensors.point_kinematics)
-
-        def kinematics(where):
-            if where not in points:
-                if where == "table":  # the table's point, as twin.Result.of_run
-                    points[where] = riding_point_kinematics(q, qd, qdd, self.table_point)
-                else:
-                    points[where] = point_kinematics(q, qd, qdd, where)
-            return points[where]
-
-        for j, (kind, where, axis) in enumerate(self.channel_plan(names)):
+        points = list(dict.fromkeys(where for kind, where, _ in plan if kind in ("velocity", "acceleration")))
+        kinematics = {}  # point -> (velocity, acceleration) (N x 2 each)
+        sensors = [p for p in points if p != "table"]
+        if sensors:  # every sensor's point at once (twin.sensors.point_kinematics: N x points x 2)
+            _, velocity, acceleration = point_kinematics(q[:, None], qd[:, None], qdd[:, None], np.array(sensors))
+            kinematics.update((p, (velocity[:, i], acceleration[:, i])) for i, p in enumerate(sensors))
+        if "table" in points:  # the table's point, as twin.Result.of_run
+            kinematics["table"] = riding_point_kinematics(q, qd, qdd, self.table_point)[1:]
+        for j, (kind, where, axis) in enumerate(plan):
             if kind in ("velocity", "acceleration"):
-                _, velocity, acceleration = kinematics(where)
+                velocity, acceleration = kinematics[where]
                 v = (acceleration if kind == "acceleration" else velocity)[:, axis]
             elif kind == "q":
                 v = X[:, where]  # about the equilibrium, as Result.channels
@@ -572,7 +574,9 @@ class Estimator:
         """Take the measurements ``values`` (channel -> value, SI; NaN skipped) at ``t`` [s]:
         predict to ``t`` if the filter is behind, then correct. Returns the normalised
         innovations (channel -> value)."""
-        from scipy.linalg import cho_solve  # imported here: scipy.linalg costs 0.3 s at import
+        # LAPACK's Cholesky solve (scipy.linalg.cho_solve's without its checks, S's finiteness checked
+        # below); imported here: scipy.linalg costs 0.3 s at import
+        from scipy.linalg.lapack import dpotrs
 
         if self.streamed:
             values = dict(values)
@@ -607,16 +611,20 @@ class Estimator:
         Cxz = dx.T @ dz / Z.shape[0]
         if with_force:
             S, Cxz = self._with_force_noise(S, Cxz, g)
+        if not np.isfinite(S).all():
+            raise ValueError(f"Estimator.update: at t = {t!r} s the predicted channels {names} are not all finite "
+                             "(the model diverged)")
         L = _cholesky(S)
         nu = y - zm
-        gain = cho_solve((L, True), Cxz.T).T  # S's factor, once
+        gain = dpotrs(L, Cxz.T, lower=1)[0].T  # S's factor, once
         self.mean = self.mean + gain @ nu
         cov = self.cov - gain @ S @ gain.T
         self.cov = 0.5 * (cov + cov.T)
         white = np.linalg.solve(L, nu)
         nis = float(white @ white)
-        normalised = nu / np.sqrt(np.diag(S))
-        self.records.append(Update(t, tuple(names), normalised, nis, nu, np.diag(S) - r))
+        variance = S.diagonal()
+        normalised = nu / np.sqrt(variance)
+        self.records.append(Update(t, tuple(names), normalised, nis, nu, variance - r))
         return dict(zip(names, normalised.tolist()))
 
     def run(self, measurements: Measurements, names):
