@@ -29,11 +29,12 @@ def package_version() -> str:
 
 def read_toml(path, what: str) -> dict:
     """The TOML file ``path`` as a dict; a `twin.FacilityError` naming the file and ``what`` it
-    is (e.g. "facility file") when it cannot be read, is not UTF-8 or is not TOML."""
+    is (e.g. "facility file") when it cannot be read, is not UTF-8 or is not TOML. A UTF-8 byte
+    order mark (an editor's on Windows) reads as the file without it."""
     path = Path(path)
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            return tomllib.loads(f.read().decode("utf-8").removeprefix("\ufeff"))
     except OSError as err:
         raise FacilityError(f"{path}: cannot read the {what} ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
