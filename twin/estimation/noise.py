@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..channels import channels as channel_registry
 from ..measurements import Measurements
 from .force_input import FORCE_UPSAMPLING
 from .filter import Estimator
@@ -62,7 +63,10 @@ def tune_disturbance(facility, record, data: Measurements, parameters, *, drive,
     keep = data.t <= data.t[0] + window + 1e-9
     short = Measurements(data.t[keep], {n: v[keep] for n, v in data.channels.items()}, data.units)
     acc = [noise[n] for n in names if "_acc_" in n] or [1e-3]
-    arm = max([float(np.hypot(*facility.sensors[n.split("_")[0]].position)) for n in names if "_acc_" in n] or [1.0])
+    known = channel_registry(facility)  # the sensors' accelerometers: table_acc_x is no sensor's
+    arms = [float(np.hypot(*facility.sensors[known[n].source[1]].position)) for n in names
+            if n in known and known[n].source[:1] == ("sensor",) and known[n].source[2] == "acceleration"]
+    arm = max(arms or [1.0])
     base = {"Q1": float(np.median(acc)), "Q2": float(np.median(acc)), "Q3": float(np.median(acc)) / arm}
 
     def run(disturbance):
