@@ -279,6 +279,8 @@ def _time_factor(unit, where) -> float:
 
 
 def _even(t, key, where):
+    if t.size < 2:
+        raise MeasurementError(f"{where}: time base {key!r} has {t.size} sample(s): need >= 2")
     steps = np.diff(t)
     if not (np.all(np.isfinite(t)) and np.all(steps > 0)):
         raise MeasurementError(f"{where}: time base {key!r} is not finite and increasing")

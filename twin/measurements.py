@@ -346,9 +346,14 @@ def _read_mapped(path, map) -> Measurements:
         recording = read_lab_file(path, run=None if channel_map is None else channel_map.run)
     else:
         header, data = _read_table(path)
-        columns = [(m.group("name"), m.group("unit")) if (m := _HEADER.match(h)) else (h, None) for h in header]
-        recording = csv_recording(path, columns, data)
-    mapped = apply_channel_map(recording, channel_map or default_channel_map(recording))
+        if data.size == 0:
+            raise MeasurementError(f"{path}: no data rows")
+        recording = csv_recording(path, [name_unit(h) for h in header], data)
+    channel_map = channel_map or default_channel_map(recording)
+    mapped = apply_channel_map(recording, channel_map)
+    for lab, entry in channel_map.channels.items():
+        if not np.any(np.isfinite(mapped.channels[entry.channel])):
+            raise MeasurementError(f"{path}: channel {lab!r} ({entry.channel}) has no values (every sample a gap)")
     _check_times(mapped.t, path)
     return Measurements(mapped.t, mapped.channels, mapped.units, source=str(path), notes=mapped.notes)
 
