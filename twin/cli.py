@@ -231,6 +231,8 @@ def _frf_measured(args, facility) -> int:
 
 def _view(args) -> int:
     if args.html is not None:
+        if not args.html.strip():
+            raise ValueError(f"--html {args.html!r}: an empty path; give the HTML file's path")
         _check_folder(Path(args.html).parent, "--html")
         if Path(args.html).is_dir():
             raise ValueError(f"--html {args.html}: is a folder; give the HTML file's path")
@@ -745,8 +747,10 @@ class _DeprecatedOption(argparse.Action):
 
 
 def _check_folder(folder, option):
-    """Refuse ``option``'s ``folder`` (made when missing) before anything runs: a file, below a
-    file, or not writable."""
+    """Refuse ``option``'s ``folder`` (made when missing) before anything runs: empty (an unset
+    variable, not the current folder), a file, below a file, or not writable."""
+    if not str(folder).strip():
+        raise ValueError(f"{option} {str(folder)!r}: an empty path; give the folder (. for the current one)")
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"{option} {folder}: is a file, not a folder")
