@@ -84,6 +84,10 @@ def _servo(config, path):
             values[name] = None if found is None else found[0]
         else:
             values[name] = _quantity(config, f"servo.{name}", path, required=False)
+    if values["displacement_gain"] == 0:
+        raise FacilityError(f"{path}: field 'servo.displacement_gain.value' = 0.0 must be > 0: without it the "
+                            "controller does not feed the stroke back, and the table does not follow the reference "
+                            "(leave the gains out for twin.default_tuning's)")
     if len(set(command_units.values())) > 1:
         per = {unit: [n for n, u in command_units.items() if u == unit] for unit in COMMAND_UNITS}
         raise FacilityError(f"{path}: [servo]: gains {per['V']} are per volt but {per['1']} per unit of normalised "
