@@ -37,7 +37,7 @@ from .measurements import read_measurements
 from .planning import Payload, plan
 from .records import DEFAULT_RECORD_NOTE, RecordError, command_reference, el_centro, read_record
 from .results import RESPONSE_FORMATS, Result, format_limit_table
-from .simulation import simulate
+from .simulation import MIN_RTOL, simulate
 from .specimens import read_specimen
 
 __all__ = ["build_parser", "default_of", "format_peak_table", "load_facility", "load_record", "main"]
@@ -47,6 +47,9 @@ __all__ = ["build_parser", "default_of", "format_peak_table", "load_facility", "
 # the servo's half_stroke); any other RuntimeError is a bug.
 INTEGRATION_FAILED = "integration failed"
 END_CAP = "the piston reached its end cap"
+# The most frequencies `twin frf --points` takes (a few seconds of linear algebra; more is a typo,
+# 1e11 asked for 745 GiB).
+MAX_FRF_POINTS = 100_000
 # The default payload geometry of `twin check --mass` [m].
 DEFAULT_PAYLOAD_HEIGHT = 1.2
 DEFAULT_PAYLOAD_FOOTPRINT = (2.4, 2.4)
@@ -501,8 +504,9 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="run a record on a facility; write response.csv and summary.json")
     _facility_and_record(run)
     run.add_argument("--t-end", type=POSITIVE, default=None, help="end of the run [s] (default: the record's)")
-    run.add_argument("--rtol", type=_number(0.0, 1.0), default=default_of(simulate, "rtol"),
-                     help=f"integrator relative tolerance (default {default_of(simulate, 'rtol'):g})")
+    run.add_argument("--rtol", type=_number(MIN_RTOL, 1.0, include_low=True), default=default_of(simulate, "rtol"),
+                     help=f"integrator relative tolerance, at least {MIN_RTOL:.3g} (default "
+                          f"{default_of(simulate, 'rtol'):g})")
     run.add_argument("--specimen", default=None, metavar="FILE.toml",
                      help="a specimen file ([specimen]: a shear frame or a pier) on the top plate in place of the payload")
     run.add_argument("--baseline", choices=tuple(_BASELINES),
@@ -573,7 +577,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "(Q1, B_acc_x, valve_command ...)")
     frf.add_argument("--f-min", type=POSITIVE, default=0.5, help="lowest frequency [Hz] (default 0.5)")
     frf.add_argument("--f-max", type=POSITIVE, default=30.0, help="highest frequency [Hz] (default 30)")
-    frf.add_argument("--points", type=_number(2, include_low=True, integer=True), default=200, help="log-spaced frequencies (default 200)")
+    frf.add_argument("--points", type=_number(2, MAX_FRF_POINTS, include_low=True, include_high=True, integer=True),
+                     default=200, help=f"log-spaced frequencies, at most {MAX_FRF_POINTS} (default 200)")
     frf.add_argument("--measured", default=None, metavar="FILE",
                      help="a test's measurement CSV with 't', 'reference_stroke' and 'Q4' columns: its H1 (Q4 per "
                           "reference_stroke, Welch) over --f-min..--f-max with coherence, beside the twin's")
@@ -763,18 +768,20 @@ def _check_folder(folder, option):
         raise ValueError(f"{option} {folder}: {existing} is not writable")
 
 
-def _number(low=0.0, high=math.inf, *, include_low=False, integer=False):
+def _number(low=0.0, high=math.inf, *, include_low=False, include_high=False, integer=False):
     """An option's type: a finite number (``integer``: a whole one) in (low, high), low included
-    with ``include_low``; argparse names the option with the message."""
+    with ``include_low``, high with ``include_high``; argparse names the option with the message."""
     kind = "a whole number" if integer else "a finite number"
-    bounds = f"{'>=' if include_low else '>'} {low:g}" + ("" if high == math.inf else f" and < {high:g}")
+    bounds = f"{'>=' if include_low else '>'} {low:g}" + (
+        "" if high == math.inf else f" and {'<=' if include_high else '<'} {high:g}")
 
     def convert(text):
         try:
             value = int(text) if integer else float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not {kind}") from None
-        if not (math.isfinite(value) and (value >= low if include_low else value > low) and value < high):
+        if not (math.isfinite(value) and (value >= low if include_low else value > low)
+                and (value <= high if include_high else value < high)):
             raise argparse.ArgumentTypeError(f"{text!r}: expected {kind} {bounds}")
         return value
 

@@ -32,11 +32,15 @@ from .results import Result
 from .servo.history import ServoHistory
 from .servo.hydraulics import ServoState, piston_force
 
-__all__ = ["DEFAULT_ATOL_SCALE", "result_of_run", "simulate"]
+__all__ = ["DEFAULT_ATOL_SCALE", "MIN_RTOL", "result_of_run", "simulate"]
 
 # Default absolute tolerances per unit of rtol of a four-coordinate facility (dQ1..dQ4, Q1'..Q4'),
 # as `twin.kernels.StateLayout.default_atol_scale` gives them for any facility.
 DEFAULT_ATOL_SCALE = kernels.StateLayout(4).default_atol_scale()
+# The tightest relative tolerance accepted [-]: 100 x the double's epsilon, below which the
+# integrator's error estimate is rounding (scipy's solve_ivp raises a tighter one to it); a
+# tighter one ends in "step size too small" or costs ~5x a decade for nothing.
+MIN_RTOL = 100 * float(np.finfo(float).eps)
 
 
 def simulate(facility, record: Record | None = None, drive: str = DEFAULT_DRIVE, scale: float = 1.0,
@@ -57,7 +61,7 @@ def simulate(facility, record: Record | None = None, drive: str = DEFAULT_DRIVE,
     scale : float
         Factor on the record's acceleration (or the command's stroke) [-].
     rtol : float
-        Relative tolerance of the Dormand-Prince integrator [-].
+        Relative tolerance of the Dormand-Prince integrator [-], in [`MIN_RTOL`, 1).
     atol : float or (2 nv + n_internal,) array, optional
         Absolute tolerance on (dQ [m, rad], Q' [m/s, rad/s], internal states [m, rad]); default
         ``rtol`` x (1e-6, 1e-6, 1e-7, then 1e-4 for Q4 and each further joint; x 100 for the
@@ -90,8 +94,9 @@ def simulate(facility, record: Record | None = None, drive: str = DEFAULT_DRIVE,
     Result, with the histories at the record's (the command's) samples.
     """
     if isinstance(rtol, (bool, np.bool_)) or not isinstance(rtol, (int, float, np.floating)) \
-            or not (math.isfinite(rtol) and 0 < rtol < 1):
-        raise ValueError(f"rtol = {rtol!r}: must be a number in (0, 1)")
+            or not (math.isfinite(rtol) and MIN_RTOL <= rtol < 1):
+        raise ValueError(f"rtol = {rtol!r}: must be a number in [{MIN_RTOL:.3g}, 1) (100 x the double's epsilon "
+                         "at least)")
     rtol = float(rtol)
     if kernel not in kernels.KERNELS:
         raise ValueError(f"kernel = {kernel!r}: expected one of {tuple(kernels.KERNELS)}")
