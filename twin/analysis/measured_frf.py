@@ -197,7 +197,7 @@ def measured_frf_of(measurements, input: str = "reference_stroke", output: str =
                     segment: float | None = None) -> MeasuredFRF:
     """`measured_frf` from the channels ``input`` and ``output`` of ``measurements``
     (`twin.Measurements`); a missing column or a gap is a ValueError naming the source and the
-    column."""
+    column, `measured_frf`'s refusals name the source."""
     where = measurements.source or "measurements"
     for name in (input, output):
         if name not in measurements.channels:
@@ -207,8 +207,11 @@ def measured_frf_of(measurements, input: str = "reference_stroke", output: str =
         if gaps.size:
             raise ValueError(f"{where}: row {gaps[0] + 1} (line {gaps[0] + 2}), column {name!r}: a gap; Welch "
                              "averaging needs every sample")
-    return measured_frf(measurements.t, measurements.channels[input], measurements.channels[output], band=band,
-                        segment=segment)
+    try:
+        return measured_frf(measurements.t, measurements.channels[input], measurements.channels[output], band=band,
+                            segment=segment)
+    except ValueError as err:  # too few samples, a band past the file's Nyquist frequency: the file's
+        raise ValueError(f"{where}: {err}") from None
 
 
 def frf_errors(measured: MeasuredFRF, twin_response, *, band: tuple | None = None) -> dict:

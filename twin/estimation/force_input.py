@@ -30,14 +30,15 @@ def force_input(measurements: Measurements) -> ForceInput:
     """`ForceInput` of the measured ``actuator_force`` channel, the estimator's input; refuses a
     missing channel or a gap (NaN), naming the channel and the first gap's time (an input is not
     interpolated across gaps)."""
+    of = f" of {measurements.source}" if measurements.source else ""
     if FORCE_CHANNEL not in measurements.channels:
-        raise ValueError(f"input = {FORCE_CHANNEL!r}: the measurements have no channel {FORCE_CHANNEL!r} "
+        raise ValueError(f"input = {FORCE_CHANNEL!r}: the measurements{of} have no channel {FORCE_CHANNEL!r} "
                          f"(they have {list(measurements.names)})")
     values = np.asarray(measurements.channels[FORCE_CHANNEL], dtype=float)
     bad = ~np.isfinite(values)
     if bad.any():
         first = int(np.argmax(bad))
-        raise ValueError(f"input = {FORCE_CHANNEL!r}: channel {FORCE_CHANNEL!r} has a gap at t = "
+        raise ValueError(f"input = {FORCE_CHANNEL!r}:{of} channel {FORCE_CHANNEL!r} has a gap at t = "
                          f"{float(measurements.t[first]):.6g} s (sample {first}; {int(bad.sum())} missing in all); "
                          "the input is not interpolated across gaps: fill the channel or use input='drive'")
     return ForceInput(np.asarray(measurements.t, dtype=float), values)

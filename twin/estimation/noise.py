@@ -39,7 +39,9 @@ def measurement_noise(measurements: Measurements, order: int = 4) -> dict:
         d = np.diff(v, order)
         d = d[np.isfinite(d)]
         if d.size < 10:
-            raise ValueError(f"measurement_noise: channel {name!r} has too few samples without gaps")
+            where = f"{measurements.source}: " if measurements.source else ""
+            raise ValueError(f"measurement_noise: {where}channel {name!r} has too few samples without gaps "
+                             f"({d.size + order} of the {order + 10} its noise needs)")
         sigma = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / scale
         out[name] = max(sigma, 1e-12 * max(float(np.nanmax(np.abs(v))), 1e-300))
     return out

@@ -147,5 +147,6 @@ def _usable_channels(probe: Estimator, measurements: Measurements, channels, inp
     if unused:
         warnings.warn(f"estimate: channel(s) {unused} are not used: the filter does not predict them", stacklevel=3)
     if not usable:
-        raise ValueError(f"estimate: none of the channels {list(measurements.names)} is one the filter predicts")
+        raise ValueError(f"estimate: none of the channels {list(measurements.names)} of "
+                         f"{measurements.source or 'the measurements'} is one the filter predicts")
     return usable
