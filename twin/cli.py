@@ -50,6 +50,8 @@ END_CAP = "the piston reached its end cap"
 # The most frequencies `twin frf --points` takes (a few seconds of linear algebra; more is a typo,
 # 1e11 asked for 745 GiB).
 MAX_FRF_POINTS = 100_000
+# `twin frf`'s default response (the model's; --measured's is Q4 per reference_stroke).
+DEFAULT_FRF_OUTPUT = "table_acceleration"
 # The default payload geometry of `twin check --mass` [m].
 DEFAULT_PAYLOAD_HEIGHT = 1.2
 DEFAULT_PAYLOAD_FOOTPRINT = (2.4, 2.4)
@@ -77,6 +79,8 @@ def load_record(path):
 
 def _simulate(args) -> int:
     _check_folder(args.out, "--out")
+    if args.skip != default_of(compare_with_measurements, "skip") and not args.compare:
+        raise ValueError(f"--skip {args.skip:g} needs --compare (the seconds the comparison leaves out)")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
     measured = None
     if args.command_file is not None:
@@ -90,6 +94,8 @@ def _simulate(args) -> int:
     else:
         if args.compare:
             raise ValueError("--compare needs --command FILE (the measured responses beside the command)")
+        if args.map is not None:
+            raise ValueError(f"--map {args.map} needs --command FILE (the measured file the map reads)")
         record = load_record(args.record)
         if args.record is None:
             print(f"record: {DEFAULT_RECORD_NOTE}")
@@ -194,7 +200,12 @@ def _frf(args) -> int:
         raise ValueError(f"--f-min {args.f_min:g} --f-max {args.f_max:g} --points {args.points}: "
                          "need 0 < f-min < f-max [Hz] and at least 2 points")
     if args.measured is not None:
+        if args.output != DEFAULT_FRF_OUTPUT:
+            raise ValueError(f"--output {args.output} with --measured: the measured FRF is Q4 per reference_stroke "
+                             "(give one of the two)")
         return _frf_measured(args, facility)
+    if args.map is not None:
+        raise ValueError(f"--map {args.map} needs --measured FILE (the measured file the map reads)")
     f = np.geomspace(args.f_min, args.f_max, args.points)
     response = frequency_response(facility, f, [args.output], drive=args.drive)
     title = f"{facility.name}: {response.outputs[0]} per reference acceleration, drive {args.drive}"
@@ -572,7 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(frf)
     _specimen_option(frf)
     frf.add_argument("--drive", choices=DRIVES, default=DEFAULT_DRIVE, help=f"the drive (default {DEFAULT_DRIVE})")
-    frf.add_argument("--output", default="table_acceleration",
+    frf.add_argument("--output", default=DEFAULT_FRF_OUTPUT,
                      help="the response: table_acceleration (default), stroke, or a channel name "
                           "(Q1, B_acc_x, valve_command ...)")
     frf.add_argument("--f-min", type=POSITIVE, default=0.5, help="lowest frequency [Hz] (default 0.5)")
