@@ -275,6 +275,9 @@ def _estimate(args) -> int:
     import json
 
     _check_folder(args.out, "--out")
+    if (args.measurements is None) == (args.measurements_option is None):
+        raise ValueError("twin estimate: give the measurement file once, as the argument or as --measurements FILE")
+    args.measurements = args.measurements or args.measurements_option
     names = [p.strip() for p in args.parameters.split(",") if p.strip()]
     if not names or len(set(names)) < len(names):
         raise ValueError(f"--parameters {args.parameters!r}: expected distinct comma-separated names "
@@ -453,7 +456,7 @@ def _identify(args) -> int:
     band = _pair(args.band, "--band")
     outputs = None if args.outputs is None else [c.strip() for c in args.outputs.split(",") if c.strip()]
     facility = load_facility(args.facility)
-    measurements = read_measurements(args.measurements)
+    measurements = read_measurements(args.measurements, map=args.map)
     found = identify(facility, measurements, names, band=band, outputs=outputs, check=not args.no_check)
     out = Path(args.out)
     writers = {**facility_file_writers(found.facility, out / "identified.toml"),
@@ -627,9 +630,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     est = commands.add_parser("estimate", parents=[after_command],
                               help="estimate the soil and the states from measured channels (Kalman filter + smoother)")
-    est.add_argument("measurements", help="CSV of measured channels ('t [s]', 'A_acc_x [m/s^2]', 'Q4 [mm]', ...), or "
-                                          "a lab's TDMS, HDF5, MATLAB .mat (v5, v7.3, dSPACE ControlDesk) or CSV "
-                                          "read through --map")
+    est.add_argument("measurements", nargs="?", default=None,
+                     help="CSV of measured channels ('t [s]', 'A_acc_x [m/s^2]', 'Q4 [mm]', ...), or a lab's TDMS, "
+                          "HDF5, MATLAB .mat (v5, v7.3, dSPACE ControlDesk) or CSV read through --map")
+    est.add_argument("--measurements", dest="measurements_option", default=None, metavar="FILE",
+                     help="the same file as an option (as twin identify takes it)")
     _map_option(est)
     _facility_and_record(est)
     est.add_argument("--parameters", default=",".join(default_of(estimate, "parameters")),
@@ -727,7 +732,9 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(ident)
     ident.add_argument("--measurements", required=True, metavar="FILE",
                        help="the test's CSV: 't', 'reference_stroke' (the command), 'Q4' and optionally "
-                            "'table_acc_x', 'actuator_force', 'pressure_a', 'pressure_b' (units in the header)")
+                            "'table_acc_x', 'actuator_force', 'pressure_a', 'pressure_b' (units in the header), or a "
+                            "lab's file read through --map")
+    _map_option(ident)
     ident.add_argument("--parameters", required=True,
                        help="comma-separated names as the facility file spells them (displacement_gain, "
                             "valve_time_constant, flow_gain, bulk_modulus, leakage, valve_delay, ...), payload_mass, "
