@@ -137,6 +137,9 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
         if not np.all(np.isfinite(v)):
             raise ValueError(f"measured_frf: {label} has a gap or a value that is not finite at sample "
                              f"{int(np.flatnonzero(~np.isfinite(v))[0])}")
+    if np.ptp(x) == 0:
+        raise ValueError(f"measured_frf: the input is constant ({float(x[0])!r} throughout): it excites nothing, "
+                         "there is no response per it")
     dt = (t[-1] - t[0]) / (t.size - 1)
     if not (dt > 0 and np.all(np.abs(np.diff(t) - dt) <= 1e-3 * dt)):
         raise ValueError("measured_frf: t must increase in even steps")
