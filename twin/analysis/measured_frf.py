@@ -137,9 +137,6 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
         if not np.all(np.isfinite(v)):
             raise ValueError(f"measured_frf: {label} has a gap or a value that is not finite at sample "
                              f"{int(np.flatnonzero(~np.isfinite(v))[0])}")
-    if np.ptp(x) == 0:
-        raise ValueError(f"measured_frf: the input is constant ({float(x[0])!r} throughout): it excites nothing, "
-                         "there is no response per it")
     dt = (t[-1] - t[0]) / (t.size - 1)
     if not (dt > 0 and np.all(np.abs(np.diff(t) - dt) <= 1e-3 * dt)):
         raise ValueError("measured_frf: t must increase in even steps")
@@ -151,6 +148,9 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
     if not (0 < f_low < f_high <= nyquist * (1 + 1e-12)):
         raise ValueError(f"measured_frf: band = {band!r} Hz: need 0 < f_low < f_high <= {nyquist:g} Hz "
                          f"(the Nyquist frequency of dt = {dt:g} s)")
+    if np.ptp(x) == 0:
+        raise ValueError(f"measured_frf: the input is constant ({float(x[0])!r} throughout): it excites nothing, "
+                         "there is no response per it")
     if segment is None:
         samples, note = welch_segment(dt, t.size, f_low)
     else:
