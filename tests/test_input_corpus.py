@@ -22,6 +22,7 @@ MODELS = Path(__file__).resolve().parent.parent / "models"
 FRAME = (MODELS / "specimens" / "three_storey_frame.toml").read_text()
 EUCENTRE = (MODELS / "eucentre.toml").read_text().replace(
     'urdf = "urdf/eucentre.urdf"', f'urdf = "{(MODELS / "urdf" / "eucentre.urdf").as_posix()}"')
+LNEC = (MODELS / "lnec_st1d.toml").read_text()  # a rigid foundation: no URDF, a linear valve, its gain in V/cm
 
 
 def run_cli(argv, capsys):
@@ -127,6 +128,16 @@ SPECIMENS = {
     "bouc-wen unit": (frame('gamma = { value = 25.0, unit = "1/m^n"', 'gamma = { value = 25.0, unit = "1/m"'),
                       ("specimen.hysteresis.gamma.unit", "'1/m'")),
     "bouc-wen typo": (frame("gamma =", "gama ="), ("specimen.hysteresis.gama",)),
+    "typo in a quantity's table": (frame('damping_ratio = { value = 0.02, unit = "-" }',
+                                         'damping_ratio = { value = 0.02, unit = "-", soruce = "test" }'),
+                                   ("specimen.damping_ratio.soruce",)),
+    "unit given twice": (frame('heights = { value = [3.0, 6.0, 9.0], unit = "m" }',
+                               'heights = { value = [3.0, 6.0, 9.0], unit = "m", units = "mm" }'),
+                         ("specimen.heights.units",)),
+    "typo in a bouc-wen quantity": (frame('A = { value = 1.0, unit = "-" }', 'A = { value = 1.0, unit = "-", x = 1 }'),
+                                    ("specimen.hysteresis.A.x",)),
+    "source a number": (frame('source = "estimate: an illustrative frame sized for the 60 t payload\'s mass"',
+                              "source = 3"), ("specimen.source", "3")),
     "bouc-wen missing beta": (frame('beta = { value = 25.0, unit = "1/m^n" }\n', ""), ("specimen.hysteresis.beta",)),
     "bouc-wen not a table": (FRAME.split("[specimen.hysteresis]")[0] + "hysteresis = 3\n", ("specimen.hysteresis", "3")),
     "toml syntax": (frame("masses = {", "masses = {{"), ("malformed TOML",)),
@@ -173,9 +184,16 @@ def test_specimen_path_refused(where, tmp_path, capsys):
     assert_refused(code, err, str(path), "cannot read")
 
 
-def test_specimen_file_that_reads_is_the_bundled_frame(tmp_path):
-    """CRLF line ends and a BOM-free copy read as the bundled file (the negative control)."""
-    path = write(tmp_path / "frame.toml", FRAME.replace("\n", "\r\n"))
+@pytest.mark.parametrize("case, transform", [
+    ("CRLF", lambda text: text.replace("\n", "\r\n")),
+    ("BOM", lambda text: "\ufeff" + text),  # Windows editors' UTF-8
+    ("BOM and CRLF", lambda text: "\ufeff" + text.replace("\n", "\r\n")),
+    ("trailing blanks", lambda text: text.replace("\n", "  \t\n")),
+])
+def test_specimen_file_that_reads_is_the_bundled_frame(case, transform, tmp_path):
+    """CRLF line ends, a UTF-8 byte order mark, trailing blanks read as the bundled file (the
+    negative control of the refusals)."""
+    path = write(tmp_path / "frame.toml", transform(FRAME))
     assert read_specimen(path) == read_specimen(MODELS / "specimens" / "three_storey_frame.toml")
 
 
@@ -245,6 +263,11 @@ SERVOS = {
                       ("servo.displacement_gain.value", "-2.0")),
     # a gain's unit may be any of its dimension (1/mm, V/cm: converted), not another dimension's
     "gain unit": (dict(text=EUCENTRE + GAINS.replace('"1/m"', '"1/s"')), ("servo.displacement_gain.unit", "'1/s'")),
+    # a controller that does not feed the stroke back: the table stayed at rest, every limit passing
+    "displacement gain zero": (dict(text=EUCENTRE + '[servo.displacement_gain]\nvalue = 0.0\nunit = "1/m"\n'),
+                               ("servo.displacement_gain.value", "0.0", "> 0")),
+    "linear valve's gain zero": (dict(text=LNEC.replace("value = 1.2993", "value = 0")),
+                                 ("servo.displacement_gain.value", "0.0", "> 0")),
     "servo not a table": (dict(text=EUCENTRE.split("[servo.supply_pressure]")[0].replace(
         "\n[gravity]", 'servo = "moog"\n[gravity]')), ("servo", "'moog'")),
     "servo value not a table": (dict(text=EUCENTRE.replace('[servo.leakage]\nvalue = 1.0e-11\nunit = "m^3/(s Pa)"\n'
@@ -273,9 +296,16 @@ def test_servo_table_refused(case, tmp_path, capsys):
     assert_refused(code, err, str(path), *fragments)
 
 
-def test_servo_table_that_reads_is_the_bundled_one(tmp_path):
-    """The negative control: the copy with the absolute URDF path reads as the bundled facility."""
-    assert twin.Facility.from_files(None, servo_file(tmp_path)).servo == twin.Facility.bundled("eucentre").servo
+@pytest.mark.parametrize("name, text, transform", [
+    ("eucentre", EUCENTRE, lambda text: text),
+    ("eucentre", EUCENTRE, lambda text: "\ufeff" + text.replace("\n", "\r\n")),  # a Windows editor's
+    ("lnec_st1d", LNEC, lambda text: "\ufeff" + text),
+])
+def test_servo_table_that_reads_is_the_bundled_one(name, text, transform, tmp_path):
+    """The negative control: the copy (with the absolute URDF path; with a BOM and CRLF line ends)
+    reads as the bundled facility."""
+    copy = twin.Facility.from_files(None, servo_file(tmp_path, text=transform(text)))
+    assert copy.servo == twin.Facility.bundled(name).servo
 
 
 def test_servo_drive_needs_a_servo_table(tmp_path, capsys):
@@ -378,6 +408,72 @@ def test_measurement_csv_variants_read_as_the_clean_file(case, transform, tmp_pa
     assert clean.channels["Q4"][3] == 3e-3 and clean.t[99] == pytest.approx(0.99, abs=1e-15)  # mm -> m
 
 
+LAB_MAP = '[channels.LVDT]\nchannel = "Q4"\nunit = "mm"\ngain = 2.0\n\n[channels.ACC]\nchannel = "A_acc_x"\nunit = "g"\n'
+LAB = "Time [s],LVDT [V],ACC [V]\n" + "".join(f"{0.01 * k:.2f},{k % 7},{0.01 * (k % 5):.2f}\n" for k in range(100))
+
+MAPPED = {  # a lab's CSV through a channel map (twin.channel_maps), as without a map
+    "only a header": ("Time [s],LVDT [V],ACC [V]\n", ("no data rows",)),
+    "one row": ("Time [s],LVDT [V],ACC [V]\n0,1,2\n", ("'Time'", "1 sample(s)", ">= 2")),
+    "all-NaN channel": ("Time [s],LVDT [V],ACC [V]\n" + "".join(f"{0.01 * k:.2f},{k % 7},{'nan' if k % 2 else ''}\n"
+                                                                 for k in range(100)), ("channel 'ACC'", "no values")),
+}
+
+
+@pytest.mark.parametrize("case", MAPPED)
+def test_mapped_csv_refused(case, tmp_path, capsys, short_record):
+    text, fragments = MAPPED[case]
+    path, channel_map = write(tmp_path / "lab.csv", text), write(tmp_path / "map.toml", LAB_MAP)
+    assert_file_refused(path, lambda p: read_measurements(p, map=channel_map), MeasurementError, fragments,
+                        ["estimate", path, "--map", channel_map, "--record", short_record, "--out", tmp_path / "out"],
+                        capsys)
+
+
+def test_mapped_csv_with_a_bom_reads_as_the_clean_one(tmp_path):
+    """The negative control: a BOM on the map and CRLF line ends on the CSV change no number; the
+    map's calibration is the one applied (2 mm per V; g)."""
+    clean = read_measurements(write(tmp_path / "lab.csv", LAB), map=write(tmp_path / "map.toml", LAB_MAP))
+    variant = read_measurements(write(tmp_path / "lab2.csv", LAB.replace("\n", "\r\n")),
+                                map=write(tmp_path / "map2.toml", "\ufeff" + LAB_MAP))
+    for name in ("Q4", "A_acc_x"):
+        np.testing.assert_array_equal(variant.channels[name], clean.channels[name])
+    assert clean.channels["Q4"][3] == 2 * 3e-3 and clean.channels["A_acc_x"][2] == 0.02 * 9.80665
+
+
+# files the readers take that an analysis cannot use: refused naming the file (and what it lacks)
+ANALYSIS_REFUSALS = {
+    "estimate: too few samples": ("t [s],Q4 [mm]\n" + "".join(f"{0.01 * k:.2f},{k}\n" for k in range(5)),
+     ["estimate", "FILE", "--record", "RECORD", "--out", "OUT"], ("channel 'Q4'", "too few samples")),
+    "frf: too few samples": ("t [s],reference_stroke [mm],Q4 [mm]\n0,1,1\n0.01,2,2\n0.02,1,1\n",
+     ["frf", "--measured", "FILE"], ("32",)),
+    "frf: band past Nyquist": ("t [s],reference_stroke [mm],Q4 [mm]\n" + "".join(
+        f"{0.05 * k:.2f},{(-1) ** k},{k % 3}\n" for k in range(100)), ["frf", "--measured", "FILE", "--f-max", "30"],
+     ("30.0", "Nyquist")),
+    "frf: a command of zeros": ("t [s],reference_stroke [mm],Q4 [mm]\n" + "".join(
+        f"{0.01 * k:.2f},0,{k % 3}\n" for k in range(100)), ["frf", "--measured", "FILE", "--f-max", "10"],
+     ("constant", "0.0")),
+}
+
+
+@pytest.mark.parametrize("case", ANALYSIS_REFUSALS)
+def test_measurements_an_analysis_refuses(case, tmp_path, capsys, short_record):
+    text, argv, fragments = ANALYSIS_REFUSALS[case]
+    path, out = write(tmp_path / "measured.csv", text), tmp_path / "out"
+    code, err = run_cli([{"FILE": path, "RECORD": short_record, "OUT": out}.get(a, a) for a in argv], capsys)
+    assert_refused(code, err, str(path), *fragments)
+    assert_nothing_in(out)
+
+
+def test_an_estimate_from_the_table_accelerometer(tmp_path, eucentre):
+    """table_acc_x is no sensor's channel: the disturbance tuning took every '_acc_' column for a
+    sensor's (KeyError 'table', exit 4). The twin's own run, read back from its file, is explained."""
+    run = twin.simulate(eucentre, record_head(0.4))
+    path = twin.Measurements.from_result(run, ["table_acc_x"], relative_noise=0.01, seed=3).to_csv(tmp_path / "m.csv")
+    found = twin.estimate(eucentre, record_head(0.4), read_measurements(path), parameters=["horizontal_stiffness"],
+                          smoother=False)
+    assert list(found.innovations) == ["table_acc_x"] and found.innovations["table_acc_x"].shape == (41,)
+    assert found.model_consistent
+
+
 @pytest.mark.parametrize("where", ["missing", "directory"])
 def test_measurement_path_refused(where, tmp_path, capsys, short_record):
     path = tmp_path / "measured.csv"
@@ -450,6 +546,9 @@ def options(tmp_path, short_record, measured):
         "rtol negative": (run + ["--rtol=-1e-6"], ("--rtol", "-1e-6")),
         "rtol one": (run + ["--rtol", "1"], ("--rtol", "1")),
         "rtol nan": (run + ["--rtol", "nan"], ("--rtol", "nan")),
+        "rtol below the double's precision": (run + ["--rtol", "1e-300"], ("--rtol", "1e-300")),  # was exit 3
+        "map without command": (run + ["--map", a_file], ("--map", "--command")),
+        "skip without compare": (run + ["--skip", "1"], ("--skip", "--compare")),
         "unknown drive": (run + ["--drive", "hydraulic"], ("--drive", "'hydraulic'")),
         "unknown kernel": (run + ["--kernel", "gpu"], ("--kernel", "'gpu'")),
         "facility file missing": (run + ["--facility", tmp_path / "nowhere.toml"], ("nowhere.toml",)),
@@ -485,12 +584,18 @@ def options(tmp_path, short_record, measured):
         "frf f-min above f-max": (["frf", "--f-min", "10", "--f-max", "1"], ("--f-min", "10")),
         "frf one point": (["frf", "--points", "1"], ("--points", "1")),
         "frf f-max nan": (["frf", "--f-max", "nan"], ("--f-max", "nan")),
+        "frf 1e11 points": (["frf", "--points", "100000000000"], ("--points", "100000000000")),  # was a MemoryError
+        "frf map without measured": (["frf", "--map", a_file, "--points", "3"], ("--map", "--measured")),
+        "frf output with measured": (["frf", "--measured", measured, "--output", "Q1"], ("--output", "--measured")),
         "estimate unknown parameter": (est + ["--parameters", "horizontal_stifness"], ("'horizontal_stifness'",)),
         "estimate no parameter": (est + ["--parameters", ","], ("--parameters",)),
         "estimate a parameter twice": (est + ["--parameters", "horizontal_stiffness,horizontal_stiffness"],
                                        ("--parameters", "horizontal_stiffness")),
         "estimate scale zero": (est + ["--scale", "0"], ("--scale", "0")),
         "estimate servo drive": (est + ["--drive", "servo"], ("servo",)),
+        "estimate the file twice": (["estimate", measured, "--measurements", measured, "--record", short_record,
+                                     "--out", out], ("--measurements",)),
+        "estimate no file": (["estimate", "--record", short_record, "--out", out], ("--measurements",)),
         "estimate measurements missing": (["estimate", tmp_path / "nowhere.csv", "--record", short_record,
                                            "--out", out], ("nowhere.csv",)),
         "compensate no iteration": (["compensate", "--record", short_record, "--max-iterations", "0", "--out", out,
@@ -527,6 +632,28 @@ def test_cli_option_refused(case, tmp_path, capsys, short_record, measured):
     assert_refused(code, err, *[str(f) for f in fragments])
     assert_nothing_in(tmp_path / "out")
     assert not (tmp_path / "v.html").exists()
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--t-end", "0.1", "--quiet", "--out", ""],
+                                  ["estimate", "MEASURED", "--out", " "], ["view", "--html", ""]])
+def test_an_empty_path_is_refused(argv, tmp_path, capsys, monkeypatch, measured):
+    """An unset variable's empty --out wrote into the current folder (--html "": the viewer served)."""
+    monkeypatch.chdir(tmp_path)
+    code, err = run_cli([measured if a == "MEASURED" else a for a in argv], capsys)
+    assert_refused(code, err, argv[-2], "empty path")
+    assert_nothing_in(tmp_path)
+
+
+def test_identify_reads_through_a_channel_map(tmp_path, capsys):
+    """--map on identify as on every command that reads measurements (it was an unknown option):
+    the map is applied, its lab channel looked up in the file and refused, naming both."""
+    lab = write(tmp_path / "lab.csv", LAB)
+    channel_map = write(tmp_path / "map.toml", LAB_MAP.replace("[channels.LVDT]", "[channels.LVDT_2]"))
+    out = tmp_path / "out"
+    code, err = run_cli(["identify", "--measurements", lab, "--map", channel_map, "--parameters", "displacement_gain",
+                         "--out", out], capsys)
+    assert_refused(code, err, str(lab), str(channel_map), "'LVDT_2'")
+    assert_nothing_in(out)
 
 
 def test_a_refused_run_leaves_earlier_results_untouched(tmp_path, capsys, short_record):

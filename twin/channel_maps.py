@@ -212,7 +212,10 @@ def apply_channel_map(recording, channel_map: ChannelMap) -> MappedSignals:
     where = f"{recording.source} through {channel_map.source}"
     notes, values, units, bases, users = [], {}, {}, {}, {}
     for lab, mapped in channel_map.channels.items():
-        signal = recording.find(lab, f"channel {lab!r} ({mapped.channel})")
+        try:
+            signal = recording.find(lab, f"channel {lab!r} ({mapped.channel})")
+        except MeasurementError as err:  # the file or the map may be the wrong one: name both
+            raise MeasurementError(f"{err} ([channels.{lab}] of {channel_map.source})") from None
         values[mapped.channel], units[mapped.channel] = mapped.to_si(signal.values, signal.unit, where)
         key, t = _time_base(recording, channel_map, signal, mapped, where, notes, bases)
         if t.size != signal.values.size:
