@@ -184,16 +184,17 @@ def test_specimen_path_refused(where, tmp_path, capsys):
     assert_refused(code, err, str(path), "cannot read")
 
 
-@pytest.mark.parametrize("case, transform", [
-    ("CRLF", lambda text: text.replace("\n", "\r\n")),
-    ("BOM", lambda text: "\ufeff" + text),  # Windows editors' UTF-8
-    ("BOM and CRLF", lambda text: "\ufeff" + text.replace("\n", "\r\n")),
-    ("trailing blanks", lambda text: text.replace("\n", "  \t\n")),
-])
-def test_specimen_file_that_reads_is_the_bundled_frame(case, transform, tmp_path):
+READ_AS_CLEAN = {"CRLF": lambda text: text.replace("\n", "\r\n"),
+                 "BOM": lambda text: "\ufeff" + text,  # Windows editors' UTF-8
+                 "BOM and CRLF": lambda text: "\ufeff" + text.replace("\n", "\r\n"),
+                 "trailing blanks": lambda text: text.replace("\n", "  \t\n")}
+
+
+@pytest.mark.parametrize("case", READ_AS_CLEAN)
+def test_specimen_file_that_reads_is_the_bundled_frame(case, tmp_path):
     """CRLF line ends, a UTF-8 byte order mark, trailing blanks read as the bundled file (the
     negative control of the refusals)."""
-    path = write(tmp_path / "frame.toml", transform(FRAME))
+    path = write(tmp_path / "frame.toml", READ_AS_CLEAN[case](FRAME))
     assert read_specimen(path) == read_specimen(MODELS / "specimens" / "three_storey_frame.toml")
 
 
@@ -296,15 +297,13 @@ def test_servo_table_refused(case, tmp_path, capsys):
     assert_refused(code, err, str(path), *fragments)
 
 
-@pytest.mark.parametrize("name, text, transform", [
-    ("eucentre", EUCENTRE, lambda text: text),
-    ("eucentre", EUCENTRE, lambda text: "\ufeff" + text.replace("\n", "\r\n")),  # a Windows editor's
-    ("lnec_st1d", LNEC, lambda text: "\ufeff" + text),
-])
-def test_servo_table_that_reads_is_the_bundled_one(name, text, transform, tmp_path):
-    """The negative control: the copy (with the absolute URDF path; with a BOM and CRLF line ends)
-    reads as the bundled facility."""
-    copy = twin.Facility.from_files(None, servo_file(tmp_path, text=transform(text)))
+@pytest.mark.parametrize("name, case", [("eucentre", None), ("eucentre", "BOM and CRLF"), ("lnec_st1d", "BOM"),
+                                        ("lnec_st1d", "trailing blanks")])
+def test_servo_table_that_reads_is_the_bundled_one(name, case, tmp_path):
+    """The negative control: the copy (with the absolute URDF path; with a BOM, CRLF line ends,
+    trailing blanks) reads as the bundled facility."""
+    text = {"eucentre": EUCENTRE, "lnec_st1d": LNEC}[name]
+    copy = twin.Facility.from_files(None, servo_file(tmp_path, text=text if case is None else READ_AS_CLEAN[case](text)))
     assert copy.servo == twin.Facility.bundled(name).servo
 
 
@@ -635,7 +634,8 @@ def test_cli_option_refused(case, tmp_path, capsys, short_record, measured):
 
 
 @pytest.mark.parametrize("argv", [["simulate", "--t-end", "0.1", "--quiet", "--out", ""],
-                                  ["estimate", "MEASURED", "--out", " "], ["view", "--html", ""]])
+                                  ["estimate", "MEASURED", "--out", " "], ["view", "--html", ""]],
+                         ids=["simulate --out ''", "estimate --out ' '", "view --html ''"])
 def test_an_empty_path_is_refused(argv, tmp_path, capsys, monkeypatch, measured):
     """An unset variable's empty --out wrote into the current folder (--html "": the viewer served)."""
     monkeypatch.chdir(tmp_path)
