@@ -167,9 +167,11 @@ def test_specimen_file_refused(case, tmp_path, capsys):
                         ["simulate", "--specimen", path, "--t-end", "0.1", "--quiet", "--out", tmp_path / "out"], capsys)
 
 
-def test_pier_that_cannot_stand_refused(tmp_path, capsys):
+@pytest.mark.parametrize("command", ["modes", "check"])  # check named no file
+def test_pier_that_cannot_stand_refused(command, tmp_path, capsys, short_record):
     path = write(tmp_path / "pier.toml", PIER.replace("value = 5e8", "value = 5e5"))
-    code, err = run_cli(["modes", "--specimen", path], capsys)
+    extra = ["--record", short_record, "--no-search"] if command == "check" else []
+    code, err = run_cli([command, "--specimen", path, *extra], capsys)
     assert_refused(code, err, str(path), "stiffness", "500000.0", "P-Delta")
 
 
