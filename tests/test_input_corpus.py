@@ -607,6 +607,7 @@ def options(tmp_path, short_record, measured):
                                   "--no-plots"], ("--gain", "0")),
         "compensate scale nan": (["compensate", "--record", short_record, "--scale", "nan", "--out", out,
                                   "--no-plots"], ("--scale", "nan")),
+        "fmu below a file": (["fmu", a_file / "x.fmu"], ("OUT.fmu", str(a_file), "not a folder")),  # was errno 17
         "view html below a file": (["view", "--html", a_file / "view.html"], ("--html", str(a_file), "not a folder")),
         "view html a folder": (["view", "--html", tmp_path], ("--html", str(tmp_path), "folder")),
         "view t-end negative": (["view", "--animate", "--t-end", "-1", "--html", tmp_path / "v.html"],

@@ -183,6 +183,7 @@ def _fmu(args) -> int:
 
     from .fmu import build_fmu
 
+    _check_folder(Path(args.path).parent, "OUT.fmu")
     if importlib.util.find_spec("pythonfmu") is None:
         print("twin: error: twin fmu needs pythonfmu: pip install 'twin[fmu]'", file=sys.stderr)
         return 2
