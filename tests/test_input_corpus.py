@@ -543,6 +543,8 @@ def options(tmp_path, short_record, measured):
         "t-end zero": (run + ["--t-end", "0"], ("--t-end", "0")),
         "t-end negative": (run + ["--t-end", "-3"], ("--t-end", "-3")),
         "t-end nan": (run + ["--t-end", "nan"], ("--t-end", "nan")),
+        "t-end 1e9": (run + ["--t-end", "1e9"], ("t_end", "1000000000.0", "past the record's end")),  # MemoryError
+        "t-end below a step": (run + ["--t-end", "1e-6"], ("t_end", "1e-06", "dt = 0.01 s")),
         "rtol zero": (run + ["--rtol", "0"], ("--rtol", "0")),
         "rtol negative": (run + ["--rtol=-1e-6"], ("--rtol", "-1e-6")),
         "rtol one": (run + ["--rtol", "1"], ("--rtol", "1")),

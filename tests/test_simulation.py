@@ -133,9 +133,12 @@ def test_initial_offsets_are_applied(eucentre):
 
 @pytest.mark.parametrize("kwargs, message", [
     (dict(drive="hydraulic"), r"drive = 'hydraulic': expected one of \('force', 'stroke', 'servo'\)"),
-    (dict(rtol=0.0), r"rtol = 0.0: must be a number in \(0, 1\)"),
-    (dict(rtol=1.5), r"rtol = 1.5: must be a number in \(0, 1\)"),
+    (dict(rtol=0.0), r"rtol = 0.0: must be a number in \[2.22e-14, 1\)"),
+    (dict(rtol=1.5), r"rtol = 1.5: must be a number in \[2.22e-14, 1\)"),
+    (dict(rtol=1e-300), r"rtol = 1e-300: must be a number in \[2.22e-14, 1\) \(100 x the double's epsilon"),
     (dict(t_end=-1.0), r"t_end = -1.0: must be a finite number > 0"),
+    (dict(t_end=1e-3), r"t_end = 0.001 s: shorter than the record's step dt = 0.01 s"),
+    (dict(t_end=1e9), r"t_end = 1000000000.0 s: more than 3600 s past the record's end \(0.1 s\)"),
     (dict(t_end=float("nan")), r"t_end = nan: must be a finite number > 0"),
     (dict(initial={"dq": np.zeros(4)}), r"initial: unknown key 'dq'; expected 'q' and/or 'qd'"),
     (dict(initial={"q": [0, 0, 1e-4]}), r"initial\['q'\] = \[0, 0, 0.0001\]: expected 4 finite values"),

@@ -32,7 +32,7 @@ from .results import Result
 from .servo.history import ServoHistory
 from .servo.hydraulics import ServoState, piston_force
 
-__all__ = ["DEFAULT_ATOL_SCALE", "MIN_RTOL", "result_of_run", "simulate"]
+__all__ = ["DEFAULT_ATOL_SCALE", "MAX_FREE_DECAY", "MIN_RTOL", "result_of_run", "simulate"]
 
 # Default absolute tolerances per unit of rtol of a four-coordinate facility (dQ1..dQ4, Q1'..Q4'),
 # as `twin.kernels.StateLayout.default_atol_scale` gives them for any facility.
@@ -41,6 +41,9 @@ DEFAULT_ATOL_SCALE = kernels.StateLayout(4).default_atol_scale()
 # integrator's error estimate is rounding (scipy's solve_ivp raises a tighter one to it); a
 # tighter one ends in "step size too small" or costs ~5x a decade for nothing.
 MIN_RTOL = 100 * float(np.finfo(float).eps)
+# The longest run past the record's end accepted [s]: an hour of free decay, a thousand times the
+# soil's slowest periods (1e9 s asked for 745 GiB of output times).
+MAX_FREE_DECAY = 3600.0
 
 
 def simulate(facility, record: Record | None = None, drive: str = DEFAULT_DRIVE, scale: float = 1.0,
@@ -68,7 +71,7 @@ def simulate(facility, record: Record | None = None, drive: str = DEFAULT_DRIVE,
         rates; 1e-4 per internal state), `twin.kernels.state`.
     t_end : float, optional
         End of the run [s], default the record's duration; past the record the drive holds
-        (see `Drive`), so a longer run shows the free decay.
+        (see `Drive`), so a longer run shows the free decay (at most `MAX_FREE_DECAY` of it).
     initial : mapping, optional
         ``{"q": (nv,), "qd": (nv,)}``: offsets from the static equilibrium at t = 0 [m, rad, m/s,
         rad/s], e.g. an initial rotation of the reaction mass from settlement.
@@ -199,6 +202,13 @@ def _output_times(record, t_end) -> np.ndarray:
     if isinstance(t_end, bool) or not isinstance(t_end, (int, float, np.floating)) \
             or not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end = {t_end!r}: must be a finite number > 0 [s]")
+    if t_end < record.dt:
+        raise ValueError(f"t_end = {t_end!r} s: shorter than the record's step dt = {record.dt:g} s (a run needs two "
+                         "samples)")
+    end = (record.n - 1) * record.dt  # a Record's duration, a command's too
+    if t_end > end + MAX_FREE_DECAY:
+        raise ValueError(f"t_end = {t_end!r} s: more than {MAX_FREE_DECAY:g} s past the record's end ({end:g} s); "
+                         "the free decay is over long before")
     n = int(math.floor(t_end / record.dt + 1e-9)) + 1
     return np.arange(n) * record.dt
 
