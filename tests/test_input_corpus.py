@@ -619,6 +619,8 @@ def options(tmp_path, short_record, measured):
                                   ("--exaggeration", "nan")),
         "modes servo without servo": (["modes", "--drive", "servo", "--facility", tmp_path / "facility.toml"],
                                       ("servo",)),
+        "live follows a folder": (["live", "--follow", tmp_path, "--out", out, "--idle-timeout", "1"],
+                                  (str(tmp_path), "folder")),  # was errno 21, the session's files left in OUT
         "unknown command": (["simulat"], ("'simulat'",)),
         "unknown option": (run + ["--sacle", "2"], ("--sacle",)),
     }

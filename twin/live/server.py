@@ -132,6 +132,8 @@ class FileSource(_Source):
     def __init__(self, path):
         super().__init__("twin-live-follow")
         self.path = os.fspath(path)
+        if os.path.isdir(self.path):  # refused before any output is written; a missing file is waited for
+            raise ValueError(f"{self.path}: a folder, not the measurement CSV to follow")
 
     def run(self):
         f = None
