@@ -37,7 +37,7 @@ from .measurements import read_measurements
 from .planning import Payload, plan
 from .records import DEFAULT_RECORD_NOTE, RecordError, command_reference, el_centro, read_record
 from .results import RESPONSE_FORMATS, Result, format_limit_table
-from .simulation import simulate
+from .simulation import MIN_RTOL, simulate
 from .specimens import read_specimen
 
 __all__ = ["build_parser", "default_of", "format_peak_table", "load_facility", "load_record", "main"]
@@ -47,6 +47,11 @@ __all__ = ["build_parser", "default_of", "format_peak_table", "load_facility", "
 # the servo's half_stroke); any other RuntimeError is a bug.
 INTEGRATION_FAILED = "integration failed"
 END_CAP = "the piston reached its end cap"
+# The most frequencies `twin frf --points` takes (a few seconds of linear algebra; more is a typo,
+# 1e11 asked for 745 GiB).
+MAX_FRF_POINTS = 100_000
+# `twin frf`'s default response (the model's; --measured's is Q4 per reference_stroke).
+DEFAULT_FRF_OUTPUT = "table_acceleration"
 # The default payload geometry of `twin check --mass` [m].
 DEFAULT_PAYLOAD_HEIGHT = 1.2
 DEFAULT_PAYLOAD_FOOTPRINT = (2.4, 2.4)
@@ -74,6 +79,8 @@ def load_record(path):
 
 def _simulate(args) -> int:
     _check_folder(args.out, "--out")
+    if args.skip != default_of(compare_with_measurements, "skip") and not args.compare:
+        raise ValueError(f"--skip {args.skip:g} needs --compare (the seconds the comparison leaves out)")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
     measured = None
     if args.command_file is not None:
@@ -87,6 +94,8 @@ def _simulate(args) -> int:
     else:
         if args.compare:
             raise ValueError("--compare needs --command FILE (the measured responses beside the command)")
+        if args.map is not None:
+            raise ValueError(f"--map {args.map} needs --command FILE (the measured file the map reads)")
         record = load_record(args.record)
         if args.record is None:
             print(f"record: {DEFAULT_RECORD_NOTE}")
@@ -140,8 +149,9 @@ def _check(args) -> int:
                                               ("floor_acceleration", args.floor_acceleration_limit)) if value is not None}
     if limits and args.specimen is None:
         raise ValueError("--drift-limit and --floor-acceleration-limit need --specimen")
-    planned = plan(facility, record, payload=payload, scale=args.scale, drive=args.drive,
-                   specimen=None if args.specimen is None else read_specimen(args.specimen),
+    # mounted once here so that what this facility cannot carry (a pier gravity topples) names the file
+    specimen = None if args.specimen is None else _with_specimen(facility, args.specimen).structure
+    planned = plan(facility, record, payload=payload, scale=args.scale, drive=args.drive, specimen=specimen,
                    specimen_limits=limits, find_max_scale=not args.no_search)
     print(planned.format())
     return 0 if planned.passed else 1
@@ -173,6 +183,7 @@ def _fmu(args) -> int:
 
     from .fmu import build_fmu
 
+    _check_folder(Path(args.path).parent, "OUT.fmu")
     if importlib.util.find_spec("pythonfmu") is None:
         print("twin: error: twin fmu needs pythonfmu: pip install 'twin[fmu]'", file=sys.stderr)
         return 2
@@ -191,7 +202,12 @@ def _frf(args) -> int:
         raise ValueError(f"--f-min {args.f_min:g} --f-max {args.f_max:g} --points {args.points}: "
                          "need 0 < f-min < f-max [Hz] and at least 2 points")
     if args.measured is not None:
+        if args.output != DEFAULT_FRF_OUTPUT:
+            raise ValueError(f"--output {args.output} with --measured: the measured FRF is Q4 per reference_stroke "
+                             "(give one of the two)")
         return _frf_measured(args, facility)
+    if args.map is not None:
+        raise ValueError(f"--map {args.map} needs --measured FILE (the measured file the map reads)")
     f = np.geomspace(args.f_min, args.f_max, args.points)
     response = frequency_response(facility, f, [args.output], drive=args.drive)
     title = f"{facility.name}: {response.outputs[0]} per reference acceleration, drive {args.drive}"
@@ -231,6 +247,8 @@ def _frf_measured(args, facility) -> int:
 
 def _view(args) -> int:
     if args.html is not None:
+        if not args.html.strip():
+            raise ValueError(f"--html {args.html!r}: an empty path; give the HTML file's path")
         _check_folder(Path(args.html).parent, "--html")
         if Path(args.html).is_dir():
             raise ValueError(f"--html {args.html}: is a folder; give the HTML file's path")
@@ -259,6 +277,9 @@ def _estimate(args) -> int:
     import json
 
     _check_folder(args.out, "--out")
+    if (args.measurements is None) == (args.measurements_option is None):
+        raise ValueError("twin estimate: give the measurement file once, as the argument or as --measurements FILE")
+    args.measurements = args.measurements or args.measurements_option
     names = [p.strip() for p in args.parameters.split(",") if p.strip()]
     if not names or len(set(names)) < len(names):
         raise ValueError(f"--parameters {args.parameters!r}: expected distinct comma-separated names "
@@ -437,7 +458,7 @@ def _identify(args) -> int:
     band = _pair(args.band, "--band")
     outputs = None if args.outputs is None else [c.strip() for c in args.outputs.split(",") if c.strip()]
     facility = load_facility(args.facility)
-    measurements = read_measurements(args.measurements)
+    measurements = read_measurements(args.measurements, map=args.map)
     found = identify(facility, measurements, names, band=band, outputs=outputs, check=not args.no_check)
     out = Path(args.out)
     writers = {**facility_file_writers(found.facility, out / "identified.toml"),
@@ -499,8 +520,9 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="run a record on a facility; write response.csv and summary.json")
     _facility_and_record(run)
     run.add_argument("--t-end", type=POSITIVE, default=None, help="end of the run [s] (default: the record's)")
-    run.add_argument("--rtol", type=_number(0.0, 1.0), default=default_of(simulate, "rtol"),
-                     help=f"integrator relative tolerance (default {default_of(simulate, 'rtol'):g})")
+    run.add_argument("--rtol", type=_number(MIN_RTOL, 1.0, include_low=True), default=default_of(simulate, "rtol"),
+                     help=f"integrator relative tolerance, at least {MIN_RTOL:.3g} (default "
+                          f"{default_of(simulate, 'rtol'):g})")
     run.add_argument("--specimen", default=None, metavar="FILE.toml",
                      help="a specimen file ([specimen]: a shear frame or a pier) on the top plate in place of the payload")
     run.add_argument("--baseline", choices=tuple(_BASELINES),
@@ -566,12 +588,13 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(frf)
     _specimen_option(frf)
     frf.add_argument("--drive", choices=DRIVES, default=DEFAULT_DRIVE, help=f"the drive (default {DEFAULT_DRIVE})")
-    frf.add_argument("--output", default="table_acceleration",
+    frf.add_argument("--output", default=DEFAULT_FRF_OUTPUT,
                      help="the response: table_acceleration (default), stroke, or a channel name "
                           "(Q1, B_acc_x, valve_command ...)")
     frf.add_argument("--f-min", type=POSITIVE, default=0.5, help="lowest frequency [Hz] (default 0.5)")
     frf.add_argument("--f-max", type=POSITIVE, default=30.0, help="highest frequency [Hz] (default 30)")
-    frf.add_argument("--points", type=_number(2, include_low=True, integer=True), default=200, help="log-spaced frequencies (default 200)")
+    frf.add_argument("--points", type=_number(2, MAX_FRF_POINTS, include_low=True, include_high=True, integer=True),
+                     default=200, help=f"log-spaced frequencies, at most {MAX_FRF_POINTS} (default 200)")
     frf.add_argument("--measured", default=None, metavar="FILE",
                      help="a test's measurement CSV with 't', 'reference_stroke' and 'Q4' columns: its H1 (Q4 per "
                           "reference_stroke, Welch) over --f-min..--f-max with coherence, beside the twin's")
@@ -609,9 +632,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     est = commands.add_parser("estimate", parents=[after_command],
                               help="estimate the soil and the states from measured channels (Kalman filter + smoother)")
-    est.add_argument("measurements", help="CSV of measured channels ('t [s]', 'A_acc_x [m/s^2]', 'Q4 [mm]', ...), or "
-                                          "a lab's TDMS, HDF5, MATLAB .mat (v5, v7.3, dSPACE ControlDesk) or CSV "
-                                          "read through --map")
+    est.add_argument("measurements", nargs="?", default=None,
+                     help="CSV of measured channels ('t [s]', 'A_acc_x [m/s^2]', 'Q4 [mm]', ...), or a lab's TDMS, "
+                          "HDF5, MATLAB .mat (v5, v7.3, dSPACE ControlDesk) or CSV read through --map")
+    est.add_argument("--measurements", dest="measurements_option", default=None, metavar="FILE",
+                     help="the same file as an option (as twin identify takes it)")
     _map_option(est)
     _facility_and_record(est)
     est.add_argument("--parameters", default=",".join(default_of(estimate, "parameters")),
@@ -709,7 +734,9 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(ident)
     ident.add_argument("--measurements", required=True, metavar="FILE",
                        help="the test's CSV: 't', 'reference_stroke' (the command), 'Q4' and optionally "
-                            "'table_acc_x', 'actuator_force', 'pressure_a', 'pressure_b' (units in the header)")
+                            "'table_acc_x', 'actuator_force', 'pressure_a', 'pressure_b' (units in the header), or a "
+                            "lab's file read through --map")
+    _map_option(ident)
     ident.add_argument("--parameters", required=True,
                        help="comma-separated names as the facility file spells them (displacement_gain, "
                             "valve_time_constant, flow_gain, bulk_modulus, leakage, valve_delay, ...), payload_mass, "
@@ -745,8 +772,10 @@ class _DeprecatedOption(argparse.Action):
 
 
 def _check_folder(folder, option):
-    """Refuse ``option``'s ``folder`` (made when missing) before anything runs: a file, below a
-    file, or not writable."""
+    """Refuse ``option``'s ``folder`` (made when missing) before anything runs: empty (an unset
+    variable, not the current folder), a file, below a file, or not writable."""
+    if not str(folder).strip():
+        raise ValueError(f"{option} {str(folder)!r}: an empty path; give the folder (. for the current one)")
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"{option} {folder}: is a file, not a folder")
@@ -759,18 +788,20 @@ def _check_folder(folder, option):
         raise ValueError(f"{option} {folder}: {existing} is not writable")
 
 
-def _number(low=0.0, high=math.inf, *, include_low=False, integer=False):
+def _number(low=0.0, high=math.inf, *, include_low=False, include_high=False, integer=False):
     """An option's type: a finite number (``integer``: a whole one) in (low, high), low included
-    with ``include_low``; argparse names the option with the message."""
+    with ``include_low``, high with ``include_high``; argparse names the option with the message."""
     kind = "a whole number" if integer else "a finite number"
-    bounds = f"{'>=' if include_low else '>'} {low:g}" + ("" if high == math.inf else f" and < {high:g}")
+    bounds = f"{'>=' if include_low else '>'} {low:g}" + (
+        "" if high == math.inf else f" and {'<=' if include_high else '<'} {high:g}")
 
     def convert(text):
         try:
             value = int(text) if integer else float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not {kind}") from None
-        if not (math.isfinite(value) and (value >= low if include_low else value > low) and value < high):
+        if not (math.isfinite(value) and (value >= low if include_low else value > low)
+                and (value <= high if include_high else value < high)):
             raise argparse.ArgumentTypeError(f"{text!r}: expected {kind} {bounds}")
         return value
 

@@ -148,6 +148,9 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
     if not (0 < f_low < f_high <= nyquist * (1 + 1e-12)):
         raise ValueError(f"measured_frf: band = {band!r} Hz: need 0 < f_low < f_high <= {nyquist:g} Hz "
                          f"(the Nyquist frequency of dt = {dt:g} s)")
+    if np.ptp(x) == 0:
+        raise ValueError(f"measured_frf: the input is constant ({float(x[0])!r} throughout): it excites nothing, "
+                         "there is no response per it")
     if segment is None:
         samples, note = welch_segment(dt, t.size, f_low)
     else:
@@ -197,7 +200,7 @@ def measured_frf_of(measurements, input: str = "reference_stroke", output: str =
                     segment: float | None = None) -> MeasuredFRF:
     """`measured_frf` from the channels ``input`` and ``output`` of ``measurements``
     (`twin.Measurements`); a missing column or a gap is a ValueError naming the source and the
-    column."""
+    column, `measured_frf`'s refusals name the source."""
     where = measurements.source or "measurements"
     for name in (input, output):
         if name not in measurements.channels:
@@ -207,8 +210,11 @@ def measured_frf_of(measurements, input: str = "reference_stroke", output: str =
         if gaps.size:
             raise ValueError(f"{where}: row {gaps[0] + 1} (line {gaps[0] + 2}), column {name!r}: a gap; Welch "
                              "averaging needs every sample")
-    return measured_frf(measurements.t, measurements.channels[input], measurements.channels[output], band=band,
-                        segment=segment)
+    try:
+        return measured_frf(measurements.t, measurements.channels[input], measurements.channels[output], band=band,
+                            segment=segment)
+    except ValueError as err:  # too few samples, a band past the file's Nyquist frequency: the file's
+        raise ValueError(f"{where}: {err}") from None
 
 
 def frf_errors(measured: MeasuredFRF, twin_response, *, band: tuple | None = None) -> dict:
