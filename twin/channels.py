@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from .coordinates import COORDINATES, coordinates
 from .units import SI
 
-__all__ = ["Channel", "channels", "dimension"]
+__all__ = ["Channel", "channels", "dimension", "name_list"]
 
 _DIMENSION = {unit: name for name, unit in SI.items()}  # every channel's unit is an SI one
 # a coordinate's unit -> the units of its rate and its acceleration
@@ -136,3 +136,9 @@ def dimension(name: str) -> str | None:
         if pattern.fullmatch(name):
             return _DIMENSION[unit]
     return None
+
+
+def name_list(text: str) -> list:
+    """The names of ``text``, one comma-separated string (the command line's form), blanks
+    around them and empty items left out."""
+    return [name.strip() for name in text.split(",") if name.strip()]

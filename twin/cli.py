@@ -27,7 +27,7 @@ from .analysis.identification import identify
 from .analysis.measured_frf import format_measured_frf, frf_errors, measured_frf_of, per_reference_stroke
 from .analysis.modes import format_modes, modes
 from .channel_maps import read_channel_map
-from .channels import channels as channel_registry
+from .channels import channels as channel_registry, name_list
 from .drive import DEFAULT_DRIVE, DRIVES
 from .energy import audit_text
 from .estimation import estimate
@@ -188,7 +188,7 @@ def _fmu(args) -> int:
         print("twin: error: twin fmu needs pythonfmu: pip install 'twin[fmu]'", file=sys.stderr)
         return 2
     facility = _with_specimen(load_facility(args.facility), args.specimen)
-    outputs = None if args.outputs is None else [name.strip() for name in args.outputs.split(",") if name.strip()]
+    outputs = None if args.outputs is None else name_list(args.outputs)
     path = build_fmu(facility, args.path, drive=args.drive, outputs=outputs)
     print(f"wrote {path}: {facility.name}, drive {args.drive}")
     return 0
@@ -280,7 +280,7 @@ def _estimate(args) -> int:
     if (args.measurements is None) == (args.measurements_option is None):
         raise ValueError("twin estimate: give the measurement file once, as the argument or as --measurements FILE")
     args.measurements = args.measurements or args.measurements_option
-    names = [p.strip() for p in args.parameters.split(",") if p.strip()]
+    names = name_list(args.parameters)
     if not names or len(set(names)) < len(names):
         raise ValueError(f"--parameters {args.parameters!r}: expected distinct comma-separated names "
                          f"(default {','.join(default_of(estimate, 'parameters'))})")
@@ -382,7 +382,7 @@ def _replay(args) -> int:
     from .live import parse_address, parse_faults, replay
 
     to = parse_address(args.to, "--to")
-    channels = [c.strip() for c in args.channels.split(",") if c.strip()] if args.channels else None
+    channels = name_list(args.channels) if args.channels else None
     sent = replay(args.file, to, channels=channels, noise=args.noise, seed=args.seed, speed=args.speed,
                   faults=parse_faults(args.faults), t_end=args.t_end)
     faults = ", ".join(f"{n} {k}" for k, n in sent["faults"].items() if n)
@@ -451,12 +451,12 @@ def _identify(args) -> int:
     import json
 
     _check_folder(args.out, "--out")
-    names = [p.strip() for p in args.parameters.split(",") if p.strip()]
+    names = name_list(args.parameters)
     if not names or len(set(names)) < len(names):
         raise ValueError(f"--parameters {args.parameters!r}: expected distinct comma-separated names, e.g. "
                          "displacement_gain,valve_time_constant,Q4:gain")
     band = _pair(args.band, "--band")
-    outputs = None if args.outputs is None else [c.strip() for c in args.outputs.split(",") if c.strip()]
+    outputs = None if args.outputs is None else name_list(args.outputs)
     facility = load_facility(args.facility)
     measurements = read_measurements(args.measurements, map=args.map)
     found = identify(facility, measurements, names, band=band, outputs=outputs, check=not args.no_check)

@@ -7,7 +7,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
-from ..channels import channels as channel_registry
+from ..channels import channels as channel_registry, name_list
 from ..dynamics.equilibrium import static_equilibrium
 from ..drive import DEFAULT_DRIVE, Drive, make_drive, slide_force
 from ..dynamics import SLIDE_INDEX, TABLE_JOINT, Dynamics
@@ -152,7 +152,7 @@ class Estimator:
         if facility.resolved_elements.n_internal:
             raise ValueError("Estimator: facilities with Bouc-Wen elements (internal states) are not supported")
         if isinstance(parameters, str):
-            parameters = [p.strip() for p in parameters.split(",") if p.strip()]
+            parameters = name_list(parameters)
         spec = dict(parameters) if isinstance(parameters, Mapping) else {n: None for n in parameters}
         unknown = [n for n in spec if n not in ESTIMATED_PARAMETERS]
         if unknown:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..channels import channels as channel_registry
+from ..channels import channels as channel_registry, name_list
 from ..drive import DEFAULT_DRIVE, DRIVES
 from ..estimation import ESTIMATED_PARAMETERS, INPUTS, Estimator, measurement_noise
 from ..estimation.filter import record_span
@@ -134,7 +134,7 @@ class LiveSession:
         if parameters is None:
             parameters = default_parameters(facility)
         if isinstance(parameters, str):
-            parameters = [p.strip() for p in parameters.split(",") if p.strip()]
+            parameters = name_list(parameters)
         spec = dict(parameters) if hasattr(parameters, "items") else {n: None for n in parameters}
         unknown = [n for n in spec if n not in ESTIMATED_PARAMETERS]
         if unknown:
