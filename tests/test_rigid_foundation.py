@@ -14,7 +14,9 @@ The state keeps its layout; the planar joint is locked and Q1..Q3 are held at 0.
 - bad combinations refused, naming file and field: a rigid foundation with soil springs or
   sensors (refused, not ignored: a silent ignore would hide that the file describes another
   facility), ``[table.mass]`` on soil or beside a URDF, an unknown foundation, offsets of the
-  held coordinates, soil parameters to estimate.
+  held coordinates, soil parameters to estimate;
+- the estimator's payload mass on the free chain: its rows against kernels built with the payload,
+  the mass recovered from a servo run.
 """
 import math
 import re
@@ -294,9 +296,44 @@ def test_runs_and_estimates_that_would_move_the_floor_are_refused(table):
     assert twin.modes(made)[0].frequency == pytest.approx(twin.modes(table)[0].frequency, rel=1e-3)  # d4 = 0 there
 
 
-def test_the_payload_mass_is_not_estimated_on_a_rigid_foundation():
-    """The estimator's per-sigma-point payload inertia does not reach a rigid foundation's free
-    chain: refused with the reason, not estimated at the nominal mass."""
+def test_batch_rows_with_their_payload_are_kernels_built_with_that_payload_on_a_rigid_foundation():
+    """The estimator's per-row payload inertia reaches the free chain's table (joint 1 of the
+    chain above the locked planar joint): each row's rates are those of kernels built on
+    `with_payload_mass` (a second model: the URDF and both chains rebuilt), to round-off."""
+    from twin.drive import make_drive
+    from twin.estimation import PayloadMap
+    from twin.specimens import with_payload_mass
+
     table = twin.Facility.from_files(None, RIGID_TABLE).with_specimen(twin.RigidBlock(mass=500.0, height=0.5))
-    with pytest.raises(ValueError, match="payload_mass on .* rigid foundation"):
-        twin.Estimator(table, ["payload_mass"], record=twin.el_centro(), drive="force")
+    drive, q_eq = make_drive(table, BURST, "stroke"), twin.static_equilibrium(table)
+    kernel = kernels.CompiledKernel(table, drive, q_eq)._kernel
+    masses = np.array([300.0, 500.0, 650.0])
+    z = np.zeros((3, kernel.size))
+    z[:, [3, 7]] = np.random.default_rng(2).normal(size=(3, 2)) * [1e-3, 1e-2]  # Q4, Q4'
+    sums = np.zeros((3, 10))
+    rates = kernel.rhs_batch(0.1, z, sums, sums, PayloadMap(table).inertias(masses), TABLE_JOINT)
+    for row, mass in enumerate(masses):
+        heavier = with_payload_mass(table, float(mass))
+        for built in (kernels.CompiledKernel(heavier, drive, q_eq), kernels.PythonKernel(heavier, drive, q_eq)):
+            np.testing.assert_allclose(rates[row], built.rhs(0.1, z[row]), rtol=0, atol=1e-12 * np.abs(rates[row]).max())
+    assert abs(rates[2, 7] / rates[0, 7] - 1) > 0.05  # the payload moves the table's acceleration
+    np.testing.assert_array_equal(kernel.rhs_batch(0.1, z, sums, sums), kernels.CompiledKernel(table, drive, q_eq)
+                                  ._kernel.rhs_batch(0.1, z, sums, sums))  # the model's own inertia put back
+
+
+def test_the_payload_mass_is_recovered_on_a_rigid_foundation():
+    """The servo drive, the measured force streamed with 1 % noise: the table's motion per newton
+    tells its mass (platen 1500 kg + a block 30 % heavier than the file's 500 kg). Measured over
+    seeds 5-7: 647-650 kg, standard error 2.2 kg, NIS per degree of freedom 0.8-1.0."""
+    from twin.specimens import with_payload_mass
+
+    table = twin.Facility.from_files(None, RIGID_TABLE).with_specimen(twin.RigidBlock(mass=500.0, height=0.5))
+    record = twin.Record(dt=0.005, acc=BURST.acc[np.arange(160) % BURST.acc.size], name="4 Hz bursts")
+    truth = twin.simulate(with_payload_mass(table, 650.0), record, drive="servo")
+    names = ["Q4", "table_acc_x", "actuator_force"]
+    m = twin.Measurements.from_result(truth, names, relative_noise=0.01, seed=5)
+    noise = {n: 0.01 * float(np.sqrt(np.mean(truth.channels()[n][0] ** 2))) for n in names}
+    e = Estimator(table, ["payload_mass"], drive="servo", record=record, input="actuator_force", noise=noise)
+    e.run(m, ["Q4", "table_acc_x"])
+    mass, sigma = e.parameters["payload_mass"], e.standard_errors["payload_mass"]
+    assert abs(mass - 650.0) < 3 * sigma and abs(mass / 650.0 - 1) < 0.03, (mass, sigma)

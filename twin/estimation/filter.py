@@ -159,11 +159,6 @@ class Estimator:
             raise ValueError(f"Estimator: parameter(s) {unknown} cannot be estimated; expected some of "
                              f"{list(ESTIMATED_PARAMETERS)} (names of twin.analysis.calibration.soil_variant)")
         check_soil_parameters(facility, spec, "Estimator")
-        if PAYLOAD_MASS in spec and facility.foundation == "rigid":
-            # the kernel's per-sigma-point inertia is written into the soil model's bodies, which a
-            # rigid foundation's free chain does not read: refused rather than silently nominal
-            raise ValueError(f"Estimator: payload_mass on {facility.name}, which stands on a rigid foundation: not "
-                             "supported yet (its free chain would keep the nominal payload in every sigma point)")
         self.names = tuple(spec)
         self.payload = PayloadMap(facility) if PAYLOAD_MASS in spec else None
         # a parameter's unit in the filter's coordinates: 1, the nominal mass for payload_mass
@@ -238,10 +233,11 @@ class Estimator:
             self._nominal_kernel = CompiledKernel(facility, still, self.q_eq)._kernel
             self.equilibrium_map = EquilibriumMap(self._nominal_kernel, self.soil, nv, self.layout.size, t_start,
                                                   held=(*held_coordinates(facility), SLIDE_INDEX), payload=self.payload,
-                                                  q_eq=self.q_eq)
+                                                  q_eq=self.q_eq, fixed=held_coordinates(facility))
         else:
             self.equilibrium_map = EquilibriumMap(self._k, self.soil, nv, self.layout.size, t_start,
-                                                  held=held_coordinates(facility), payload=self.payload, q_eq=self.q_eq)
+                                                  held=held_coordinates(facility), payload=self.payload, q_eq=self.q_eq,
+                                                  fixed=held_coordinates(facility))
         self.p = len(self.names)
         # disturbance states: an unknown generalised acceleration on a coordinate (model error
         # as a force the model lacks), random walks of the intensities given [unit/s^2/sqrt(s)]

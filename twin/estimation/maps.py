@@ -110,12 +110,14 @@ class EquilibriumMap:
     nominal equilibrium by forward differences."""
 
     def __init__(self, kernel, soil: SoilMap, nv: int, size: int, t: float, held=(), payload: PayloadMap = None,
-                 q_eq=None):
+                 q_eq=None, fixed=()):
         self.nv = nv
         # coordinates held at the nominal equilibrium (offset 0, their rows not solved): the slide
-        # when the measured actuator force drives the model (see `Estimator`)
+        # when the measured actuator force drives the model (see `Estimator`), and those a rigid
+        # foundation fixes, ``fixed`` (their accelerations 0: M's block of the others is inverted)
         self.held = tuple(int(i) for i in held)
         self.free = np.array([i for i in range(nv) if i not in self.held], dtype=int)
+        self.moving = np.array([i for i in range(nv) if i not in fixed], dtype=int)
         bases = [np.zeros(10), *soil.spring_basis.sums]
         steps = np.full(nv, 1e-7)
         steps[2] = 1e-8
@@ -192,13 +194,16 @@ class EquilibriumMap:
 
     def _mass_step(self, c, masses):
         """The first Newton step with each point's payload mass: on the free rows of Q'' = M(m)^-1 F
-        (M at the nominal equilibrium, affine in m), F and its Jacobian from `_mass_terms`. Returns
+        (M at the nominal equilibrium, affine in m; its moving block), F and its Jacobian from
+        `_mass_terms`. Returns
         (the inverse of the free block of its Jacobian (N x f x f), its right-hand side (N x nv))."""
         dm = masses - self.payload.nominal
         weights = np.column_stack([np.ones_like(dm), c, dm])   # (N, 5): u, 3 bases, mass
         F0 = weights @ self.F0                                   # (N, nv)
         G = np.einsum("nb,bij->nij", weights, self.G)            # (N, nv, nv)
-        B = np.linalg.inv(self.M0[None] + dm[:, None, None] * self.dM[None])
+        mv = self.moving[:, None], self.moving[None, :]
+        B = np.zeros((dm.size, self.nv, self.nv))
+        B[:, mv[0], mv[1]] = np.linalg.inv((self.M0[None] + dm[:, None, None] * self.dM[None])[:, mv[0], mv[1]])
         f = self.free
         A_inv = np.linalg.inv((B @ G)[:, f[:, None], f[None, :]])
         return A_inv, self.a0 - np.einsum("nij,nj->ni", B, F0)
