@@ -1,19 +1,20 @@
 """Issue 19's Bar rehearsed end to end, as an independent client would: every piece a subprocess.
 
     python bench/live_rehearsal.py [--case alarm|benign|sigterm|all] [--record FILE.AT2]
-                                   [--payload 1.3] [--no-browser]
+                                   [--payload 1.3] [--facility eucentre] [--block 4000] [--no-browser]
 
-The truth: EUCENTRE with a payload ``--payload`` x heavier than the facility file says and a
-non-uniform soil (`SOIL`), written with `twin.facility.write_facility` and run by
+The truth: the facility (EUCENTRE unless ``--facility``; a ``--block`` kg rigid payload mounted
+where it has none) with a payload ``--payload`` x heavier than the facility file says and, on
+soil, a non-uniform soil (`SOIL`), written with `twin.facility.write_facility` and run by
 ``twin simulate --drive servo`` on the record x scale (the 5 Hz sine ramped as (t/12)^2 over 16 s
 of bench/live_forecast.py, or ``--record``), the scale chosen so that the NOMINAL facility passes
 every limit of ``twin check`` by 5 % ("alarm") or the truth stays below 85 % of every capacity
-("benign"). Eight channels of its response.csv, 1 % noise, are streamed by ``twin replay`` at
-real-time pace with a fault schedule (a malformed line, a 2 s pause, a dropped-and-restored
-connection) to ``twin live --facility eucentre --drive servo --listen --http --out``, while
-headless Chromium loads the dashboard and a thread polls ``GET /status``. "sigterm": the same
-stream, the session sent SIGTERM halfway. Prints each Bar line with its measured number and the
-machine's load (`os.getloadavg`).
+("benign"). Eight channels of its response.csv (three on a table without the sensors A, B, C),
+1 % noise, are streamed by ``twin replay`` at real-time pace with a fault schedule (a malformed
+line, a 2 s pause, a dropped-and-restored connection) to ``twin live --facility NOMINAL --drive
+servo --listen --http --out``, while headless Chromium loads the dashboard and a thread polls
+``GET /status``. "sigterm": the same stream, the session sent SIGTERM halfway. Prints each Bar
+line with its measured number and the machine's load (`os.getloadavg`).
 """
 import argparse
 import json
@@ -44,6 +45,7 @@ from live_forecast import ramp, ratios  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CHANNELS = ["A_acc_x", "A_acc_y", "B_acc_x", "B_acc_y", "C_acc_x", "C_acc_y", "Q4", "actuator_force"]
+TABLE_CHANNELS = ["Q4", "table_acc_x", "actuator_force"]  # a facility without the sensors A, B, C
 SOIL = {"horizontal_stiffness": 0.8, "vertical_stiffness": 1.15, "vertical_damping": 1.3, "stiffness_tilt": 0.3,
         "damping_tilt": -0.2}
 NOISE, SEED = 0.01, 7
@@ -100,11 +102,12 @@ def dashboard_drawn(url, budget_ms=4000):
     return len(re.findall(r'<(?:path|polyline)[^>]*(?:\sd="M[^"]{20,}|points="[^"]{20,})', out))
 
 
-def session(folder, record_file, scale, response, *, faults, sigterm_at=None, browser=True):
+def session(folder, facility_file, record_file, scale, response, channels, *, faults, sigterm_at=None,
+            browser=True):
     """One `twin live` session fed by `twin replay`; what the Bar looks at."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     out = folder / "live"
-    live = subprocess.Popen(cli("live", "--facility", "eucentre", "--record", record_file, "--scale", scale,
+    live = subprocess.Popen(cli("live", "--facility", facility_file, "--record", record_file, "--scale", scale,
                                 "--drive", "servo", "--listen", "127.0.0.1:0", "--http", "127.0.0.1:0", "--out", out,
                                 "--idle-timeout", 10), stdout=subprocess.PIPE, stderr=open(folder / "live.log", "w"),
                             text=True, env=env)
@@ -138,7 +141,7 @@ def session(folder, record_file, scale, response, *, faults, sigterm_at=None, br
     for thread in threads:
         thread.start()
     started = time.perf_counter()
-    replay = subprocess.Popen(cli("replay", response, "--to", f"127.0.0.1:{port}", "--channels", ",".join(CHANNELS),
+    replay = subprocess.Popen(cli("replay", response, "--to", f"127.0.0.1:{port}", "--channels", ",".join(channels),
                                   "--noise", NOISE, "--seed", SEED, "--faults", faults), env=env,
                               stdout=subprocess.DEVNULL, stderr=open(folder / "replay.log", "w"))
     if sigterm_at is not None:
@@ -154,19 +157,19 @@ def session(folder, record_file, scale, response, *, faults, sigterm_at=None, br
     return {"code": code, "out": out, "statuses": statuses, "drawn": drawn, "load": load, "wall": wall}
 
 
-def sent_rows(response):
+def sent_rows(response, channels):
     """What `twin replay` sent (its reading, noise and digits): the sample lines' numbers."""
-    measurements = twin.read_measurements(response, channels=CHANNELS).with_noise(NOISE, SEED)
+    measurements = twin.read_measurements(response, channels=channels).with_noise(NOISE, SEED)
     _, lines = sample_lines(measurements)
     return [line.strip() for _, line in lines]
 
 
-def check(name, run, response, truth_mass, reach, nominal_mass):
+def check(name, run, response, channels, truth_mass, reach, nominal_mass):
     out = run["out"]
     saved = json.loads((out / "session.json").read_text())
     counts, lag = saved["counts"], saved["lag"]
     received = (out / "received.csv").read_text().splitlines()[1:]
-    sent = sent_rows(response)
+    sent = sent_rows(response, channels)
     equal = received == sent[:len(received)]
     events = [json.loads(x) for x in (out / "alarms.jsonl").read_text().splitlines()] \
         if (out / "alarms.jsonl").exists() else []
@@ -194,8 +197,10 @@ def check(name, run, response, truth_mass, reach, nominal_mass):
     reached = {k: v for k, v in reach.items() if v[0] is not None}
     print("truth reaches: " + (", ".join(f"{k} at {v[0]:.3f} s" for k, v in sorted(reached.items(), key=lambda x: x[1][0]))
                                or f"nothing (largest {max(v[1] for v in reach.values()):.3f} of capacity)"))
-    if "chamber_pressure" in first and reach["chamber_pressure"][0] is not None:
-        print(f"alarm lead on chamber_pressure: t* - raised_at = {reach['chamber_pressure'][0] - first['chamber_pressure']['raised_at']:.2f} s (bar >= 2)")
+    if reached:
+        limit, (t_star, _) = min(reached.items(), key=lambda x: x[1][0])
+        lead = f"{t_star - first[limit]['raised_at']:.2f} s" if limit in first else "no alarm on it"
+        print(f"alarm lead on {limit}, the first the truth reaches: t* - raised_at = {lead} (bar >= 2)")
     print(f"faults: skipped {counts['skipped']}, pauses {counts['pauses']}, reconnections {counts['reconnections']}, "
           f"gaps {counts['gaps']}")
     print(f"view: {len(run['statuses'])} GET /status, {with_fields} with every field; dashboard paths drawn "
@@ -216,11 +221,20 @@ def main():
     parser.add_argument("--record", default=None, help="a PEER .AT2 (default: the 5 Hz ramp)")
     parser.add_argument("--payload", type=float, default=1.3, help="the truth's payload / the nominal's")
     parser.add_argument("--no-browser", action="store_true")
+    parser.add_argument("--facility", default="eucentre", help="a bundled facility's name or a facility file")
+    parser.add_argument("--block", type=float, default=4000.0,
+                        help="the nominal payload [kg], a 0.5 m high rigid block, for a facility without one")
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="twin-live-rehearsal-"))
-    nominal = twin.Facility.eucentre()
-    truth = with_payload_mass(soil_variant(nominal, SOIL), args.payload * nominal.payload.mass)
+    nominal = twin.Facility.bundled(args.facility) if not args.facility.endswith(".toml") else \
+        twin.Facility.from_files(None, args.facility)
+    if nominal.payload is None or nominal.payload.mass == 0:
+        nominal = nominal.with_specimen(twin.RigidBlock(mass=args.block, height=0.5))
+    write_facility(nominal, folder / "nominal.toml")
+    soil = nominal if nominal.foundation == "rigid" else soil_variant(nominal, SOIL)
+    truth = with_payload_mass(soil, args.payload * nominal.payload.mass)
     write_facility(truth, folder / "truth.toml")
+    channels = CHANNELS if {"A", "B", "C"} <= set(nominal.sensors) else TABLE_CHANNELS
     if args.record:
         from twin.records.processing import resample
         record = resample(twin.read_record(args.record), 0.005)
@@ -243,9 +257,9 @@ def main():
         response = run_dir / "run" / "response.csv"
         d = record.duration
         faults = f"malformed@{0.3 * d:.2f},pause@{0.4 * d:.2f}:2,drop@{0.55 * d:.2f}:1"
-        run = session(run_dir, folder / "record.AT2", repr(scale), response, faults=faults,
-                      sigterm_at=0.5 * d if case == "sigterm" else None, browser=not args.no_browser)
-        check(f"{case} (scale {scale:.4f})", run, response, truth.payload.mass, reach, nominal.payload.mass)
+        run = session(run_dir, folder / "nominal.toml", folder / "record.AT2", repr(scale), response, channels,
+                      faults=faults, sigterm_at=0.5 * d if case == "sigterm" else None, browser=not args.no_browser)
+        check(f"{case} (scale {scale:.4f})", run, response, channels, truth.payload.mass, reach, nominal.payload.mass)
 
 
 if __name__ == "__main__":
