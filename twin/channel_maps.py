@@ -258,7 +258,7 @@ def _time_base(recording, channel_map, signal, mapped, where, notes, bases):
             return key, bases[key]
         factor = _time_factor(wave.unit, f"{where}: channel {mapped.lab!r}'s waveform (wf_xunit_string)")
         t = (wave.start + wave.increment * np.arange(signal.values.size)) * factor
-        return key, _even(t, key, where)
+        return key, _even(t, key, where, notes)
     if time in bases:
         return time, bases[time]
     base = channel_map.times.get(time, TimeBase(time))
@@ -271,7 +271,7 @@ def _time_base(recording, channel_map, signal, mapped, where, notes, bases):
         notes.append(f"time {base.lab!r}: no unit stated, read as s")
         unit = "s"
     factor = _time_factor(unit, f"{where}: time base {time!r}")
-    return time, _even((base.gain * stored.values + base.offset) * factor, time, where)
+    return time, _even((base.gain * stored.values + base.offset) * factor, time, where, notes)
 
 
 def _time_factor(unit, where) -> float:
@@ -281,17 +281,20 @@ def _time_factor(unit, where) -> float:
     return found.factor
 
 
-def _even(t, key, where):
+def _even(t, key, where, notes):
+    """A time base ``t`` [s], finite and increasing, its stamps kept as the file has them; how far
+    they depart from an even grid said in ``notes`` when more than round-off (a data-acquisition
+    host's stamps of samples its real-time clock took evenly; how far is allowed:
+    `twin.measurements.CLOCK_JITTER`, checked on the mapped times)."""
     if t.size < 2:
         raise MeasurementError(f"{where}: time base {key!r} has {t.size} sample(s): need >= 2")
-    steps = np.diff(t)
-    if not (np.all(np.isfinite(t)) and np.all(steps > 0)):
+    if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
         raise MeasurementError(f"{where}: time base {key!r} is not finite and increasing")
     dt = (t[-1] - t[0]) / (t.size - 1)
-    k = np.flatnonzero(np.abs(steps - dt) > 1e-3 * dt)
-    if k.size:
-        raise MeasurementError(f"{where}: time base {key!r} is not evenly spaced: a step of {steps[k[0]]:.6g} s at "
-                               f"sample {k[0] + 1} against {dt:.6g} s")
+    jitter = float(np.abs(t - (t[0] + dt * np.arange(t.size))).max())
+    if jitter > 1e-9 * dt:
+        notes.append(f"time base {key!r}: its stamps depart from an even grid of {dt:.9g} s by up to "
+                     f"{jitter:.3g} s ({jitter / dt:.2%} of a step)")
     return t
 
 

@@ -25,6 +25,12 @@ from .files import write_atomic
 from .lab_files import LAB_SUFFIXES
 from .units import SI, UNITS, unit as lookup_unit
 
+CLOCK_JITTER = 0.01
+"""How far a step of a measurement's times may depart from their median step [-, of a step]:
+above the jitter of a data-acquisition host's time stamps (0.15 % on the LNEC ST1D's dSPACE
+recordings) and the rounding of a file printed to 10 digits, far below a dropped or doubled
+sample (100 %)."""
+
 __all__ = ["Column", "Measurements", "MeasurementError", "RowError", "UNITS", "channel_dimension", "header_columns", "name_unit",
            "parse_row", "read_measurements", "split_header"]
 
@@ -384,11 +390,9 @@ def _check_times(t, path):
         k = int(np.flatnonzero(~(steps > 0))[0] + 1)
         raise MeasurementError(f"{path}: row {k + 1} (line {k + 2}): t = {float(t[k])!r} s does not follow "
                                f"{float(t[k - 1])!r} s; times must increase")
-    # the median step (the step of most rows: the odd one out is the row named), within a
-    # thousandth of a step: far above the rounding of a file printed to 10 digits, far below a
-    # dropped or doubled sample
+    # the median step (the step of most rows: the odd one out is the row named)
     dt = float(np.median(steps))
-    uneven = np.flatnonzero(np.abs(steps - dt) > 1e-3 * dt)
+    uneven = np.flatnonzero(np.abs(steps - dt) > CLOCK_JITTER * dt)
     if uneven.size:
         k = int(uneven[0] + 1)
         raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {float(t[k])!r} s "
