@@ -44,6 +44,7 @@ import numpy as np
 from .channels import dimension as channel_dimension
 from .errors import FacilityError, MeasurementError
 from .files import read_toml
+from .lab_files import CLOCK_JITTER
 from .units import SI, UNITS, unit as lookup_unit
 
 __all__ = ["WAVEFORM", "ChannelMap", "MappedChannel", "MappedSignals", "TimeBase", "apply_channel_map",
@@ -282,20 +283,28 @@ def _time_factor(unit, where) -> float:
 
 
 def _even(t, key, where, notes):
-    """A time base ``t`` [s], finite and increasing, its stamps kept as the file has them; how far
-    they depart from an even grid said in ``notes`` when more than round-off (a data-acquisition
-    host's stamps of samples its real-time clock took evenly; how far is allowed:
-    `twin.measurements.CLOCK_JITTER`, checked on the mapped times)."""
+    """The even grid of a time base ``t`` [s] (``t`` itself when even to round-off): its first
+    time plus whole mean steps. Its stamps
+    may depart from the grid by `twin.lab_files.CLOCK_JITTER` of a step (a data-acquisition host
+    stamping samples its real-time clock took evenly), said in ``notes`` when more than
+    round-off; a step further off is refused (a dropped or doubled sample is 100 %)."""
     if t.size < 2:
         raise MeasurementError(f"{where}: time base {key!r} has {t.size} sample(s): need >= 2")
-    if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
+    steps = np.diff(t)
+    if not (np.all(np.isfinite(t)) and np.all(steps > 0)):
         raise MeasurementError(f"{where}: time base {key!r} is not finite and increasing")
     dt = (t[-1] - t[0]) / (t.size - 1)
-    jitter = float(np.abs(t - (t[0] + dt * np.arange(t.size))).max())
-    if jitter > 1e-9 * dt:
-        notes.append(f"time base {key!r}: its stamps depart from an even grid of {dt:.9g} s by up to "
-                     f"{jitter:.3g} s ({jitter / dt:.2%} of a step)")
-    return t
+    k = np.flatnonzero(np.abs(steps - dt) > CLOCK_JITTER * dt)
+    if k.size:
+        raise MeasurementError(f"{where}: time base {key!r} is not evenly spaced: a step of {steps[k[0]]:.6g} s at "
+                               f"sample {k[0] + 1} against {dt:.6g} s")
+    grid = t[0] + dt * np.arange(t.size)
+    jitter = float(np.abs(t - grid).max())
+    if jitter <= 1e-9 * dt:  # even to round-off: the file's own times
+        return t
+    notes.append(f"time base {key!r}: its stamps depart from an even grid of {dt:.9g} s by up to "
+                 f"{jitter:.3g} s ({jitter / dt:.2%} of a step): read on the grid")
+    return grid
 
 
 def _aligned(bases, users, where):

@@ -22,14 +22,8 @@ import numpy as np
 from .channels import dimension as channel_dimension
 from .errors import MeasurementError
 from .files import write_atomic
-from .lab_files import LAB_SUFFIXES
+from .lab_files import CLOCK_JITTER, LAB_SUFFIXES
 from .units import SI, UNITS, unit as lookup_unit
-
-CLOCK_JITTER = 0.01
-"""How far a step of a measurement's times may depart from their median step [-, of a step]:
-above the jitter of a data-acquisition host's time stamps (0.15 % on the LNEC ST1D's dSPACE
-recordings) and the rounding of a file printed to 10 digits, far below a dropped or doubled
-sample (100 %)."""
 
 __all__ = ["Column", "Measurements", "MeasurementError", "RowError", "UNITS", "channel_dimension", "header_columns", "name_unit",
            "parse_row", "read_measurements", "split_header"]
