@@ -52,9 +52,9 @@ STEP_NAMES = ("dt", "increment", "sample_interval", "sampling_interval", "StepSi
 RATE_NAMES = ("fs", "sampling_rate", "sample_rate", "sampling_frequency")  # [Hz]
 START_NAMES = ("t0", "start_offset", "time_offset")  # [s]
 CLOCK_JITTER = 0.01
-"""How far a step of a time base may depart from its mean [-, of a step]: above a data-acquisition
-host's jitter in stamping evenly clocked samples (0.15 % on the LNEC ST1D's dSPACE recordings)
-and the rounding of a file printed to 10 digits, far below a dropped or doubled sample (100 %)."""
+"""How far a step of a lab file's time base may depart from its mean [-, of a step]: above a
+data-acquisition host's jitter in stamping evenly clocked samples (0.15 % on the LNEC ST1D's
+dSPACE recordings), far below a dropped or doubled sample (100 %)."""
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _UNIT_ATTRIBUTES = ("unit", "units", "unit_string")
 

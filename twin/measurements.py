@@ -22,7 +22,7 @@ import numpy as np
 from .channels import dimension as channel_dimension
 from .errors import MeasurementError
 from .files import write_atomic
-from .lab_files import CLOCK_JITTER, LAB_SUFFIXES
+from .lab_files import LAB_SUFFIXES
 from .units import SI, UNITS, unit as lookup_unit
 
 __all__ = ["Column", "Measurements", "MeasurementError", "RowError", "UNITS", "channel_dimension", "header_columns", "name_unit",
@@ -384,9 +384,11 @@ def _check_times(t, path):
         k = int(np.flatnonzero(~(steps > 0))[0] + 1)
         raise MeasurementError(f"{path}: row {k + 1} (line {k + 2}): t = {float(t[k])!r} s does not follow "
                                f"{float(t[k - 1])!r} s; times must increase")
-    # the median step (the step of most rows: the odd one out is the row named)
+    # the median step (the step of most rows: the odd one out is the row named), within a
+    # thousandth of a step: far above the rounding of a file printed to 10 digits, far below a
+    # dropped or doubled sample (a lab file's jittered time base is on its even grid by now)
     dt = float(np.median(steps))
-    uneven = np.flatnonzero(np.abs(steps - dt) > CLOCK_JITTER * dt)
+    uneven = np.flatnonzero(np.abs(steps - dt) > 1e-3 * dt)
     if uneven.size:
         k = int(uneven[0] + 1)
         raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {float(t[k])!r} s "
