@@ -401,11 +401,12 @@ def test_a_sampling_stated_as_a_number(run, tmp_path):
         np.testing.assert_allclose(m.channels["Q4"], si["Q4"], rtol=0, atol=1e-12 * np.abs(si["Q4"]).max())
 
 
-def test_a_hosts_jittered_time_stamps_are_read_on_their_even_grid(run, tmp_path):
+def test_a_hosts_jittered_time_stamps_are_kept_and_said(run, tmp_path):
     """A ControlDesk host-service raster stamps evenly clocked samples with a jitter (0.15 % of a
-    step on the LNEC ST1D's recordings): read on the even grid of the stamps' mean step, every
-    value the stored one's, the jitter in the notes; a step 2 % off (more than `CLOCK_JITTER`)
-    is refused."""
+    step on the LNEC ST1D's recordings): read as stamped, every value the stored one's, the
+    jitter in the notes; a measured FRF and a command run take the mean step's grid; a step 2 %
+    off (more than `CLOCK_JITTER`) is refused."""
+    from twin.analysis.measured_frf import measured_frf
     from twin.lab_files import CLOCK_JITTER
 
     _, _, result, si, stored = run
@@ -414,12 +415,15 @@ def test_a_hosts_jittered_time_stamps_are_read_on_their_even_grid(run, tmp_path)
     path = tmp_path / "jittered.mat"
     scipy.io.savemat(path, {"exp_01": controldesk(jittered, stored, struct_array=True)})
     m = twin.read_measurements(path, map=_map())
-    mean = (jittered[-1] - jittered[0]) / (jittered.size - 1)
-    np.testing.assert_allclose(m.t, jittered[0] + mean * np.arange(jittered.size), rtol=0, atol=1e-15)
-    assert np.abs(m.t - jittered).max() <= 3e-3 * dt  # the jitter, and its share of the mean step
+    np.testing.assert_array_equal(m.t, jittered)
     for channel in ("Q4", "A_acc_x"):
         np.testing.assert_allclose(m.channels[channel], si[channel], rtol=0, atol=1e-12 * np.abs(si[channel]).max())
-    assert any("depart from an even grid" in note and "read on the grid" in note for note in m.notes), m.notes
+    assert any("depart from an even grid" in note and "of a step" in note for note in m.notes), m.notes
+    even = measured_frf(result.t, si["A_acc_x"], si["Q4"], band=(10.0, 40.0), segment=0.2)
+    stamped = measured_frf(m.t, m.channels["A_acc_x"], m.channels["Q4"], band=(10.0, 40.0), segment=0.2)
+    n = min(stamped.frequency.size, even.frequency.size)  # the mean step is not quite dt: a line may leave the band
+    np.testing.assert_allclose(stamped.frequency[:n], even.frequency[:n], rtol=1e-3)
+    np.testing.assert_allclose(stamped.response[:n], even.response[:n], rtol=1e-9)  # the same samples, one grid
     assert 2e-2 > CLOCK_JITTER
     jittered[40] += 2e-2 * dt
     scipy.io.savemat(path, {"exp_01": controldesk(jittered, stored, struct_array=True)})

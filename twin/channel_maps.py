@@ -283,11 +283,11 @@ def _time_factor(unit, where) -> float:
 
 
 def _even(t, key, where, notes):
-    """The even grid of a time base ``t`` [s] (``t`` itself when even to round-off): its first
-    time plus whole mean steps. Its stamps
-    may depart from the grid by `twin.lab_files.CLOCK_JITTER` of a step (a data-acquisition host
-    stamping samples its real-time clock took evenly), said in ``notes`` when more than
-    round-off; a step further off is refused (a dropped or doubled sample is 100 %)."""
+    """A time base ``t`` [s], checked: finite, increasing and even, its stamps kept as the file
+    has them. A host stamps evenly clocked samples with a jitter (0.15 % of a step on the LNEC
+    ST1D's dSPACE recordings): a step may depart from the mean by `twin.lab_files.CLOCK_JITTER`,
+    said in ``notes`` when it does by more than round-off (what needs an even grid takes the mean
+    step's); a step further off is refused (a dropped or doubled sample is 100 %)."""
     if t.size < 2:
         raise MeasurementError(f"{where}: time base {key!r} has {t.size} sample(s): need >= 2")
     steps = np.diff(t)
@@ -298,13 +298,11 @@ def _even(t, key, where, notes):
     if k.size:
         raise MeasurementError(f"{where}: time base {key!r} is not evenly spaced: a step of {steps[k[0]]:.6g} s at "
                                f"sample {k[0] + 1} against {dt:.6g} s")
-    grid = t[0] + dt * np.arange(t.size)
-    jitter = float(np.abs(t - grid).max())
-    if jitter <= 1e-9 * dt:  # even to round-off: the file's own times
-        return t
-    notes.append(f"time base {key!r}: its stamps depart from an even grid of {dt:.9g} s by up to "
-                 f"{jitter:.3g} s ({jitter / dt:.2%} of a step): read on the grid")
-    return grid
+    jitter = float(np.abs(t - (t[0] + dt * np.arange(t.size))).max())
+    if jitter > 1e-9 * dt:
+        notes.append(f"time base {key!r}: its stamps depart from an even grid of {dt:.9g} s by up to "
+                     f"{jitter:.3g} s ({jitter / dt:.2%} of a step)")
+    return t
 
 
 def _aligned(bases, users, where):

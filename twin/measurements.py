@@ -22,8 +22,13 @@ import numpy as np
 from .channels import dimension as channel_dimension
 from .errors import MeasurementError
 from .files import write_atomic
-from .lab_files import LAB_SUFFIXES
+from .lab_files import CLOCK_JITTER, LAB_SUFFIXES
 from .units import SI, UNITS, unit as lookup_unit
+
+CSV_STEP_TOLERANCE = 1e-3
+"""How far a CSV's time step may depart from its median [-, of a step]: far above the rounding of
+a file printed to 10 digits, far below a dropped or doubled sample (a lab file's stamps:
+`twin.lab_files.CLOCK_JITTER`)."""
 
 __all__ = ["Column", "Measurements", "MeasurementError", "RowError", "UNITS", "channel_dimension", "header_columns", "name_unit",
            "parse_row", "read_measurements", "split_header"]
@@ -354,7 +359,7 @@ def _read_mapped(path, map) -> Measurements:
     for lab, entry in channel_map.channels.items():
         if not np.any(np.isfinite(mapped.channels[entry.channel])):
             raise MeasurementError(f"{path}: channel {lab!r} ({entry.channel}) has no values (every sample a gap)")
-    _check_times(mapped.t, path)
+    _check_times(mapped.t, path, CLOCK_JITTER if path.suffix.lower() in LAB_SUFFIXES else CSV_STEP_TOLERANCE)
     return Measurements(mapped.t, mapped.channels, mapped.units, source=str(path), notes=mapped.notes)
 
 
@@ -372,8 +377,10 @@ def _mapping(channels, names, time_index, path) -> dict:
     return mapping
 
 
-def _check_times(t, path):
-    """Finite, increasing and evenly spaced; the row is named (1 = the first data row, the file's line 2)."""
+def _check_times(t, path, tolerance=None):
+    """Finite, increasing and evenly spaced (each step within ``tolerance`` of a step of the
+    median; default `CSV_STEP_TOLERANCE`); the row is named (1 = the first data row, the file's
+    line 2)."""
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
         raise MeasurementError(f"{path}: row {bad[0] + 1} (line {bad[0] + 2}): time is missing")
@@ -384,11 +391,10 @@ def _check_times(t, path):
         k = int(np.flatnonzero(~(steps > 0))[0] + 1)
         raise MeasurementError(f"{path}: row {k + 1} (line {k + 2}): t = {float(t[k])!r} s does not follow "
                                f"{float(t[k - 1])!r} s; times must increase")
-    # the median step (the step of most rows: the odd one out is the row named), within a
-    # thousandth of a step: far above the rounding of a file printed to 10 digits, far below a
-    # dropped or doubled sample (a lab file's jittered time base is on its even grid by now)
+    # the median step: the step of most rows (the odd one out is the row named)
     dt = float(np.median(steps))
-    uneven = np.flatnonzero(np.abs(steps - dt) > 1e-3 * dt)
+    tolerance = CSV_STEP_TOLERANCE if tolerance is None else tolerance
+    uneven = np.flatnonzero(np.abs(steps - dt) > tolerance * dt)
     if uneven.size:
         k = int(uneven[0] + 1)
         raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {float(t[k])!r} s "

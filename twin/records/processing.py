@@ -13,6 +13,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from ..lab_files import CLOCK_JITTER
 from .readers import Record, RecordError
 
 __all__ = ["BASELINES", "ReferenceMotion", "bandpass", "baseline_correct", "command_reference", "integrate",
@@ -264,7 +265,7 @@ def command_reference(t, stroke, *, name: str = "command") -> ReferenceMotion:
     Parameters
     ----------
     t : array_like, shape (n,)
-        Sample times [s], increasing, evenly spaced to 1e-3 of a step (the command's own
+        Sample times [s], increasing, evenly spaced to `twin.lab_files.CLOCK_JITTER` of a step (the command's own
         acquisition rate); the reference starts at 0 (``t - t[0]``), on the even grid
         ``arange(n) dt``, ``dt = (t[-1] - t[0]) / (n - 1)``.
     stroke : array_like, shape (n,)
@@ -291,7 +292,7 @@ def command_reference(t, stroke, *, name: str = "command") -> ReferenceMotion:
                               f"number [{unit}] (a command has no gaps)")
     steps = np.diff(times)
     typical = float(np.median(steps))  # the step of most samples: the odd one out is the one named
-    uneven = np.flatnonzero(~(np.abs(steps - typical) <= 1e-3 * typical))
+    uneven = np.flatnonzero(~(np.abs(steps - typical) <= CLOCK_JITTER * typical))
     if not typical > 0 or uneven.size:
         k = int(uneven[0]) + 1 if uneven.size else 1
         raise RecordError(f"command {name!r}: t must increase in even steps; sample {k} at t = {float(times[k])!r} s "
