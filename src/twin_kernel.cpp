@@ -854,29 +854,33 @@ class Kernel {
   class BodyRows {
    public:
     BodyRows(Kernel &k, const std::optional<Mat2> &inertias, std::int64_t body, size_t n)
-        : model_(k.rigid_ ? k.free_model_ : k.model_), rows_(inertias) {
+        : target_(k.rigid_ ? k.free_model_ : k.model_), rows_(inertias) {
       if (!rows_) return;
       if (rows_->shape(0) != n || rows_->shape(1) != 10)
         throw std::invalid_argument("inertias: expected (" + std::to_string(n) + ", 10) (Pinocchio's dynamic parameters)");
       if (body < (k.rigid_ ? 2 : 1) || body >= static_cast<std::int64_t>(k.model_.njoints))
         throw std::invalid_argument("body: joint " + std::to_string(body) + " is not a moving joint of the model");
       body_ = static_cast<pinocchio::JointIndex>(k.rigid_ ? body - 1 : body);
-      saved_ = model_.inertias[body_];
+      if (body_ >= static_cast<pinocchio::JointIndex>(target_.njoints) ||
+          target_.names[body_] != k.model_.names[static_cast<pinocchio::JointIndex>(body)])
+        throw std::invalid_argument("body: joint " + std::to_string(body) + " is not the free chain's joint " +
+                                    std::to_string(body_));
+      saved_ = target_.inertias[body_];
     }
     BodyRows(const BodyRows &) = delete;
     BodyRows &operator=(const BodyRows &) = delete;
     ~BodyRows() {
-      if (rows_) model_.inertias[body_] = saved_;
+      if (rows_) target_.inertias[body_] = saved_;
     }
     void set(size_t r) const {
       if (!rows_) return;
       Eigen::Matrix<double, 10, 1> v;
       for (int i = 0; i < 10; ++i) v[i] = (*rows_)(r, i);
-      model_.inertias[body_] = pinocchio::Inertia::FromDynamicParameters(v);
+      target_.inertias[body_] = pinocchio::Inertia::FromDynamicParameters(v);
     }
 
    private:
-    pinocchio::Model &model_;  // the model whose body the rows set: the free chain's on a rigid foundation
+    pinocchio::Model &target_;  // the model whose body the rows set: the free chain's on a rigid foundation
     const std::optional<Mat2> &rows_;
     pinocchio::JointIndex body_ = 0;
     pinocchio::Inertia saved_;

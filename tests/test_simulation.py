@@ -133,9 +133,9 @@ def test_initial_offsets_are_applied(eucentre):
 
 @pytest.mark.parametrize("kwargs, message", [
     (dict(drive="hydraulic"), r"drive = 'hydraulic': expected one of \('force', 'stroke', 'servo'\)"),
-    (dict(rtol=0.0), r"rtol = 0.0: must be a number in \[2.22e-14, 1\)"),
-    (dict(rtol=1.5), r"rtol = 1.5: must be a number in \[2.22e-14, 1\)"),
-    (dict(rtol=1e-300), r"rtol = 1e-300: must be a number in \[2.22e-14, 1\) \(100 x the double's epsilon"),
+    (dict(rtol=0.0), r"rtol = 0.0: must be a number in \[1e-13, 1\)"),
+    (dict(rtol=1.5), r"rtol = 1.5: must be a number in \[1e-13, 1\)"),
+    (dict(rtol=1e-300), r"rtol = 1e-300: must be a number in \[1e-13, 1\) \(below, the integrator"),
     (dict(t_end=-1.0), r"t_end = -1.0: must be a finite number > 0"),
     (dict(t_end=1e-3), r"t_end = 0.001 s: shorter than the record's step dt = 0.01 s"),
     (dict(t_end=1e9), r"t_end = 1000000000.0 s: more than 3600 s past the record's end \(0.1 s\)"),

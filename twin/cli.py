@@ -149,7 +149,7 @@ def _check(args) -> int:
                                               ("floor_acceleration", args.floor_acceleration_limit)) if value is not None}
     if limits and args.specimen is None:
         raise ValueError("--drift-limit and --floor-acceleration-limit need --specimen")
-    # mounted once here so that what this facility cannot carry (a pier gravity topples) names the file
+    # mounted here first so that what this facility cannot carry (a pier gravity topples) names the file
     specimen = None if args.specimen is None else _with_specimen(facility, args.specimen).structure
     planned = plan(facility, record, payload=payload, scale=args.scale, drive=args.drive, specimen=specimen,
                    specimen_limits=limits, find_max_scale=not args.no_search)

@@ -41,8 +41,8 @@ import numpy as np
 
 from .errors import MeasurementError
 
-__all__ = ["LAB_SUFFIXES", "RATE_NAMES", "START_NAMES", "STEP_NAMES", "TIME_NAMES", "Recording", "Signal", "Waveform",
-           "csv_recording", "read_lab_file"]
+__all__ = ["CLOCK_JITTER", "LAB_SUFFIXES", "RATE_NAMES", "START_NAMES", "STEP_NAMES", "TIME_NAMES", "Recording",
+           "Signal", "Waveform", "csv_recording", "read_lab_file", "stamp_jitter"]
 
 # suffixes read as a lab file (anything else: the twin's CSV reader, unless a map is given)
 LAB_SUFFIXES = (".tdms", ".h5", ".hdf5", ".hdf", ".mat")
@@ -52,9 +52,10 @@ STEP_NAMES = ("dt", "increment", "sample_interval", "sampling_interval", "StepSi
 RATE_NAMES = ("fs", "sampling_rate", "sample_rate", "sampling_frequency")  # [Hz]
 START_NAMES = ("t0", "start_offset", "time_offset")  # [s]
 CLOCK_JITTER = 0.01
-"""How far a step of a lab file's time base may depart from its mean [-, of a step]: above a
-data-acquisition host's jitter in stamping evenly clocked samples (0.15 % on the LNEC ST1D's
-dSPACE recordings), far below a dropped or doubled sample (100 %)."""
+"""How far the stamps of a lab file's time base may depart from the even grid of their mean step
+[-, of a step]: above a data-acquisition host's jitter in stamping evenly clocked samples (0.15 %
+on the LNEC ST1D's dSPACE recordings), far below a dropped or doubled sample or a clock that
+changes its rate (`stamp_jitter`)."""
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _UNIT_ATTRIBUTES = ("unit", "units", "unit_string")
 
@@ -108,6 +109,14 @@ class Recording:
         have = [s.name for s in self.signals]
         raise MeasurementError(f"{self.source}: {what}: the {self.layout} file has no such signal; it "
                                f"has {have}")
+
+
+def stamp_jitter(t) -> tuple:
+    """``(dt, departure)`` of increasing times ``t`` (n,) [s]: their mean step and how far they
+    depart from its even grid ``t[0] + k dt`` (the largest, [s])."""
+    t = np.asarray(t, dtype=float)
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    return float(dt), float(np.abs(t - (t[0] + dt * np.arange(t.size))).max())
 
 
 def read_lab_file(path, run: str | None = None) -> Recording:

@@ -359,7 +359,8 @@ def _read_mapped(path, map) -> Measurements:
     for lab, entry in channel_map.channels.items():
         if not np.any(np.isfinite(mapped.channels[entry.channel])):
             raise MeasurementError(f"{path}: channel {lab!r} ({entry.channel}) has no values (every sample a gap)")
-    _check_times(mapped.t, path, CLOCK_JITTER if path.suffix.lower() in LAB_SUFFIXES else CSV_STEP_TOLERANCE)
+    # a lab file's stamps are within CLOCK_JITTER of their grid (`channel_maps`): a step within twice that
+    _check_times(mapped.t, path, 2 * CLOCK_JITTER if path.suffix.lower() in LAB_SUFFIXES else CSV_STEP_TOLERANCE)
     return Measurements(mapped.t, mapped.channels, mapped.units, source=str(path), notes=mapped.notes)
 
 

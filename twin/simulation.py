@@ -37,10 +37,10 @@ __all__ = ["DEFAULT_ATOL_SCALE", "MAX_FREE_DECAY", "MIN_RTOL", "result_of_run", 
 # Default absolute tolerances per unit of rtol of a four-coordinate facility (dQ1..dQ4, Q1'..Q4'),
 # as `twin.kernels.StateLayout.default_atol_scale` gives them for any facility.
 DEFAULT_ATOL_SCALE = kernels.StateLayout(4).default_atol_scale()
-# The tightest relative tolerance accepted [-]: 100 x the double's epsilon, below which the
-# integrator's error estimate is rounding (scipy's solve_ivp raises a tighter one to it); a
-# tighter one ends in "step size too small" or costs ~5x a decade for nothing.
-MIN_RTOL = 100 * float(np.finfo(float).eps)
+# The tightest relative tolerance accepted [-]: 1e-13, some 450 x the double's epsilon (scipy's
+# solve_ivp raises anything below 100 x to that), below which the integrator's error estimate is
+# rounding; a tighter one ends in "step size too small" or costs ~5x a decade for nothing.
+MIN_RTOL = 1e-13
 # The longest run past the record's end accepted [s]: an hour of free decay, a thousand times the
 # soil's slowest periods (1e9 s asked for 745 GiB of output times).
 MAX_FREE_DECAY = 3600.0
@@ -98,8 +98,8 @@ def simulate(facility, record: Record | None = None, drive: str = DEFAULT_DRIVE,
     """
     if isinstance(rtol, (bool, np.bool_)) or not isinstance(rtol, (int, float, np.floating)) \
             or not (math.isfinite(rtol) and MIN_RTOL <= rtol < 1):
-        raise ValueError(f"rtol = {rtol!r}: must be a number in [{MIN_RTOL:.3g}, 1) (100 x the double's epsilon "
-                         "at least)")
+        raise ValueError(f"rtol = {rtol!r}: must be a number in [{MIN_RTOL!r}, 1) (below, the integrator's "
+                         "error estimate is rounding)")
     rtol = float(rtol)
     if kernel not in kernels.KERNELS:
         raise ValueError(f"kernel = {kernel!r}: expected one of {tuple(kernels.KERNELS)}")

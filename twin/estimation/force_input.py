@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..drive import Drive
-from ..lab_files import CLOCK_JITTER
+from ..lab_files import CLOCK_JITTER, stamp_jitter
 from ..measurements import Measurements
 
 __all__ = ["FORCE_CHANNEL", "FORCE_UPSAMPLING", "INPUTS", "ForceInput", "force_input", "measured_force_drive"]
@@ -39,7 +39,7 @@ def force_input(measurements: Measurements) -> ForceInput:
     bad = ~np.isfinite(values)
     if bad.any():
         first = int(np.argmax(bad))
-        raise ValueError(f"input = {FORCE_CHANNEL!r}:{of} channel {FORCE_CHANNEL!r} has a gap at t = "
+        raise ValueError(f"input = {FORCE_CHANNEL!r}: channel {FORCE_CHANNEL!r}{of} has a gap at t = "
                          f"{float(measurements.t[first]):.6g} s (sample {first}; {int(bad.sum())} missing in all); "
                          "the input is not interpolated across gaps: fill the channel or use input='drive'")
     return ForceInput(np.asarray(measurements.t, dtype=float), values)
@@ -61,8 +61,8 @@ def measured_force_drive(t, force, *, reference, upsampling: int = 1) -> Drive:
     if not np.all(np.isfinite(command)):
         first = int(np.argmax(~np.isfinite(command)))
         raise ValueError(f"measured_force_drive: channel {FORCE_CHANNEL!r} has a gap at t = {t[first]:.6g} s")
-    dt = (t[-1] - t[0]) / (t.size - 1)
-    if not (dt > 0 and np.all(np.abs(np.diff(t) - dt) <= CLOCK_JITTER * dt)):
+    dt, jitter = stamp_jitter(t)
+    if not (dt > 0 and np.all(np.diff(t) > 0) and jitter <= CLOCK_JITTER * dt):
         raise ValueError("measured_force_drive: the force's samples must be evenly spaced")
     t = t[0] + dt * np.arange(t.size)  # a host's jittered stamps: the samples' own even clock
     if int(upsampling) > 1:

@@ -41,7 +41,7 @@ def measurement_noise(measurements: Measurements, order: int = 4) -> dict:
         if d.size < 10:
             where = f"{measurements.source}: " if measurements.source else ""
             raise ValueError(f"measurement_noise: {where}channel {name!r} has too few samples without gaps "
-                             f"({d.size + order} of the {order + 10} its noise needs)")
+                             f"({d.size} differences of order {order} without a gap, of the 10 its noise needs)")
         sigma = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / scale
         out[name] = max(sigma, 1e-12 * max(float(np.nanmax(np.abs(v))), 1e-300))
     return out
