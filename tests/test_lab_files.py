@@ -424,6 +424,12 @@ def test_a_hosts_jittered_time_stamps_are_kept_and_said(run, tmp_path):
     n = min(stamped.frequency.size, even.frequency.size)  # the mean step is not quite dt: a line may leave the band
     np.testing.assert_allclose(stamped.frequency[:n], even.frequency[:n], rtol=1e-3)
     np.testing.assert_allclose(stamped.response[:n], even.response[:n], rtol=1e-9)  # the same samples, one grid
+    # a clock that changes its rate halfway: each step within 1 % of the mean, the stamps ~9 % of a step off its grid
+    drifting = np.cumsum(np.r_[0.0, np.where(np.arange(result.t.size - 1) < result.t.size // 2, 1.0, 1.009) * dt])
+    scipy.io.savemat(path, {"exp_01": controldesk(drifting, stored, struct_array=True)})
+    with pytest.raises(MeasurementError, match=r"time base 'Time' is not evenly spaced: sample \d+ at .* off the even "
+                                               r"grid of its mean step"):
+        twin.read_measurements(path, map=_map())
     assert 2e-2 > CLOCK_JITTER
     jittered[40] += 2e-2 * dt
     scipy.io.savemat(path, {"exp_01": controldesk(jittered, stored, struct_array=True)})
