@@ -552,6 +552,7 @@ def options(tmp_path, short_record, measured):
         "rtol below the double's precision": (run + ["--rtol", "1e-300"], ("--rtol", "1e-300")),  # was exit 3
         "map without command": (run + ["--map", a_file], ("--map", "--command")),
         "skip without compare": (run + ["--skip", "1"], ("--skip", "--compare")),
+        "skip 0 without compare": (run + ["--skip", "0"], ("--skip", "--compare")),  # the default's value, given
         "unknown drive": (run + ["--drive", "hydraulic"], ("--drive", "'hydraulic'")),
         "unknown kernel": (run + ["--kernel", "gpu"], ("--kernel", "'gpu'")),
         "facility file missing": (run + ["--facility", tmp_path / "nowhere.toml"], ("nowhere.toml",)),
@@ -590,6 +591,8 @@ def options(tmp_path, short_record, measured):
         "frf 1e11 points": (["frf", "--points", "100000000000"], ("--points", "100000000000")),  # was a MemoryError
         "frf map without measured": (["frf", "--map", a_file, "--points", "3"], ("--map", "--measured")),
         "frf output with measured": (["frf", "--measured", measured, "--output", "Q1"], ("--output", "--measured")),
+        "frf default output named with measured": (["frf", "--measured", measured, "--output", "table_acceleration"],
+                                                   ("--output", "--measured")),
         "estimate unknown parameter": (est + ["--parameters", "horizontal_stifness"], ("'horizontal_stifness'",)),
         "estimate no parameter": (est + ["--parameters", ","], ("--parameters",)),
         "estimate a parameter twice": (est + ["--parameters", "horizontal_stiffness,horizontal_stiffness"],

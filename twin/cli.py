@@ -79,7 +79,7 @@ def load_record(path):
 
 def _simulate(args) -> int:
     _check_folder(args.out, "--out")
-    if args.skip != default_of(compare_with_measurements, "skip") and not args.compare:
+    if args.skip is not None and not args.compare:
         raise ValueError(f"--skip {args.skip:g} needs --compare (the seconds the comparison leaves out)")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
     measured = None
@@ -107,7 +107,8 @@ def _simulate(args) -> int:
     if args.compare:
         import json
 
-        comparison = compare_with_measurements(result, measured, skip=args.skip)
+        skip = default_of(compare_with_measurements, "skip") if args.skip is None else args.skip
+        comparison = compare_with_measurements(result, measured, skip=skip)
         extra["comparison.json"] = lambda f: json.dump(comparison.summary(), f, indent=2, allow_nan=False)
     written = result.save(out, format=args.format, record=None if measured is not None else record,
                           settings={"baseline": args.baseline, "t_end": args.t_end, "record_file": args.record,
@@ -202,14 +203,14 @@ def _frf(args) -> int:
         raise ValueError(f"--f-min {args.f_min:g} --f-max {args.f_max:g} --points {args.points}: "
                          "need 0 < f-min < f-max [Hz] and at least 2 points")
     if args.measured is not None:
-        if args.output != DEFAULT_FRF_OUTPUT:
+        if args.output is not None:
             raise ValueError(f"--output {args.output} with --measured: the measured FRF is Q4 per reference_stroke "
                              "(give one of the two)")
         return _frf_measured(args, facility)
     if args.map is not None:
         raise ValueError(f"--map {args.map} needs --measured FILE (the measured file the map reads)")
     f = np.geomspace(args.f_min, args.f_max, args.points)
-    response = frequency_response(facility, f, [args.output], drive=args.drive)
+    response = frequency_response(facility, f, [args.output or DEFAULT_FRF_OUTPUT], drive=args.drive)
     title = f"{facility.name}: {response.outputs[0]} per reference acceleration, drive {args.drive}"
     print(format_frequency_response(response, title=title))
     if args.plots:
@@ -539,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "(NRMSE, peak error; Q4 also the tracking error missed); prints them and writes "
                           "OUT/comparison.json")
     _map_option(run)
-    run.add_argument("--skip", type=_number(include_low=True), default=default_of(compare_with_measurements, "skip"),
+    run.add_argument("--skip", type=_number(include_low=True), default=None,
                      help="with --compare: seconds left out at the start (default "
                           f"{default_of(compare_with_measurements, 'skip'):g})")
     run.add_argument("--out", default="twin-results", help="output folder")
@@ -588,7 +589,7 @@ def build_parser() -> argparse.ArgumentParser:
     _facility_argument(frf)
     _specimen_option(frf)
     frf.add_argument("--drive", choices=DRIVES, default=DEFAULT_DRIVE, help=f"the drive (default {DEFAULT_DRIVE})")
-    frf.add_argument("--output", default=DEFAULT_FRF_OUTPUT,
+    frf.add_argument("--output", default=None,
                      help="the response: table_acceleration (default), stroke, or a channel name "
                           "(Q1, B_acc_x, valve_command ...)")
     frf.add_argument("--f-min", type=POSITIVE, default=0.5, help="lowest frequency [Hz] (default 0.5)")
