@@ -73,7 +73,7 @@ def test_equilibria_with_the_payload_mass(input):
     soil = {"vertical_stiffness": 0.8, "stiffness_tilt": 0.4}
     for mass in f.payload.mass * np.array([0.6, 1.3]):
         values, masses = e.parameter_values(np.array([[0.8, 0.4, mass]]))
-        offsets = e.equilibrium_map.offsets(values, None, masses)
+        offsets = e.equilibrium_map.offsets(values, masses=masses)
         if input == "drive":
             exact = twin.static_equilibrium(with_payload_mass(soil_variant(f, soil), float(mass))) - q_eq
             np.testing.assert_allclose(offsets[0], exact, rtol=0, atol=1e-10)

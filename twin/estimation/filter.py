@@ -378,7 +378,7 @@ class Estimator:
         values, masses = self.parameter_values(X[:, self._th])
         K, C = self.soil.sums(values)
         inertias = None if masses is None else self.payload.inertias(masses)
-        offsets = self.equilibrium_map.offsets(values, K, masses, inertias)
+        offsets = self.equilibrium_map.offsets(values, K=K, masses=masses, inertias=inertias)
         z = np.zeros((X.shape[0], self.layout.size))
         z[:, :2 * nv] = X[:, :2 * nv]
         z[:, :nv] += offsets

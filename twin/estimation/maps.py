@@ -168,7 +168,7 @@ class EquilibriumMap:
         self.G = np.array([((f[1:] - f[0]).T / steps) for f in forces])  # (5, nv, nv)
         self.M0, self.dM = M0[0], dM[0]
 
-    def offsets(self, values, K=None, masses=None, inertias=None):
+    def offsets(self, values, *, K=None, masses=None, inertias=None):
         """The offsets (N x nv) for soil ``values`` (N x 6) from the nominal's; ``K``: their spring
         sums (N x 10) when already known; ``masses`` (N,): the payload's [kg] (needs the map's
         ``payload``; None: the nominal), ``inertias`` their `PayloadMap.inertias` when known."""

@@ -178,7 +178,7 @@ def assemble(est: Estimator, data: Measurements, names, states: StateHistory, fa
         final = dict(zip(est.names, theta[0].tolist()))
         errors = dict(zip(est.names, sd[0, est._th].tolist()))
     values, masses = est.parameter_values(np.array([[final[n] for n in est.names]]))
-    equilibrium = est.q_eq + est.equilibrium_map.offsets(values, None, masses)[0]
+    equilibrium = est.q_eq + est.equilibrium_map.offsets(values, masses=masses)[0]
     # absolute Q: the dynamic part (the filter's deviation from each point's own equilibrium) on
     # the equilibrium of the estimated parameters, so that Result.channels' Q1..Q4 are the
     # filter's own dynamic estimates
