@@ -277,6 +277,8 @@ SERVOS = {
                                                            'source = "', 'servo.leakage = 3\n[other]\ns = "')),
                                 ("unknown field", "'other'")),
     "typo at the top": (dict(text=EUCENTRE.replace('name = "', 'nme = "', 1)), ("'nme'",)),
+    "servo source a number": (dict(text=re.sub(r'(unit = "m\^3/\(s Pa\)"\n)source = "[^\n]*"', r'\1source = 3',
+                                               EUCENTRE, count=1)), ("servo.leakage.source", "3", "string")),
     "typo in actuator": (dict(text=EUCENTRE.replace("[actuator.oil_column_damping]", "[actuator.oil_colum_damping]")),
                          ("actuator.oil_colum_damping",)),
     "typo in limits": (dict(text=EUCENTRE.replace("[limits.velocity]", "[limits.velocty]")), ("limits.velocty",)),

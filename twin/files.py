@@ -14,7 +14,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["package_version", "read_toml", "tomllib", "write_atomic", "write_together"]
+__all__ = ["QUANTITY_KEYS", "check_keys", "check_source", "package_version", "read_toml", "tomllib", "write_atomic",
+           "write_together"]
 
 
 def package_version() -> str:
@@ -41,6 +42,27 @@ def read_toml(path, what: str) -> dict:
         raise FacilityError(f"{path}: malformed TOML ({err})") from None
     except UnicodeDecodeError as err:
         raise FacilityError(f"{path}: not a UTF-8 text file (byte {err.start}), so not TOML") from None
+
+
+QUANTITY_KEYS = ("value", "unit", "source")
+"""The keys of a quantity's table in a facility or specimen file."""
+
+
+def check_keys(node, allowed, where, path):
+    """A table ``node`` of the file ``path`` has only the keys ``allowed``; the unknown ones are
+    named with their dotted prefix ``where`` (``"servo.flow_gain."``)."""
+    unknown = sorted(set(node) - set(allowed)) if isinstance(node, dict) else []
+    if unknown:
+        raise FacilityError(f"{path}: unknown field(s) {', '.join(repr(f'{where}{k}') for k in unknown)} "
+                            f"(expected some of {sorted(allowed)})")
+
+
+def check_source(table, field, path):
+    """A table's optional ``source`` (where its numbers come from) is text."""
+    source = table.get("source") if isinstance(table, dict) else None
+    if source is not None and not isinstance(source, str):
+        raise FacilityError(f"{path}: field '{field}.source' = {source!r} must be a string (where the numbers "
+                            "come from)")
 
 
 def write_atomic(path, write, *, binary: bool = False) -> Path:

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 from ..coordinates import FOUNDATIONS
-from ..files import read_toml
+from ..files import QUANTITY_KEYS, check_keys, check_source, read_toml
 from ..force_elements import ElementSet
 from ..specimens import specimen_from_table
 from ..servo.hydraulics import COMMAND_UNITS, GAIN_FIELDS, SERVO_UNITS, Servo, servo_units
@@ -119,7 +119,8 @@ def _servo_quantity(config, name, path):
         return None
     if not isinstance(node, dict) or "value" not in node:
         raise FacilityError(f"{path}: field '{dotted}' must be a table with 'value' (and 'unit', 'source')")
-    _check_keys(node, ("value", "unit", "source"), f"{dotted}.", path)
+    check_keys(node, QUANTITY_KEYS, f"{dotted}.", path)
+    check_source(node, dotted, path)
     accepted = {unit_of(servo_units(c)[name]).dimension: c for c in COMMAND_UNITS}
     given = node.get("unit")
     found = unit_of(given) if isinstance(given, str) else None
@@ -175,19 +176,12 @@ _KEYS = {"": {"name", "urdf", "foundation", "table", "gravity", "actuator", "soi
          "limits": set(Limits.__dataclass_fields__), "servo": set(SERVO_UNITS)}
 
 
-def _check_keys(node, allowed, where, path):
-    unknown = sorted(set(node) - set(allowed)) if isinstance(node, dict) else []
-    if unknown:
-        raise FacilityError(f"{path}: unknown field(s) {', '.join(repr(f'{where}{k}') for k in unknown)} "
-                            f"(expected some of {sorted(allowed)})")
-
-
 def _check_schema(config, path):
     for section, allowed in _KEYS.items():
         node = config if not section else config.get(section, {})
         if not isinstance(node, dict):
             raise FacilityError(f"{path}: field '{section}' = {node!r} must be a table ([{section}])")
-        _check_keys(node, allowed, f"{section}." if section else "", path)
+        check_keys(node, allowed, f"{section}." if section else "", path)
 
 
 def _quantity(config, dotted, path, required=True):
@@ -197,7 +191,8 @@ def _quantity(config, dotted, path, required=True):
         return None
     if not isinstance(node, dict) or "value" not in node:
         raise FacilityError(f"{path}: field '{dotted}' must be a table with 'value' (and 'unit', 'source')")
-    _check_keys(node, ("value", "unit", "source"), f"{dotted}.", path)
+    check_keys(node, QUANTITY_KEYS, f"{dotted}.", path)
+    check_source(node, dotted, path)
     if node.get("unit") != QUANTITY_UNITS[dotted]:
         raise FacilityError(f"{path}: field '{dotted}.unit' = {node.get('unit')!r}: expected "
                             f"{QUANTITY_UNITS[dotted]!r} (the file holds SI values)")
@@ -218,7 +213,7 @@ def _element_groups(config, kind, coefficient, path) -> ElementSet:
         where = f"soil.{kind}[{g}]"
         if not isinstance(group, dict):
             raise FacilityError(f"{path}: field '{where}' = {group!r} must be a table ([[soil.{kind}]])")
-        _check_keys(group, ("source", "x", "y", "angle_deg", coefficient), f"{where}.", path)
+        check_keys(group, ("source", "x", "y", "angle_deg", coefficient), f"{where}.", path)
         columns = []
         for key in ("x", "y", "angle_deg", coefficient):
             values = group.get(key)
@@ -248,7 +243,7 @@ def _sensors(config, path) -> dict:
         raise FacilityError(f"{path}: field 'sensors' = {table!r} must be a table of sensors ([sensors.NAME])")
     sensors = {}
     for name, spec in table.items():
-        _check_keys(spec, ("label", "x", "y", "source"), f"sensors.{name}.", path)
+        check_keys(spec, ("label", "x", "y", "source"), f"sensors.{name}.", path)
         x, y = spec.get("x") if isinstance(spec, dict) else None, spec.get("y") if isinstance(spec, dict) else None
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (x, y)):
             raise FacilityError(f"{path}: sensor '{name}' needs finite numbers x and y, got x={x!r}, y={y!r}")

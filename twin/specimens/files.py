@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import FacilityError
-from ..files import read_toml
+from ..files import QUANTITY_KEYS, check_keys, check_source, read_toml
 from ..force_elements import BoucWen
 from .types import Cantilever, ShearFrame
 
@@ -48,7 +48,7 @@ def specimen_from_table(table: dict, where: str):
     if unknown:
         raise FacilityError(f"{where}: unknown field(s) {', '.join(f'specimen.{k}' for k in unknown)} "
                             f"(expected some of {sorted(allowed)})")
-    _check_source(table, "specimen", where)
+    check_source(table, "specimen", where)
     values = {name: _specimen_quantity(table, name, unit, where, required=name not in optional)
               for name, unit in units.items()}
     law = table.get("hysteresis")
@@ -61,7 +61,7 @@ def specimen_from_table(table: dict, where: str):
         if unknown:
             raise FacilityError(f"{where}: unknown field(s) {', '.join(f'specimen.hysteresis.{k}' for k in unknown)} "
                                 f"(expected some of {sorted(law_units)})")
-        _check_source(law, "specimen.hysteresis", where)
+        check_source(law, "specimen.hysteresis", where)
         numbers = {name: _specimen_quantity(law, name, unit, where, prefix="specimen.hysteresis")
                    for name, unit in law_units.items() if name in law or name != "A"}
         try:
@@ -104,18 +104,6 @@ def _law_units(length) -> dict:
     return {"alpha": "-", "n": "-", "beta": f"1/{length}^n", "gamma": f"1/{length}^n", "A": "-"}
 
 
-# the keys of a quantity's table ({value, unit, source})
-_QUANTITY_KEYS = ("value", "unit", "source")
-
-
-def _check_source(table, field, where):
-    """A table's optional ``source`` must be text (where its numbers come from)."""
-    source = table.get("source")
-    if source is not None and not isinstance(source, str):
-        raise FacilityError(f"{where}: field '{field}.source' = {source!r} must be a string (where the numbers "
-                            "come from)")
-
-
 def _field_message(err, prefix) -> str:
     """A specimen type's or `BoucWen`'s ``"<Type>: name = value ..."`` as the file's table:
     ``"[<prefix>] name = value ..."``."""
@@ -130,11 +118,8 @@ def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=
         return None
     if not isinstance(node, dict) or "value" not in node:
         raise FacilityError(f"{where}: field '{prefix}.{name}' must be a table with 'value' and 'unit'")
-    unknown = sorted(set(node) - set(_QUANTITY_KEYS))
-    if unknown:
-        raise FacilityError(f"{where}: unknown field(s) {', '.join(repr(f'{prefix}.{name}.{k}') for k in unknown)} "
-                            f"(expected some of {sorted(_QUANTITY_KEYS)})")
-    _check_source(node, f"{prefix}.{name}", where)
+    check_keys(node, QUANTITY_KEYS, f"{prefix}.{name}.", where)
+    check_source(node, f"{prefix}.{name}", where)
     if node.get("unit") != unit:
         raise FacilityError(f"{where}: field '{prefix}.{name}.unit' = {node.get('unit')!r}: expected {unit!r}")
     return node["value"]
