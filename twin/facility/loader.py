@@ -114,13 +114,9 @@ def _servo_quantity(config, name, path):
     dimension is the field's with a normalised ("1") or a volt ("V") command
     (`twin.servo.servo_units`); None when absent."""
     dotted = f"servo.{name}"
-    node = _lookup(config, dotted, path, required=False)
+    node = _quantity_table(config, dotted, path, required=False)
     if node is None:
         return None
-    if not isinstance(node, dict) or "value" not in node:
-        raise FacilityError(f"{path}: field '{dotted}' must be a table with 'value' (and 'unit', 'source')")
-    check_keys(node, QUANTITY_KEYS, f"{dotted}.", path)
-    check_source(node, dotted, path)
     accepted = {unit_of(servo_units(c)[name]).dimension: c for c in COMMAND_UNITS}
     given = node.get("unit")
     found = unit_of(given) if isinstance(given, str) else None
@@ -128,12 +124,7 @@ def _servo_quantity(config, name, path):
         examples = sorted({servo_units(c)[name] for c in COMMAND_UNITS})
         raise FacilityError(f"{path}: field '{dotted}.unit' = {given!r}: expected a unit of "
                             f"{' or '.join(repr(e) for e in examples)} (e.g. V/cm, V/mm for a displacement gain in volts)")
-    value = node["value"]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise FacilityError(f"{path}: field '{dotted}.value' = {value!r} must be a finite number")
-    if value < 0:
-        raise FacilityError(f"{path}: field '{dotted}.value' = {value!r} is negative; it must be >= 0")
-    return float(value) * found.factor, accepted[found.dimension]
+    return _quantity_value(node, dotted, path) * found.factor, accepted[found.dimension]
 
 
 def _specimen(config, path):
@@ -186,6 +177,18 @@ def _check_schema(config, path):
 
 def _quantity(config, dotted, path, required=True):
     """A ``{value, unit, source}`` table; the value must be a finite number >= 0 in `QUANTITY_UNITS`."""
+    node = _quantity_table(config, dotted, path, required)
+    if node is None:
+        return None
+    if node.get("unit") != QUANTITY_UNITS[dotted]:
+        raise FacilityError(f"{path}: field '{dotted}.unit' = {node.get('unit')!r}: expected "
+                            f"{QUANTITY_UNITS[dotted]!r} (the file holds SI values)")
+    return _quantity_value(node, dotted, path)
+
+
+def _quantity_table(config, dotted, path, required):
+    """The ``{value, unit, source}`` table at ``dotted``, its keys and source checked (None when
+    absent and not ``required``)."""
     node = _lookup(config, dotted, path, required)
     if node is None:
         return None
@@ -193,9 +196,11 @@ def _quantity(config, dotted, path, required=True):
         raise FacilityError(f"{path}: field '{dotted}' must be a table with 'value' (and 'unit', 'source')")
     check_keys(node, QUANTITY_KEYS, f"{dotted}.", path)
     check_source(node, dotted, path)
-    if node.get("unit") != QUANTITY_UNITS[dotted]:
-        raise FacilityError(f"{path}: field '{dotted}.unit' = {node.get('unit')!r}: expected "
-                            f"{QUANTITY_UNITS[dotted]!r} (the file holds SI values)")
+    return node
+
+
+def _quantity_value(node, dotted, path) -> float:
+    """A quantity table's value: a finite number >= 0, in its file's unit."""
     value = node["value"]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise FacilityError(f"{path}: field '{dotted}.value' = {value!r} must be a finite number")
