@@ -212,7 +212,11 @@ ServoRates servo_rates(const Servo &n, double stroke, double stroke_rate, double
   }
   const bool linear = n.Kq > 0.0;  // a linear valve: no stop, flows whatever the pressures
   const double opening = (linear || (-1.0 <= x && x <= 1.0)) ? x : (x > 1.0 ? 1.0 : -1.0);
-  double qa = n.Kq * x, qb = -n.Kq * x;
+  double qa, qb;
+  if (linear) {
+    qa = n.Kq * x;
+    qb = -n.Kq * x;
+  }
   if (opening >= 0.0) {
     if (!linear) {
       qa = n.Kv * opening * orifice(n.Ps - pa, n.pt2);
