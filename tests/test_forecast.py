@@ -77,7 +77,7 @@ def test_the_demand_histories_peak_at_the_limit_checks_demands(truth):
         if check.name in ("valve_command", "chamber_pressure"):
             # the check's peak is over every controller tick: a crest of the oil column's
             # 11 Hz falls up to (pi 11 / 200)^2 / 2 = 1.5 % between the 200 Hz samples
-            assert peak <= check.demand <= peak * 1.02
+            assert peak <= check.demand <= peak * 1.015
         else:
             assert peak == check.demand
 
@@ -98,9 +98,9 @@ def test_the_band_holds_direct_runs_at_the_mean_plus_minus_sigma(eucentre, short
         slack = 2e-3 * lf.capacity
         for checks in runs:
             assert low - slack <= checks[i].demand <= high + slack, lf.name
-    # the mass moves the force (+-8.6 % of mass: +-3 % of force), hardly the stroke
+    # the mass moves the force (+-8.6 % of mass: +-3 % of force, a band ~6 % wide), hardly the stroke
     force, stroke = forecast.limit("actuator_force"), forecast.limit("stroke")
-    assert (force.band[1] - force.band[0]) / force.peak > 0.03 > 10 * (stroke.band[1] - stroke.band[0]) / stroke.peak
+    assert (force.band[1] - force.band[0]) / force.peak > 0.05 > 10 * (stroke.band[1] - stroke.band[0]) / stroke.peak
 
 
 def test_the_soil_share_of_the_band_holds_direct_runs_at_the_mean_plus_minus_sigma(eucentre, short_ramp, look):
