@@ -100,7 +100,8 @@ def test_the_band_holds_direct_runs_at_the_mean_plus_minus_sigma(eucentre, short
             assert low - slack <= checks[i].demand <= high + slack, lf.name
     # the mass moves the force (+-8.6 % of mass: +-3 % of force, a band ~6 % wide), hardly the stroke
     force, stroke = forecast.limit("actuator_force"), forecast.limit("stroke")
-    assert (force.band[1] - force.band[0]) / force.peak > 0.05 > 10 * (stroke.band[1] - stroke.band[0]) / stroke.peak
+    assert (force.band[1] - force.band[0]) / force.peak > 0.05
+    assert 10 * (stroke.band[1] - stroke.band[0]) / stroke.peak < 0.03
 
 
 def test_the_soil_share_of_the_band_holds_direct_runs_at_the_mean_plus_minus_sigma(eucentre, short_ramp, look):
