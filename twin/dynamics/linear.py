@@ -258,8 +258,8 @@ def acceleration_jacobian(facility, q, qd, actuator_force: float = 0.0, *,
     tau = np.concatenate([f_body, [wrench[2]], joint_forces[SLIDE_INDEX:]])
     tau[SLIDE_INDEX] += slide_force(actuator_force, q[SLIDE_INDEX], qd[SLIDE_INDEX], k4, d4)
 
-    a = pin.aba(model, data, q_pin, v, tau).copy()
     ddq_dq, ddq_dv, minv = (np.array(m) for m in pin.computeABADerivatives(model, data, q_pin, v, tau))
+    a = data.ddq.copy()  # the derivatives' pass runs ABA itself (bitwise pin.aba's)
     minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle only
 
     T = np.eye(nv)  # tangent step (body frame) and body velocity per world-frame dQ, dQ'
@@ -307,8 +307,8 @@ def _held_jacobian(facility, q, qd, actuator_force, oil_column) -> AccelerationJ
     joint_forces = np.array(elements.generalized_forces(q.tolist(), qd.tolist(), elements.settled(q.tolist())))
     tau = joint_forces[n:].copy()
     tau[0] += slide_force(actuator_force, q[n], qd[n], k4, d4)
-    a = pin.aba(model, data, q[n:], qd[n:], tau).copy()
     ddq_dq, ddq_dv, minv = (np.array(m) for m in pin.computeABADerivatives(model, data, q[n:], qd[n:], tau))
+    a = data.ddq.copy()
     minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle only
     dtau_dq, dtau_dqd, dtau_dz = _force_derivatives(elements, nv)
     dtau_dq[n, n] -= k4
