@@ -141,3 +141,13 @@ def test_the_specimen_has_its_published_modes():
     omega, _ = frame.fixed_base_modes()
     assert omega / (2 * math.pi) == pytest.approx([4.0, 10.0], rel=1e-8)
     assert tuple(frame.masses) == (2000.0, 2000.0)
+
+
+def test_the_recordings_specimen_has_its_identified_modes():
+    # ResultadosIdent_RandTestW1.xls, gain 1: n4sid modes 0.40058 Hz (5.20526 %), 3.02644 Hz
+    # (0.68896 %), and the stiffnesses its authors fitted to them; the frequencies are printed to
+    # 5 decimals, 0.40058 +- 5e-6 Hz: 1.25e-5 of it
+    frame = read_specimen(MODELS / "specimens" / "lnec_isolated_2dof.toml")
+    omega, _ = frame.fixed_base_modes()
+    assert omega / (2 * math.pi) == pytest.approx([0.40058, 3.02644], rel=2e-5)
+    assert tuple(frame.modal_damping_ratios()) == (0.0520526, 0.0068896)

@@ -50,6 +50,35 @@ def test_uniform_frame_has_the_closed_form_frequencies():
     np.testing.assert_allclose(phi.T @ C @ phi, np.diag(2 * 0.05 * expected), atol=1e-9 * expected.max())
 
 
+def test_one_damping_ratio_per_mode_is_each_modes_own():
+    # an isolated two-mass specimen (LNEC ST1D's, Henrique 2026): 5 % on the isolators' mode,
+    # 0.7 % on the superstructure's; the damped eigenvalues of [[0, I], [-M^-1 K, -M^-1 C]] are
+    # an independent route to each mode's ratio, -Re(lambda) / |lambda|
+    frame = twin.ShearFrame(masses=[1790.0, 3950.0], stiffnesses=[37918.0, 427122.0], damping_ratio=[0.05, 0.007])
+    M, K, C = frame.mass_matrix(), frame.stiffness_matrix(), frame.damping_matrix()
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    lam = lam[np.argsort(np.abs(lam))]
+    np.testing.assert_allclose(-lam.real / np.abs(lam), [0.05, 0.007], rtol=1e-10)
+    np.testing.assert_allclose(np.abs(lam), frame.fixed_base_modes()[0], rtol=1e-12)
+    with pytest.raises(ValueError, match=r"damping_ratio = \[0.05\] must be one number or 2 \(one per mode\)"):
+        twin.ShearFrame(masses=[1790.0, 3950.0], stiffnesses=[37918.0, 427122.0], damping_ratio=[0.05])
+    with pytest.raises(ValueError, match=r"damping_ratio = \[0.05, 1.2\] must be numbers in \[0, 1\)"):
+        twin.ShearFrame(masses=[1790.0, 3950.0], stiffnesses=[37918.0, 427122.0], damping_ratio=[0.05, 1.2])
+
+
+def test_a_frame_file_with_one_damping_ratio_per_mode(tmp_path, eucentre):
+    frame = twin.ShearFrame(masses=[1790.0, 3950.0], stiffnesses=[37918.0, 427122.0], damping_ratio=[0.05, 0.007])
+    path = tmp_path / "isolated.toml"
+    path.write_text('[specimen]\nkind = "shear_frame"\nmasses = { value = [1790.0, 3950.0], unit = "kg" }\n'
+                    'stiffnesses = { value = [37918.0, 427122.0], unit = "N/m" }\n'
+                    'damping_ratio = { value = [0.05, 0.007], unit = "-" }\n')
+    assert twin.specimens.read_specimen(path) == frame
+    written = twin.facility.write_facility(eucentre.with_specimen(frame), tmp_path / "carried.toml")
+    assert twin.Facility.from_files(None, written).structure == frame
+
+
 def base_load(frame, result, rocking=True):
     """``L^T diag(m) (a_b 1 - Q3'' h + g sin(Q3) 1)`` at the samples (n_times x n_storeys) [N]."""
     s, n = result.specimen_response, frame.n_storeys

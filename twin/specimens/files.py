@@ -36,8 +36,9 @@ def read_specimen(path):
 def specimen_from_table(table: dict, where: str):
     """A `ShearFrame` or `Cantilever` from a ``[specimen]`` table: ``kind`` ("shear_frame" or
     "cantilever"), ``source``, and ``{value, unit}`` tables in SI: for a frame masses [kg],
-    stiffnesses [N/m], damping_ratio [-], optional heights [m]; for a pier mass [kg], height
-    [m], stiffness [N m/rad], damping_ratio [-], optional inertia [kg m^2]; and an optional
+    stiffnesses [N/m], damping_ratio [-] (one, or one per mode), optional heights [m]; for a
+    pier mass [kg], height [m], stiffness [N m/rad], damping_ratio [-], optional inertia
+    [kg m^2]; and an optional
     ``[specimen.hysteresis]`` (alpha, n [-], beta, gamma [1/m^n or 1/rad^n], optional A [-])."""
     kind = table.get("kind")
     if not isinstance(kind, str) or kind not in _KINDS:

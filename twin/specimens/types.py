@@ -3,8 +3,8 @@
 
 In drift coordinates a frame's floors' displacements are ``x = L u`` (L lower-triangular ones),
 so its fixed-base mass matrix is ``M = L^T diag(m) L`` and its stiffness ``K = diag(k)``; its
-modal damping ``C = M Phi diag(2 zeta omega) Phi^T M`` gives every fixed-base mode the damping
-ratio ``zeta``.
+modal damping ``C = M Phi diag(2 zeta omega) Phi^T M`` gives every fixed-base mode its damping
+ratio ``zeta`` (one for all modes, or one per mode).
 """
 from __future__ import annotations
 
@@ -37,8 +37,10 @@ class ShearFrame:
         Floor masses, bottom to top [kg], each > 0.
     stiffnesses : sequence of N floats
         Storey stiffnesses k_i, bottom to top [N/m], each > 0 (the initial one with hysteresis).
-    damping_ratio : float
-        zeta in every fixed-base mode [-], in [0, 1).
+    damping_ratio : float or sequence of N floats
+        zeta of the fixed-base modes [-], each in [0, 1): one for every mode, or one per mode in
+        ascending frequency (an isolated specimen's damped isolation mode beside a lightly damped
+        superstructure).
     heights : sequence of N floats, optional
         The floors' heights above the table's top plate [m], increasing; default 3 m per storey.
     hysteresis : BoucWen or sequence of N BoucWen, optional
@@ -47,7 +49,7 @@ class ShearFrame:
 
     masses: tuple
     stiffnesses: tuple
-    damping_ratio: float
+    damping_ratio: float | tuple
     heights: tuple | None = None
     hysteresis: object = None
 
@@ -57,7 +59,7 @@ class ShearFrame:
         stiffnesses = _positive(self.stiffnesses, "stiffnesses")
         if len(stiffnesses) != n:
             raise ValueError(f"ShearFrame: {n} masses and {len(stiffnesses)} stiffnesses; one of each per storey")
-        zeta = _damping_ratio(self.damping_ratio, "ShearFrame")
+        zeta = _modal_damping_ratios(self.damping_ratio, n)
         heights = tuple(3.0 * (i + 1) for i in range(n)) if self.heights is None else _positive(self.heights, "heights")
         if len(heights) != n or any(b <= a for a, b in zip(heights[:-1], heights[1:])):
             raise ValueError(f"ShearFrame: heights = {self.heights!r} must be {n} increasing heights [m]")
@@ -70,7 +72,7 @@ class ShearFrame:
             if len(laws) != n or not all(isinstance(law, BoucWen) for law in laws):
                 raise ValueError(f"ShearFrame: hysteresis = {self.hysteresis!r} must be a BoucWen or {n} of them")
         for name, value in (("masses", masses), ("stiffnesses", stiffnesses), ("heights", heights),
-                            ("hysteresis", laws), ("damping_ratio", float(zeta))):
+                            ("hysteresis", laws), ("damping_ratio", zeta)):
             object.__setattr__(self, name, value)
 
     @property
@@ -100,11 +102,15 @@ class ShearFrame:
         eigenvalues, vectors = np.linalg.eigh(inverse @ K @ inverse.T)
         return np.sqrt(eigenvalues), inverse.T @ vectors
 
+    def modal_damping_ratios(self) -> np.ndarray:
+        """zeta of each fixed-base mode, ascending frequency (N,) [-]."""
+        return np.broadcast_to(np.asarray(self.damping_ratio, dtype=float), (self.n_storeys,)).copy()
+
     def damping_matrix(self) -> np.ndarray:
         """``C = M Phi diag(2 zeta omega) Phi^T M`` (N x N) [N s/m]."""
         omega, phi = self.fixed_base_modes()
         M = self.mass_matrix()
-        return M @ phi @ np.diag(2.0 * self.damping_ratio * omega) @ phi.T @ M
+        return M @ phi @ np.diag(2.0 * self.modal_damping_ratios() * omega) @ phi.T @ M
 
     def joint_elements(self, gravity: float = 0.0) -> list:
         """The storeys' springs (linear or hysteretic) and the modal damping (``gravity`` [m/s^2]
@@ -113,7 +119,7 @@ class ShearFrame:
             elements = [JointSpringDashpot(j, k) for j, k in zip(self.joints, self.stiffnesses)]
         else:
             elements = [HystereticSpring(j, k, law) for j, k, law in zip(self.joints, self.stiffnesses, self.hysteresis)]
-        if self.damping_ratio > 0:
+        if np.any(self.modal_damping_ratios() > 0):
             elements.append(JointDamping(self.joints, self.damping_matrix()))
         return elements
 
@@ -257,6 +263,18 @@ def _positive(values, name) -> tuple:
     if not out or not all(math.isfinite(v) and v > 0 for v in out):
         raise ValueError(f"ShearFrame: {name} = {values!r} must be finite numbers > 0")
     return out
+
+
+def _modal_damping_ratios(value, n):
+    """A frame's damping ratio: a float, or a tuple of ``n`` floats (one per mode), each in [0, 1)."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        if len(value) != n:
+            raise ValueError(f"ShearFrame: damping_ratio = {list(value)!r} must be one number or {n} (one per mode)")
+        try:
+            return tuple(_damping_ratio(v, "ShearFrame") for v in value)
+        except ValueError:
+            raise ValueError(f"ShearFrame: damping_ratio = {list(value)!r} must be numbers in [0, 1)") from None
+    return _damping_ratio(value, "ShearFrame")
 
 
 def _damping_ratio(value, kind) -> float:
