@@ -266,6 +266,11 @@ def test_cli_estimate(campaign, tmp_path, monkeypatch):
     assert main(["estimate", str(path), "--parameters", "horizontal_stiffness", "--out", str(failing),
                  "--plots"]) != 0
     assert sorted(p.name for p in failing.iterdir()) == ["plots"]
+    # --specimen reaches the facility (a file that is not one is refused by name, nothing written)
+    bad = tmp_path / "frame.toml"
+    bad.write_text('[specimen]\nkind = "tower"\n')
+    assert main(["estimate", str(path), "--specimen", str(bad), "--out", str(tmp_path / "frame_out")]) == 2
+    assert not (tmp_path / "frame_out").exists()
 
 
 @needs_kernel

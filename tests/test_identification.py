@@ -138,6 +138,16 @@ def test_cli_identify_and_the_next_test(tmp_path, capsys, small_table, truth, ru
                                                ["Q4"]).channels["Q4"].nrmse
               for which, f in (("nominal", small_table), ("identified", found))}
     assert errors["identified"] < 0.01 and errors["nominal"] > 0.2
+    # a specimen on the platen (--specimen, as every command that runs a facility takes it; the
+    # small table has no top plate, the ST1D has) is carried into the identified file
+    frame = tmp_path / "frame.toml"
+    frame.write_text('[specimen]\nkind = "shear_frame"\nmasses = { value = [300.0], unit = "kg" }\n'
+                     'stiffnesses = { value = [3e6], unit = "N/m" }\ndamping_ratio = { value = [0.02], unit = "-" }\n')
+    assert main(["identify", "--facility", "lnec_st1d", "--specimen", str(frame), "--measurements", str(data),
+                 "--parameters", "displacement_gain", "--outputs", "Q4", "--band", "1,5", "--no-check",
+                 "--out", str(tmp_path / "with_frame")]) == 0
+    carried = twin.Facility.from_files(None, tmp_path / "with_frame" / "identified.toml")
+    assert carried.structure == twin.specimens.read_specimen(frame)
     assert main(["identify", "--facility", str(SMALL_TABLE), "--measurements", str(data), "--parameters",
                  "displacement_gain,flow_gain", "--out", str(tmp_path / "refused")]) == 2
     assert "only as their product" in capsys.readouterr().err and not (tmp_path / "refused").exists()

@@ -285,7 +285,7 @@ def _estimate(args) -> int:
     if not names or len(set(names)) < len(names):
         raise ValueError(f"--parameters {args.parameters!r}: expected distinct comma-separated names "
                          f"(default {','.join(default_of(estimate, 'parameters'))})")
-    facility = load_facility(args.facility)
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
     record = load_record(args.record)
     measurements = read_measurements(args.measurements, map=args.map)
     try:
@@ -458,7 +458,7 @@ def _identify(args) -> int:
                          "displacement_gain,valve_time_constant,Q4:gain")
     band = _pair(args.band, "--band")
     outputs = None if args.outputs is None else name_list(args.outputs)
-    facility = load_facility(args.facility)
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
     measurements = read_measurements(args.measurements, map=args.map)
     found = identify(facility, measurements, names, band=band, outputs=outputs, check=not args.no_check)
     out = Path(args.out)
@@ -640,6 +640,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the same file as an option (as twin identify takes it)")
     _map_option(est)
     _facility_and_record(est)
+    _specimen_option(est)
     est.add_argument("--parameters", default=",".join(default_of(estimate, "parameters")),
                      help="comma-separated parameters: the soil's (twin.analysis.calibration.soil_variant's names) "
                           "and payload_mass [kg], the rigid payload's mass (twin.specimens.with_payload_mass)")
@@ -733,6 +734,7 @@ def build_parser() -> argparse.ArgumentParser:
     ident = commands.add_parser("identify", parents=[after_command],
                                 help="identify servo-loop parameters from a test's measured command and responses")
     _facility_argument(ident)
+    _specimen_option(ident)
     ident.add_argument("--measurements", required=True, metavar="FILE",
                        help="the test's CSV: 't', 'reference_stroke' (the command), 'Q4' and optionally "
                             "'table_acc_x', 'actuator_force', 'pressure_a', 'pressure_b' (units in the header), or a "
