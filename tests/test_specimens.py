@@ -188,6 +188,8 @@ def test_both_kernels_agree_with_a_hysteretic_frame(eucentre, record):
     (dict(masses=[1e3, 1e3], stiffnesses=[1e6, 1e6], damping_ratio=0.0, heights=[3.0, 2.0]), r"must be 2 increasing heights"),
     (dict(masses=[1e3], stiffnesses=[1e6], damping_ratio=0.0, hysteresis="steel"), r"hysteresis = 'steel' must be a BoucWen"),
     (dict(masses="heavy", stiffnesses=[1e6], damping_ratio=0.0), r"masses = 'heavy' must be a sequence of numbers"),
+    (dict(masses=[1e3, 1e-300], stiffnesses=[1e6, 1e6], damping_ratio=0.0),
+     r"masses and stiffnesses give a fixed-base mode at 1\.\d+e\+152 Hz, above 10000 Hz"),
 ])
 def test_bad_frames_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -372,6 +374,10 @@ def test_a_pier_that_cannot_stand_is_refused(eucentre):
         eucentre.with_specimen(twin.Cantilever(mass=30e3, height=6.0, stiffness=1e3, damping_ratio=0.02))
     with pytest.raises(ValueError, match=r"Cantilever: height = -1.0 must be a finite number > 0"):
         twin.Cantilever(mass=30e3, height=-1.0, stiffness=1e8, damping_ratio=0.02)
+    # sqrt(k / (m h^2 + m)) = sqrt(1e300 / 37) rad/s
+    with pytest.raises(ValueError, match=r"Cantilever: mass, height and stiffness give a fixed-base mode at "
+                                         r"2\.6\d+e\+148 Hz, above 10000 Hz"):
+        twin.Cantilever(mass=1.0, height=6.0, stiffness=1e300, damping_ratio=0.02)
 
 
 def test_plan_checks_the_specimens_drifts_and_floor_accelerations(eucentre):

@@ -18,13 +18,18 @@ from ..errors import FacilityError
 from ..force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot
 from .urdf import joint_element, link_element
 
-__all__ = ["FLOOR_GYRATION", "Cantilever", "RigidBlock", "ShearFrame"]
+__all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "Cantilever", "RigidBlock", "ShearFrame"]
 
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
 # floors only translate along the stroke relative to each other, so it enters only through the
 # reaction mass's rocking.
 FLOOR_GYRATION = 1.0
+
+# The highest fixed-base frequency a flexible specimen may have [Hz]. Tables reproduce motion
+# below ~100 Hz, so a mode above this is rigid for every test, and the explicit integrator would
+# need steps shorter than its period (16 us) to follow it: such a specimen is a rigid payload.
+MAX_SPECIMEN_FREQUENCY = 1.0e4
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,7 @@ class ShearFrame:
         for name, value in (("masses", masses), ("stiffnesses", stiffnesses), ("heights", heights),
                             ("hysteresis", laws), ("damping_ratio", zeta)):
             object.__setattr__(self, name, value)
+        _below_max_frequency(self.fixed_base_modes()[0].max(), "ShearFrame", "masses and stiffnesses")
 
     @property
     def n_storeys(self) -> int:
@@ -179,6 +185,9 @@ class Cantilever:
                 raise ValueError(f"Cantilever: {name} = {value!r} must be a finite number > 0")
             object.__setattr__(self, name, float(value))
         object.__setattr__(self, "damping_ratio", _damping_ratio(self.damping_ratio, "Cantilever"))
+        # gravity only lowers it: sqrt(k / J) bounds the pier's frequency from above
+        _below_max_frequency(math.sqrt(self.stiffness / (self.mass * self.height ** 2 + self.top_inertia)),
+                             "Cantilever", "mass, height and stiffness")
         if self.hysteresis is not None and not isinstance(self.hysteresis, BoucWen):
             raise ValueError(f"Cantilever: hysteresis = {self.hysteresis!r} must be a BoucWen")
 
@@ -263,6 +272,14 @@ def _positive(values, name) -> tuple:
     if not out or not all(math.isfinite(v) and v > 0 for v in out):
         raise ValueError(f"ShearFrame: {name} = {values!r} must be finite numbers > 0")
     return out
+
+
+def _below_max_frequency(omega, kind, what):
+    """A ValueError naming ``what`` when ``omega`` [rad/s] is above `MAX_SPECIMEN_FREQUENCY`."""
+    if not omega / (2.0 * math.pi) <= MAX_SPECIMEN_FREQUENCY:
+        raise ValueError(f"{kind}: {what} give a fixed-base mode at {omega / (2.0 * math.pi):.4g} Hz, above "
+                         f"{MAX_SPECIMEN_FREQUENCY:g} Hz: a specimen that stiff is rigid at every frequency a "
+                         "table reproduces (give it as the rigid payload)")
 
 
 def _modal_damping_ratios(value, n):
