@@ -453,7 +453,14 @@ ANALYSIS_REFUSALS = {
      ("30.0", "Nyquist")),
     "frf: a command of zeros": ("t [s],reference_stroke [mm],Q4 [mm]\n" + "".join(
         f"{0.01 * k:.2f},0,{k % 3}\n" for k in range(100)), ["frf", "--measured", "FILE", "--f-max", "10"],
-     ("constant", "0.0")),
+     ("'reference_stroke' is constant", "0.0")),
+    "frf: a dead displacement sensor": ("t [s],reference_stroke [mm],Q4 [mm]\n" + "".join(
+        f"{0.01 * k:.2f},{(-1) ** k},0\n" for k in range(100)), ["frf", "--measured", "FILE", "--f-max", "10"],
+     ("'Q4' is constant", "0.0")),  # was an FRF of zeros, "inf %", exit 0
+    "identify: a dead displacement sensor": ("t [s],reference_stroke [mm],Q4 [mm]\n" + "".join(
+        f"{0.01 * k:.2f},{(-1) ** k},0\n" for k in range(400)),
+        ["identify", "--facility", "lnec_st1d", "--measurements", "FILE", "--parameters", "displacement_gain",
+         "--band", "1,10", "--out", "OUT"], ("'Q4' is constant",)),
 }
 
 

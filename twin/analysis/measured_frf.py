@@ -153,6 +153,9 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
     if np.ptp(x) == 0:
         raise ValueError(f"measured_frf: the input is constant ({float(x[0])!r} throughout): it excites nothing, "
                          "there is no response per it")
+    if np.ptp(y) == 0:
+        raise ValueError(f"measured_frf: the output is constant ({float(y[0])!r} throughout): a sensor that "
+                         "read nothing (a dead or unplugged channel?), not a response")
     if segment is None:
         samples, note = welch_segment(dt, t.size, f_low)
     else:
@@ -212,6 +215,11 @@ def measured_frf_of(measurements, input: str = "reference_stroke", output: str =
         if gaps.size:
             raise ValueError(f"{where}: row {gaps[0] + 1} (line {gaps[0] + 2}), column {name!r}: a gap; Welch "
                              "averaging needs every sample")
+        values = measurements.channels[name]
+        if values.size and np.ptp(values) == 0:
+            raise ValueError(f"{where}: column {name!r} is constant ({float(values[0])!r} throughout): "
+                             + ("it excites nothing, there is no response per it" if name == input else
+                                "a sensor that read nothing (a dead or unplugged channel?), not a response"))
     try:
         return measured_frf(measurements.t, measurements.channels[input], measurements.channels[output], band=band,
                             segment=segment)
