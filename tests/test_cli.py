@@ -337,12 +337,15 @@ def test_the_options_defaults_are_the_librarys(capsys):
 
     parser = build_parser()
     run = parser.parse_args(["simulate"])
-    assert (run.drive, run.scale, run.rtol, run.kernel) == (default(twin.simulate, "drive"), default(twin.simulate, "scale"),
-                                                            default(twin.simulate, "rtol"), default(twin.simulate, "kernel"))
+    assert (run.scale, run.rtol, run.kernel) == (default(twin.simulate, "scale"), default(twin.simulate, "rtol"),
+                                                 default(twin.simulate, "kernel"))
+    # --drive unset: DEFAULT_DRIVE for a record, twin.drive.measured_data_drive for --command (and
+    # frf --measured), as the run prints (tests/test_commands.py, tests/test_measured_frf.py)
+    assert run.drive is None and default(twin.simulate, "drive") == DEFAULT_DRIVE
     assert {"polynomial": "polynomial", "none": None}[run.baseline] == default(twin.simulate, "baseline")
     assert parser.parse_args(["check"]).drive == default(twin.plan, "drive") == DEFAULT_DRIVE
     assert parser.parse_args(["modes"]).drive == default(twin.modes, "drive") == default(twin.linearize, "drive")
-    assert parser.parse_args(["frf"]).drive == default(twin.frequency_response, "drive") == DEFAULT_DRIVE
+    assert parser.parse_args(["frf"]).drive is None and default(twin.frequency_response, "drive") == DEFAULT_DRIVE
     est = parser.parse_args(["estimate", "m.csv"])
     assert est.drive == default(twin.estimate, "drive") and est.input == default(twin.estimate, "input")
     assert tuple(est.parameters.split(",")) == default(twin.estimate, "parameters")

@@ -147,8 +147,8 @@ def test_cli_simulate_command_compare(tmp_path, servo_run, measured, capsys):
         f"{a:.6f},{1e3 * b:.10g},{1e3 * c:.10g},{d / 9.80665:.10g}\n"
         for a, b, c, d in zip(t, channels["reference_stroke"], channels["Q4"], channels["table_acc_x"])))
     out = tmp_path / "o"
-    assert main(["simulate", "--command", str(path), "--drive", "servo", "--compare", "--quiet",
-                 "--out", str(out)]) == 0
+    # no --drive: a measured command drives the facility's servo loop (twin.drive.measured_data_drive)
+    assert main(["simulate", "--command", str(path), "--compare", "--quiet", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "test.csv | drive servo" in printed and "tracking error missed" in printed
     report = json.loads((out / "comparison.json").read_text())

@@ -103,8 +103,9 @@ def test_cli_frf_measured(tmp_path, capsys, eucentre):
     path = tmp_path / "wn.csv"
     path.write_text("t [s],reference_stroke [mm],Q4 [mm]\n" + "".join(
         f"{a:.4f},{1e3 * b:.8g},{1e3 * c:.8g}\n" for a, b, c in zip(t, stroke, table)))
-    assert main(["frf", "--measured", str(path), "--drive", "servo", "--f-min", "1", "--f-max", "10"]) == 0
+    assert main(["frf", "--measured", str(path), "--f-min", "1", "--f-max", "10"]) == 0
     printed = capsys.readouterr().out
+    assert "the twin's, drive servo" in printed  # a measured FRF: the servo loop's, without --drive
     assert "Q4 per reference_stroke" in printed and "|H twin|" in printed and "mean absolute" in printed
     first = next(line for line in printed.splitlines() if re.match(r"\s+1\.\d+\s", line))
     f = float(first.split()[0])

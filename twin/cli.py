@@ -28,7 +28,7 @@ from .analysis.measured_frf import format_measured_frf, frf_errors, measured_frf
 from .analysis.modes import format_modes, modes
 from .channel_maps import read_channel_map
 from .channels import channels as channel_registry, name_list
-from .drive import DEFAULT_DRIVE, DRIVES
+from .drive import DEFAULT_DRIVE, DRIVES, measured_data_drive
 from .energy import audit_text
 from .estimation import estimate
 from .facility import Facility, FacilityError, bundled_facilities, facility_file_writers
@@ -82,6 +82,8 @@ def _simulate(args) -> int:
     if args.skip is not None and not args.compare:
         raise ValueError(f"--skip {args.skip:g} needs --compare (the seconds the comparison leaves out)")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
+    if args.drive is None:
+        args.drive = DEFAULT_DRIVE if args.command_file is None else measured_data_drive(facility)
     measured = None
     if args.command_file is not None:
         if args.record is not None:
@@ -199,6 +201,8 @@ def _frf(args) -> int:
     if args.plots:
         _check_folder(args.out, "--out")
     facility = _with_specimen(load_facility(args.facility), args.specimen)
+    if args.drive is None:
+        args.drive = DEFAULT_DRIVE if args.measured is None else measured_data_drive(facility)
     if not 0 < args.f_min < args.f_max or args.points < 2:
         raise ValueError(f"--f-min {args.f_min:g} --f-max {args.f_max:g} --points {args.points}: "
                          "need 0 < f-min < f-max [Hz] and at least 2 points")
@@ -519,7 +523,8 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("simulate", parents=[after_command],
                                   help="run a record on a facility; write response.csv and summary.json")
-    _facility_and_record(run)
+    _facility_and_record(run, None, f"default {DEFAULT_DRIVE}; with --command the facility's servo loop where it "
+                                    "has a [servo] (the measured command is what its controller received)")
     run.add_argument("--t-end", type=POSITIVE, default=None, help="end of the run [s] (default: the record's)")
     run.add_argument("--rtol", type=_number(MIN_RTOL, 1.0, include_low=True), default=default_of(simulate, "rtol"),
                      help=f"integrator relative tolerance, at least {MIN_RTOL:.3g} (default "
@@ -588,7 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
                               help="frequency response per reference acceleration of the linearised drive")
     _facility_argument(frf)
     _specimen_option(frf)
-    frf.add_argument("--drive", choices=DRIVES, default=DEFAULT_DRIVE, help=f"the drive (default {DEFAULT_DRIVE})")
+    frf.add_argument("--drive", choices=DRIVES, default=None,
+                     help=f"the drive (default {DEFAULT_DRIVE}; with --measured the facility's servo loop where it "
+                          "has a [servo])")
     frf.add_argument("--output", default=None,
                      help="the response: table_acceleration (default), stroke, or a channel name "
                           "(Q1, B_acc_x, valve_command ...)")

@@ -30,12 +30,20 @@ import numpy as np
 from .force_elements import slide_force
 from .records import G, MAX_GROUND_ACCELERATION, Record, RecordError, ReferenceMotion, reference_motion
 
-__all__ = ["DEFAULT_DRIVE", "DRIVES", "Drive", "make_drive", "slide_force"]
+__all__ = ["DEFAULT_DRIVE", "DRIVES", "Drive", "make_drive", "measured_data_drive", "slide_force"]
 
 DRIVES = ("force", "stroke", "servo")
 DEFAULT_DRIVE = "stroke"
 """The drive every function and command takes by default: the open-loop stroke drive, which every
 facility has (no ``[servo]`` section needed)."""
+
+
+def measured_data_drive(facility) -> str:
+    """The drive that a running table's data are compared with when none is named (``twin live``,
+    ``twin simulate --command``, ``twin frf --measured``): the facility's closed servo loop where
+    it has a ``[servo]`` (the measured command is what its controller received), else
+    `DEFAULT_DRIVE`."""
+    return "servo" if facility.servo is not None else DEFAULT_DRIVE
 
 
 @dataclass(frozen=True, eq=False)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..drive import measured_data_drive
 from ..lab_files import CLOCK_JITTER, stamp_jitter
 
 __all__ = ["LINES_BELOW_BAND", "MIN_AVERAGES", "MeasuredFRF", "format_measured_frf", "frf_errors", "h1_coherence",
@@ -177,18 +178,19 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
                        "hann", int(averages), note)
 
 
-def per_reference_stroke(facility, frequency, *, drive: str = "servo", output: str = "stroke",
+def per_reference_stroke(facility, frequency, *, drive: str | None = None, output: str = "stroke",
                          stroke_rate_rms: float = 0.0) -> np.ndarray:
     """The twin's linear response of ``output`` (a channel, "stroke" = Q4) per unit of the
     reference stroke [output unit / m] at ``frequency`` [Hz] > 0: `twin.frequency_response` per
     reference acceleration times ``(i w)^2`` (the reference generator's ``d_r = a_r / (i w)^2``),
-    the twin's counterpart of a `measured_frf` from ``reference_stroke``; ``stroke_rate_rms``
-    [m/s] as there (the seals' friction linearised at that level; 0: at rest)."""
+    the twin's counterpart of a `measured_frf` from ``reference_stroke``; ``drive`` default
+    `twin.drive.measured_data_drive`'s; ``stroke_rate_rms`` [m/s] as there (the seals' friction
+    linearised at that level; 0: at rest)."""
     return responses_per_reference_stroke(facility, frequency, [output], drive=drive,
                                           stroke_rate_rms=stroke_rate_rms)[output]
 
 
-def responses_per_reference_stroke(facility, frequency, outputs, *, drive: str = "servo",
+def responses_per_reference_stroke(facility, frequency, outputs, *, drive: str | None = None,
                                    stroke_rate_rms: float = 0.0) -> dict:
     """`per_reference_stroke` of several ``outputs`` from one linearisation: name -> (n_f,)
     complex [output unit / m]."""
@@ -196,6 +198,7 @@ def responses_per_reference_stroke(facility, frequency, outputs, *, drive: str =
 
     f = np.asarray(frequency, dtype=float)
     names = list(outputs)
+    drive = measured_data_drive(facility) if drive is None else drive
     response = frequency_response(facility, f, names, drive=drive, stroke_rate_rms=stroke_rate_rms)
     per_stroke = (2j * np.pi * f) ** 2
     return {name: response.of(name) * per_stroke for name in names}

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..channels import channels as channel_registry, name_list
-from ..drive import DEFAULT_DRIVE, DRIVES
+from ..drive import DRIVES, measured_data_drive
 from ..estimation import ESTIMATED_PARAMETERS, INPUTS, Estimator, measurement_noise
 from ..estimation.filter import record_span
 from ..facility import write_facility
@@ -126,7 +126,7 @@ class LiveSession:
         import scipy.linalg  # noqa: F401  the estimator's first update would import it (0.3 s) inside a lag
 
         if drive is None:
-            drive = "servo" if facility.servo is not None else DEFAULT_DRIVE
+            drive = measured_data_drive(facility)
         if drive not in DRIVES:
             raise ValueError(f"LiveSession: drive = {drive!r}: expected one of {DRIVES}")
         if input is not None and input not in INPUTS:
