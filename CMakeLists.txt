@@ -8,6 +8,25 @@
 # piece is an error); OFF skips it:  pip install . -Ccmake.define.TWIN_KERNEL=OFF
 cmake_minimum_required(VERSION 3.18)
 project(twin_kernel LANGUAGES NONE)
+include(CheckLanguage)
+
+# The FMU shim (src/fmu_shim.c), the binary of twin.build_fmu's FMUs in front of pythonfmu's: it
+# adds fmi2SetRealInputDerivatives. Needs a C compiler and dlfcn (64-bit Linux, pythonfmu's
+# linux64 binary); skipped with a warning otherwise, and the FMUs read their input one step late.
+check_language(C)
+if(CMAKE_C_COMPILER AND CMAKE_SYSTEM_NAME STREQUAL "Linux")
+  enable_language(C)
+endif()
+if(CMAKE_C_COMPILER AND CMAKE_SYSTEM_NAME STREQUAL "Linux" AND CMAKE_SIZEOF_VOID_P EQUAL 8)
+  add_library(twin_fmu_shim MODULE src/fmu_shim.c)
+  set_target_properties(twin_fmu_shim PROPERTIES C_STANDARD 99 C_VISIBILITY_PRESET hidden)
+  target_link_libraries(twin_fmu_shim PRIVATE ${CMAKE_DL_LIBS})
+  # inside the package, beside twin/fmu/build.py (twin.fmu.build.shim_library)
+  install(TARGETS twin_fmu_shim LIBRARY DESTINATION twin/fmu)
+else()
+  message(WARNING "twin_fmu_shim: no C compiler or not 64-bit Linux; twin.build_fmu's FMUs get no input "
+                  "derivatives (they follow reference_acceleration one communication step late)")
+endif()
 
 set(TWIN_KERNEL "AUTO" CACHE STRING "Build the compiled kernel: AUTO, ON or OFF")
 set_property(CACHE TWIN_KERNEL PROPERTY STRINGS AUTO ON OFF)
@@ -27,7 +46,6 @@ macro(twin_kernel_missing what)
   return()
 endmacro()
 
-include(CheckLanguage)
 check_language(CXX)
 if(NOT CMAKE_CXX_COMPILER)
   twin_kernel_missing("no C++ compiler found")

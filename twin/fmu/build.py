@@ -5,13 +5,23 @@ file (`twin.facility.write_facility`: TOML and URDF) and the FMU's settings (dri
 tolerance) in its resources. pythonfmu's binary runs the script in a Python interpreter of the
 host: the process that loads the FMU must have Python with twin (and its compiled kernel)
 installed, the FMU carries no interpreter (the docs' guide, docs/guides/fmu.md).
+
+With input derivatives (the stroke and servo drives, where twin's FMU shim is installed: 64-bit
+Linux with a C compiler at install time) the FMU's linux64 binary is the shim
+(src/fmu_shim.c), which forwards every FMI call to pythonfmu's binary beside it
+(`PYTHONFMU_EXPORT`) and adds ``fmi2SetRealInputDerivatives``; the model description says
+``canInterpolateInputs="true"``, and the FMU has no win64 binary (pythonfmu's has no input
+derivatives).
 """
 from __future__ import annotations
 
 import json
 import os
 import re
+import sys
 import tempfile
+import warnings
+import zipfile
 from pathlib import Path
 
 from ..drive import DEFAULT_DRIVE, DRIVES
@@ -20,10 +30,16 @@ from ..force_elements import SOIL_PARAMETERS, soil_variant
 from ..specimens import with_payload_mass
 from .stepper import INPUTS, TwinStepper, default_outputs
 
-__all__ = ["FMU_PARAMETERS", "MODEL_FOLDER", "build_fmu", "fmu_facility"]
+__all__ = ["FMU_PARAMETERS", "MODEL_FOLDER", "PYTHONFMU_EXPORT", "SHIM", "build_fmu", "fmu_facility", "shim_library"]
 
 MODEL_FOLDER = "twin_fmu_model"
 """The folder of the FMU's resources that holds its facility file and settings (``settings.json``)."""
+
+SHIM = "libtwin_fmu_shim.so"
+"""twin's FMU shim (src/fmu_shim.c), installed in this folder by the package's CMake build."""
+
+PYTHONFMU_EXPORT = "libpythonfmu-export.so"
+"""pythonfmu's binary's name in an FMU with the shim, beside it (src/fmu_shim.c's PYTHONFMU_EXPORT)."""
 
 FMU_PARAMETERS = {name: (0.0 if name.endswith("_tilt") else 1.0, f"soil: {text}")
                   for name, text in SOIL_PARAMETERS.items()}
@@ -59,8 +75,29 @@ def fmu_facility(facility, parameters):
     return facility
 
 
+def shim_library() -> Path | None:
+    """The installed FMU shim (`SHIM`), or None where it was not built. It is looked up beside this
+    module, then in each ``twin/fmu`` folder on ``sys.path`` (a source tree put ahead of the
+    installed package has no compiled files)."""
+    folders = [Path(__file__).parent, *(Path(entry or ".") / "twin" / "fmu" for entry in sys.path)]
+    return next((folder / SHIM for folder in folders if (folder / SHIM).is_file()), None)
+
+
+def _with_shim(built: Path, fmu: Path, model_name: str, shim: Path):
+    """Write ``fmu``: the FMU ``built`` with the shim as its linux64 binary and pythonfmu's beside it
+    as `PYTHONFMU_EXPORT`, without its win64 binary."""
+    ours = f"binaries/linux64/{model_name}.so"
+    with zipfile.ZipFile(built) as source, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as target:
+        for item in source.infolist():
+            if item.filename == ours:
+                target.writestr(f"binaries/linux64/{PYTHONFMU_EXPORT}", source.read(item))
+            elif not item.filename.startswith("binaries/win64/"):
+                target.writestr(item, source.read(item))
+        target.write(shim, ours)
+
+
 def build_fmu(facility, path, *, drive: str = DEFAULT_DRIVE, outputs=None, rtol: float = 1e-6,
-              model_name: str | None = None) -> Path:
+              model_name: str | None = None, input_derivatives: bool | None = None) -> Path:
     """Write an FMI 2.0 co-simulation FMU of ``facility`` under ``drive`` to ``path`` (``.fmu``).
 
     Parameters
@@ -71,8 +108,9 @@ def build_fmu(facility, path, *, drive: str = DEFAULT_DRIVE, outputs=None, rtol:
         The FMU file; written whole or not at all.
     drive : "stroke", "servo" or "force"
         Its input (`twin.fmu.INPUTS`): ``reference_acceleration`` [m/s^2] for stroke and servo
-        (followed one communication step late, `twin.fmu.TwinStepper`), ``actuator_force`` [N]
-        for force (held over the step).
+        (linear over the step when the master gives its derivative, else followed one
+        communication step late, `twin.fmu.stepper`), ``actuator_force`` [N] for force (held
+        over the step).
     outputs : sequence of str, optional
         Channel names of `twin.channels.channels` (units there; the FMU's variables carry them
         in their descriptions); default `twin.fmu.default_outputs`.
@@ -81,6 +119,12 @@ def build_fmu(facility, path, *, drive: str = DEFAULT_DRIVE, outputs=None, rtol:
     model_name : str, optional
         The FMU's model name and identifier (a C identifier); default the file's name, ``path``'s
         stem with every other character an underscore.
+    input_derivatives : bool, optional
+        Whether the FMU takes its input's derivative (``canInterpolateInputs``; the stroke and
+        servo drives, 64-bit Linux only: its binary is twin's shim, `shim_library`). Default:
+        where the shim is installed, else (with a warning) not; True where it is not installed,
+        or for the force drive, is an error; False: pythonfmu's binaries as they are (linux64
+        and win64), the input read one step late.
 
     Returns
     -------
@@ -109,6 +153,14 @@ def build_fmu(facility, path, *, drive: str = DEFAULT_DRIVE, outputs=None, rtol:
         model_name = model_name if re.match(r"[A-Za-z_]", model_name) else f"twin_{model_name}"
     if not re.fullmatch(r"[A-Za-z_]\w*", model_name, flags=re.ASCII):
         raise ValueError(f"model_name = {model_name!r}: must be a C identifier (letters, digits, _)")
+    shim = shim_library() if input_derivatives is not False and drive != "force" else None
+    if input_derivatives and shim is None:
+        raise ValueError("input_derivatives: the force drive holds its input, it takes no derivative" if drive == "force"
+                         else "input_derivatives: twin's FMU shim is not installed (64-bit Linux, a C compiler when "
+                              "twin was installed)")
+    if input_derivatives is None and shim is None and drive != "force":
+        warnings.warn("twin's FMU shim is not installed: the FMU takes no input derivatives and follows "
+                      f"{input_name} one communication step late", stacklevel=2)
     TwinStepper(facility, drive, outputs, rtol=rtol)  # refuses what the FMU could not run, before writing
     settings = {"drive": drive, "outputs": outputs, "rtol": float(rtol), "model_name": model_name,
                 "payload_mass": None if facility.payload is None else facility.payload.mass}
@@ -120,7 +172,11 @@ def build_fmu(facility, path, *, drive: str = DEFAULT_DRIVE, outputs=None, rtol:
         script = Path(tmp) / "twin_fmu.py"
         script.write_text(_SCRIPT.format(folder=MODEL_FOLDER), encoding="utf-8")
         built = FmuBuilder.build_FMU(script, dest=Path(tmp) / "out", project_files=[folder],
-                                     canHandleVariableCommunicationStepSize="false")
+                                     canHandleVariableCommunicationStepSize="false",
+                                     canInterpolateInputs="true" if shim else "false")
+        if shim:
+            _with_shim(built, Path(tmp) / "shimmed.fmu", model_name, shim)
+            built = Path(tmp) / "shimmed.fmu"
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, partial = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         os.close(fd)

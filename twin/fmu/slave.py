@@ -4,6 +4,11 @@ pythonfmu's binary imports the script `twin.fmu.build_fmu` packed, which imports
 from here: the FMU runs the twin installed in the host's Python. Its settings and facility are
 read from the FMU's resources (`twin.fmu.build.MODEL_FOLDER`); the parameters are applied when
 the master leaves initialisation mode; each ``doStep`` is one `TwinStepper.advance`.
+
+Input derivatives: the FMU's binary (src/fmu_shim.c, in front of pythonfmu's) answers
+``fmi2SetRealInputDerivatives`` (order 1) for the input with value reference ``vr`` by
+``fmi2SetReal`` at ``vr + DERIVATIVE_OFFSET``, a reference no variable of the FMU has (pythonfmu
+numbers them from 0): the slave takes it as the input's slope for the next ``doStep`` only.
 """
 from __future__ import annotations
 
@@ -18,7 +23,12 @@ from ..facility import Facility
 from .build import FMU_PARAMETERS, MODEL_FOLDER, fmu_facility
 from .stepper import INPUTS, TwinStepper
 
-__all__ = ["TwinSlave", "hold_namespace"]
+__all__ = ["DERIVATIVE_OFFSET", "TwinSlave", "hold_namespace"]
+
+DERIVATIVE_OFFSET = 1 << 30
+"""The value reference of an input's first derivative is the input's plus this (src/fmu_shim.c's
+TWIN_DERIVATIVE_OFFSET): above any of pythonfmu's references, below 2^31, as pythonfmu's binary
+hands references to Python as C ints."""
 
 _HELD = []
 
@@ -47,11 +57,13 @@ class TwinSlave(Fmi2Slave):
         self._facility = Facility.from_files(None, folder / "facility.toml")
         self._stepper = None
         self._input = 0.0
+        self._slope = None  # the input's derivative for the next doStep, when the master set one
         self._start = 0.0
         name, unit, text = INPUTS[self._drive]
-        self.register_variable(Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
-                                    start=0.0, description=f"[{unit}] {text}",
-                                    getter=lambda: self._input, setter=self._set_input))
+        variable = Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                        start=0.0, description=f"[{unit}] {text}", getter=lambda: self._input, setter=self._set_input)
+        self.register_variable(variable)
+        self._input_reference = variable.value_reference
         self._parameters = {}
         for key, (start, text) in FMU_PARAMETERS.items():
             if key == "payload_mass":
@@ -74,6 +86,18 @@ class TwinSlave(Fmi2Slave):
     def _set_input(self, value):
         self._input = float(value)
 
+    def set_real(self, vrs, values):
+        """pythonfmu's, and the input's derivative at ``DERIVATIVE_OFFSET`` + its reference."""
+        plain = [(vr, value) for vr, value in zip(vrs, values) if vr < DERIVATIVE_OFFSET]
+        for vr, value in zip(vrs, values):
+            if vr >= DERIVATIVE_OFFSET:
+                if vr - DERIVATIVE_OFFSET != self._input_reference:
+                    raise ValueError(f"fmi2SetRealInputDerivatives: value reference {vr - DERIVATIVE_OFFSET} is not "
+                                     f"the FMU's input ({self._input_reference})")
+                self._slope = float(value)
+        if plain:
+            super().set_real(*map(list, zip(*plain)))
+
     def _set_parameter(self, key, value):
         if self._stepper is not None:
             raise ValueError(f"{key}: a parameter is fixed once the FMU is initialised")
@@ -94,5 +118,6 @@ class TwinSlave(Fmi2Slave):
         if not math.isclose(current_time - self._start, stepper.time, rel_tol=1e-9, abs_tol=1e-12):
             raise ValueError(f"doStep at t = {current_time!r} s: the twin is at {self._start + stepper.time!r} s "
                              "(steps go on from the last one's end)")
-        self._values = stepper.advance(self._input, step_size)
+        slope, self._slope = self._slope, None
+        self._values = stepper.advance(self._input, step_size, slope)
         return True

@@ -6,12 +6,26 @@ The input at each communication point ``t_i = i h`` (h the fixed communication s
 - ``reference_acceleration`` [m/s^2] (the stroke and servo drives): the table's reference
   motion. The drives follow an acceleration linear between samples and its exact integrals
   (`twin.records.integrate`: the record route's), and over [t_i, t_i + h] that needs the
-  acceleration at both ends. Causally the FMU has it at t_i only, so it follows the input
-  **one step late**: the reference acceleration it follows at t_(i+1) is the input given at t_i,
-  at t = 0 it is 0 (at rest), linear between; the reference velocity and stroke are its exact
-  integrals from rest, step by step. Its outputs at t_i are thus those of `twin.simulate` of the
-  input delayed by one step, `followed_record`, to round-off. A master that knows the
-  reference ahead (a record played back) removes the lag by giving the input at t_(i+1) at t_i.
+  acceleration over the whole step. It is read in one of two ways, chosen by the first step
+  for the whole run:
+
+  * **with its slope** (a master that sets input derivatives, FMI's
+    ``fmi2SetRealInputDerivatives``, the value u_i and the slope s_i at t_i): the acceleration
+    over the step is the line u_i + s_i (t - t_i), no lag. A record whose samples fall on the
+    communication points, its slopes those after each point, is followed exactly: the outputs
+    are `twin.simulate`'s of the record on the communication grid (`on_grid`), to round-off.
+    Where u_i differs from the last step's line at t_i (a slope that was not the input's), the
+    acceleration jumps there; its velocity and stroke stay continuous. A later step without a
+    slope takes slope 0 (the value held over the step, FMI's reading of an input without
+    derivatives).
+  * **one step late** (no slope at the first step): causally the FMU has the input at t_i only,
+    so the reference acceleration it follows at t_(i+1) is the input given at t_i, at t = 0 it
+    is 0 (at rest), linear between; the reference velocity and stroke are its exact integrals
+    from rest, step by step. Its outputs at t_i are thus those of `twin.simulate` of the input
+    delayed by one step, `followed_record`, to round-off. A master that knows the reference
+    ahead (a record played back) removes the lag by giving the input at t_(i+1) at t_i. A slope
+    in a later step is refused (the run cannot change its reading).
+
 - ``actuator_force`` [N] (the force drive): the command F_cmd, held over the step (zero-order
   hold: a digital controller's output, and FMI's reading of an input; no lag beyond the
   master's). The oil column acts in parallel, as in `twin.drive`'s force drive.
@@ -36,10 +50,12 @@ from ..records import Record, ReferenceMotion, integrate
 from ..servo.tuning import tuned_servo
 from ..simulation import result_of_run
 
-__all__ = ["INPUTS", "TwinStepper", "default_outputs", "followed_record"]
+__all__ = ["INPUTS", "TwinStepper", "default_outputs", "followed_record", "on_grid"]
 
-INPUTS = {"stroke": ("reference_acceleration", "m/s^2", "table's reference acceleration (followed one step late)"),
-          "servo": ("reference_acceleration", "m/s^2", "table's reference acceleration (followed one step late)"),
+INPUTS = {"stroke": ("reference_acceleration", "m/s^2", "table's reference acceleration (linear over the step with "
+                     "its derivative, else followed one step late)"),
+          "servo": ("reference_acceleration", "m/s^2", "table's reference acceleration (linear over the step with "
+                    "its derivative, else followed one step late)"),
           "force": ("actuator_force", "N", "actuator's command force F_cmd, + on the table, held over the step")}
 """drive -> (name, unit, description) of the FMU's input."""
 
@@ -58,6 +74,19 @@ def followed_record(acceleration, step_size: float, *, name: str = "followed") -
     gives the FMU's outputs at the communication points."""
     values = np.asarray(acceleration, dtype=float)
     return Record(step_size, np.concatenate([[0.0], values]), name=name)
+
+
+def on_grid(record, step_size: float, *, name: str | None = None) -> Record:
+    """``record`` on the communication grid ``i step_size`` [s] up to its duration, its
+    acceleration linear between its samples (the signal an FMU given each point's value and
+    slope follows): where the record's samples fall on the grid, the same acceleration, and
+    `twin.simulate` of it with ``baseline=None`` gives the FMU's outputs at the communication
+    points."""
+    h = float(step_size)
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"step_size = {step_size!r}: must be finite and > 0 [s]")
+    times = np.arange(int(math.floor(record.duration / h + 1e-9)) + 1) * h
+    return Record(h, np.interp(times, record.t, record.acc), name=name or f"{record.name} on a {h:g} s grid")
 
 
 class TwinStepper:
@@ -106,6 +135,7 @@ class TwinStepper:
         self.z = z
         self.steps = 0
         self.step_size = None
+        self.interpolating = None  # the run's reading of its input, set by the first step (`advance`)
         # the reference followed at the last three communication points: (i, acc, vel, disp) each
         self._points = [(0, 0.0, 0.0, 0.0)]
         qdd = self.kernel.rhs(0.0, z)[self.layout.velocity]
@@ -117,27 +147,43 @@ class TwinStepper:
         """The current communication point [s]."""
         return 0.0 if self.step_size is None else self.steps * self.step_size
 
-    def advance(self, value: float, step_size: float) -> dict:
+    def advance(self, value: float, step_size: float, slope: float | None = None) -> dict:
         """One communication step of ``step_size`` [s] (the same every step) from the current
-        point, with the input ``value`` there (`INPUTS`' unit); the outputs' values at the
-        step's end (name -> float, also `values`)."""
+        point, with the input ``value`` there (`INPUTS`' unit) and, for ``reference_acceleration``,
+        its ``slope`` [m/s^3] there if known (None: not given; the first step decides the run's
+        reading, `twin.fmu.stepper`); the outputs' values at the step's end (name -> float, also
+        `values`)."""
         value = float(value)
+        name = INPUTS[self.kind][0]
         if not math.isfinite(value):
-            raise ValueError(f"{INPUTS[self.kind][0]} = {value!r} at t = {self.time:g} s: must be finite")
+            raise ValueError(f"{name} = {value!r} at t = {self.time:g} s: must be finite")
+        if slope is not None:
+            slope = float(slope)
+            if self.kind == "force":
+                raise ValueError(f"{name}: the force drive holds its input over the step; it takes no derivative")
+            if not math.isfinite(slope):
+                raise ValueError(f"the derivative of {name} = {slope!r} at t = {self.time:g} s: must be finite")
         if self.step_size is None:
             if not (math.isfinite(step_size) and step_size > 0):
                 raise ValueError(f"step_size = {step_size!r}: must be finite and > 0 [s]")
             self.step_size = float(step_size)
+            self.interpolating = slope is not None
         elif abs(step_size - self.step_size) > 1e-9 * self.step_size:
             raise ValueError(f"step_size = {step_size!r} s at t = {self.time:g} s: the communication step must stay "
                              f"{self.step_size!r} s (the reference is sampled evenly)")
+        elif slope is not None and not self.interpolating:
+            raise ValueError(f"the derivative of {name} at t = {self.time:g} s: the run follows its input one step late "
+                             "since its first step came without one (give derivatives from the first step on, or never)")
         h = self.step_size
         t0, t1 = self.steps * h, (self.steps + 1) * h
         if self.kind == "force":
-            self._follow(value / self.facility.table_mass, hold=True)
+            self._follow(value / self.facility.table_mass, value / self.facility.table_mass)
             run = self.kernel.run_piece(t0, t1, self.z, self.rtol, self.atol, command=(value, value))
         else:
-            self._follow(value, hold=False)
+            if self.interpolating:
+                self._follow(value, value + (slope or 0.0) * h)
+            else:
+                self._follow(None, value)
             window = self._window()
             if self.kind == "stroke":
                 k4, d4 = self.facility.oil_column_stiffness, self.facility.oil_column_damping
@@ -151,16 +197,16 @@ class TwinStepper:
         self.values = self._values(run, np.array([t0, t1]), self._window())
         return self.values
 
-    def _follow(self, acc, *, hold):
-        """The reference's next point: ``acc`` [m/s^2] at the step's end, integrated exactly from
-        the current point (linear between; ``hold``: from ``acc`` at the current point on, a
-        zero-order hold)."""
+    def _follow(self, start, end):
+        """The reference's next point: the acceleration linear over the step from ``start``
+        [m/s^2] at the current point (None: the point's own, the last step's end) to ``end`` at
+        the step's end, integrated exactly from the current point."""
         i, a0, v0, d0 = self._points[-1]
-        if hold:
-            a0 = acc
+        if start is not None:
+            a0 = start
             self._points[-1] = (i, a0, v0, d0)
-        vel, disp = integrate(np.array([a0, acc]), self.step_size)
-        self._points = [*self._points, (i + 1, acc, v0 + vel[1], d0 + (self.step_size * v0 + disp[1]))][-3:]
+        vel, disp = integrate(np.array([a0, end]), self.step_size)
+        self._points = [*self._points, (i + 1, end, v0 + vel[1], d0 + (self.step_size * v0 + disp[1]))][-3:]
 
     def _window(self) -> ReferenceMotion:
         """The reference at the last three communication points (fewer at the start): the samples
