@@ -1,22 +1,30 @@
 """The twin as an FMU (twin.fmu): built by `twin.build_fmu`, stepped by an independent FMI master
 (FMPy) at 1 ms, against `twin.simulate` of the same input.
 
-The FMU follows its ``reference_acceleration`` one communication step late (`twin.fmu.stepper`),
-so "the same input" for `twin.simulate` is `twin.fmu.followed_record` of the values FMPy hands
-it: FMPy interpolates its input signal linearly to the communication points, and the record
-route's acceleration is linear between those points too. Both routes then integrate the same
-piecewise-linear reference with the same Dormand-Prince steps between the same points (the
-FMU one communication step a call, the servo's controller carried across calls); they differ by
-round-off only (1e-12 of a peak measured). The bar, 1e-6 of each output's peak, leaves room for
-the rounding of a time that falls on a sample in one route and a hair off it in the other.
+Without input derivatives the FMU follows its ``reference_acceleration`` one communication step
+late (`twin.fmu.stepper`), so "the same input" for `twin.simulate` is `twin.fmu.followed_record`
+of the values FMPy hands it: FMPy interpolates its input signal linearly to the communication
+points, and the record route's acceleration is linear between those points too. With them
+(FMPy's ``set_input_derivatives=True``) it follows the line through each point's value with its
+slope, and "the same input" is the record itself on the communication grid (`twin.fmu.on_grid`:
+its samples fall on it). Both routes then integrate the same piecewise-linear reference with the
+same Dormand-Prince steps between the same points (the FMU one communication step a call, the
+servo's controller carried across calls); they differ by round-off only (1e-12 of a peak
+measured; 5e-11 with derivatives, the signal's hair of a shift, `HAIR`). The bar, 1e-6 of each
+output's peak, leaves room for the rounding of a time that falls on a sample in one route and a
+hair off it in the other; a reading one step late, or with the slope before a sample, misses it
+by 1e-3 to 5e-2.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import twin
 from twin.force_elements import soil_variant
-from twin.fmu import TwinStepper, build_fmu, default_outputs, followed_record
-from twin.records import el_centro
+from twin.fmu import TwinStepper, build_fmu, default_outputs, followed_record, on_grid
+from twin.fmu.build import shim_library
+from twin.records import el_centro, read_record
 from twin.servo import event_grid
 from twin.specimens import with_payload_mass
 
@@ -25,6 +33,12 @@ pytest.importorskip("pythonfmu")
 
 STEP = 1e-3  # the communication step [s]
 EXCERPT = (1.0, 3.0)  # of El Centro 1940 [s]: its strong motion starts here
+# FMPy (0.3.22) sends at a communication point that is a sample of its signal the slope of the
+# segment before it (and 0 at the first): the signal's times a hair early make it the slope after
+# it, which the FMU follows over the step. The values then lead by the hair: u' HAIR, 1e-10 of
+# the peak.
+HAIR = 1e-9 * STEP  # [s]
+derivatives = pytest.mark.skipif(shim_library() is None, reason="twin's FMU shim is not installed")
 
 
 @pytest.fixture(scope="module")
@@ -35,49 +49,154 @@ def excerpt():
     return record.t[keep] - record.t[keep][0], record.acc[keep]
 
 
-def fmpy_run(path, t, values, stop, start_values=None, name="reference_acceleration"):
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """drive -> (path, outputs) of an FMU of the EUCENTRE facility (with input derivatives where
+    the shim is installed), built at first use."""
+    built = {}
+    facility = twin.Facility.eucentre()
+
+    def fmu(drive):
+        if drive not in built:
+            outputs = default_outputs(facility) + ["actuator_force", "reference_stroke"]
+            if drive == "servo":
+                outputs += ["pressure_a", "valve_command"]
+            path = build_fmu(facility, tmp_path_factory.mktemp("fmu") / f"{drive}.fmu", drive=drive, outputs=outputs,
+                             input_derivatives=shim_library() is not None)
+            built[drive] = path, outputs
+        return built[drive]
+    return fmu
+
+
+def fmpy_run(path, t, values, stop, start_values=None, name="reference_acceleration", derivatives=False):
+    t = np.asarray(t, dtype=float) - (HAIR if derivatives else 0.0)
     signal = np.array(list(zip(t, values)), dtype=[("time", float), (name, float)])
     return fmpy.simulate_fmu(str(path), start_time=0.0, stop_time=stop, step_size=STEP, output_interval=STEP,
-                             input=signal, start_values=start_values or {})
+                             input=signal, start_values=start_values or {}, set_input_derivatives=derivatives)
+
+
+def off_ticks(facility, times, got, expected, name):
+    """``got`` and ``expected`` without the communication points that are controller ticks, for
+    ``valve_command``. There (every 0.125 s at 1024 Hz and 1 ms) the FMU has not run that tick
+    yet: its jerk feed-forward reads the reference's slope after the point too, the next step's
+    input. It shows the tick before's command, which no sample of the record route shows;
+    compared elsewhere."""
+    if name != "valve_command":
+        return got, expected
+    rate = facility.servo.controller_rate
+    on_tick = np.abs(times * rate - np.round(times * rate)) < 1e-9
+    assert np.count_nonzero(on_tick) == int(times[-1] * 8 + 1e-9) + 1
+    return got[~on_tick], expected[~on_tick]
+
+
+def assert_reproduces(facility, out, result, outputs, n, where):
+    times = np.arange(n + 1) * STEP
+    assert np.allclose(out["time"], times, rtol=0, atol=1e-12)
+    channels = result.channels()
+    errors = {}
+    for name in outputs:
+        got, expected = off_ticks(facility, times, out[name], channels[name][0][: n + 1], name)
+        errors[name] = np.abs(got - expected).max() / np.abs(expected).max()
+    assert max(errors.values()) < 1e-6, (where, errors)
 
 
 @pytest.mark.parametrize("drive", ["stroke", "servo"])
-def test_fmpy_reproduces_simulate(drive, excerpt, tmp_path):
+def test_fmpy_reproduces_simulate(drive, excerpt, fmus):
     facility = twin.Facility.eucentre()
-    outputs = default_outputs(facility) + ["actuator_force", "reference_stroke"]
-    if drive == "servo":
-        outputs += ["pressure_a", "valve_command"]
-    path = build_fmu(facility, tmp_path / f"{drive}.fmu", drive=drive, outputs=outputs)
+    path, outputs = fmus(drive)
     t, acc = excerpt
     stop = float(t[-1])
     out = fmpy_run(path, t, acc, stop)
     n = int(round(stop / STEP))
-    times = np.arange(n + 1) * STEP
-    assert np.allclose(out["time"], times, rtol=0, atol=1e-12)
-    given = np.interp(times[:-1], t, acc)  # what FMPy set at each doStep
+    given = np.interp(np.arange(n) * STEP, t, acc)  # what FMPy set at each doStep
     result = twin.simulate(facility, followed_record(given, STEP), drive=drive, baseline=None)
-    channels = result.channels()
-    for name in outputs:
-        expected = channels[name][0][: n + 1]
-        got = out[name]
-        if name == "valve_command":
-            # At a communication point that is also a controller tick (every 0.125 s at 1024 Hz
-            # and 1 ms) the FMU has not run that tick yet: its jerk feed-forward reads the
-            # reference's slope after the point too, the next step's input. It shows the tick
-            # before's command, which no sample of the record route shows; compared elsewhere.
-            rate = facility.servo.controller_rate
-            on_tick = np.abs(times * rate - np.round(times * rate)) < 1e-9
-            assert np.count_nonzero(on_tick) == int(stop * 8) + 1
-            got, expected = got[~on_tick], expected[~on_tick]
-        error = np.abs(got - expected).max() / np.abs(expected).max()
-        assert error < 1e-6, (drive, name, error)
+    assert_reproduces(facility, out, result, outputs, n, drive)
+
+
+# Strong-motion excerpts of two records whose samples fall on the 1 ms grid: El Centro 1940
+# (dt 0.01 s) and Loma Prieta 1989 at Corralitos (dt 0.005 s, PGA 0.64 g at 2.6 s).
+RECORDS = {"el_centro": (None, (1.0, 2.0)),
+           "loma_prieta": ("/work/shared/records/RSN753_LOMAP_CLS000-hor1.AT2", (2.25, 2.75))}
+
+
+@derivatives
+@pytest.mark.parametrize("drive", ["stroke", "servo"])
+def test_fmpy_with_derivatives_reproduces_simulate_of_the_record(drive, fmus):
+    facility = twin.Facility.eucentre()
+    path, outputs = fmus(drive)
+    assert fmpy.read_model_description(str(path)).coSimulation.canInterpolateInputs
+    for key, (file, (start, end)) in RECORDS.items():
+        if file is not None and not Path(file).is_file():
+            continue
+        whole = el_centro() if file is None else read_record(file)
+        keep = (whole.t >= start - 1e-9) & (whole.t <= end + 1e-9)
+        record = twin.Record(whole.dt, whole.acc[keep], name=key)
+        out = fmpy_run(path, record.t, record.acc, record.duration, derivatives=True)
+        result = twin.simulate(facility, on_grid(record, STEP), drive=drive, baseline=None)
+        assert_reproduces(facility, out, result, outputs, int(round(record.duration / STEP)), (drive, key))
+
+
+@derivatives
+def test_derivatives_on_some_steps_only(fmus):
+    # FMPy's own FMI calls, a master that gives the slope on a ramp's steps and none on the hold
+    # after it: the FMU takes slope 0 there (the value held), which is the hold's own, so the run
+    # is `twin.simulate`'s of the ramp-and-hold. Kept slopes, or a reading one step late, would
+    # overshoot the hold.
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave, fmi2Integer, fmi2Real, fmi2ValueReference
+
+    facility = twin.Facility.eucentre()
+    path, outputs = fmus("stroke")
+    description = fmpy.read_model_description(str(path))
+    reference = {v.name: v.valueReference for v in description.modelVariables}
+    u_vr, q4_vr = reference["reference_acceleration"], reference["Q4"]
+    folder = fmpy.extract(str(path))
+    n, ramp, peak = 60, 30, 2.0  # steps, of them on the ramp, its end's acceleration [m/s^2]
+    acc = peak * np.minimum(np.arange(n + 1), ramp) / ramp
+
+    def instance(name):
+        fmu = FMU2Slave(guid=description.guid, unzipDirectory=folder,
+                        modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        return fmu
+
+    def set_slope(fmu, slope):
+        fmu.fmi2SetRealInputDerivatives(fmu.component, (fmi2ValueReference * 1)(u_vr), 1, (fmi2Integer * 1)(1),
+                                        (fmi2Real * 1)(slope))
+
+    fmu = instance("some slopes")
+    q4 = [fmu.getReal([q4_vr])[0]]
+    for k in range(n):
+        fmu.setReal([u_vr], [acc[k]])
+        if k < ramp:
+            set_slope(fmu, (acc[k + 1] - acc[k]) / STEP)
+        fmu.doStep(k * STEP, STEP)
+        q4.append(fmu.getReal([q4_vr])[0])
+    fmu.terminate()
+    fmu.freeInstance()
+    expected = twin.simulate(facility, twin.Record(STEP, acc), baseline=None).channels()["Q4"][0]
+    assert np.abs(np.array(q4) - expected).max() < 1e-6 * np.abs(expected).max()
+
+    # the first step without a slope: the run reads its input one step late, a slope later fails the step
+    fmu = instance("late slope")
+    fmu.setReal([u_vr], [0.0])
+    fmu.doStep(0.0, STEP)
+    set_slope(fmu, 1.0)
+    with pytest.raises(FMICallException):
+        fmu.doStep(STEP, STEP)
+    fmu.freeInstance()
 
 
 def test_parameters_apply_at_initialisation(excerpt, tmp_path):
     # One FMU run twice in one process (pythonfmu's loader runs its script again: see
-    # twin.fmu.slave.hold_namespace), with its parameters' start values and with others.
+    # twin.fmu.slave.hold_namespace), with its parameters' start values and with others; pythonfmu's
+    # binaries as they are (no shim).
     facility = twin.Facility.eucentre()
-    path = build_fmu(facility, tmp_path / "soil.fmu", outputs=["Q1", "table_acc_x"])
+    path = build_fmu(facility, tmp_path / "soil.fmu", outputs=["Q1", "table_acc_x"], input_derivatives=False)
+    assert not fmpy.read_model_description(str(path)).coSimulation.canInterpolateInputs
     t, acc = excerpt
     stop = 0.2
     n = int(round(stop / STEP))
@@ -117,6 +236,12 @@ def test_refusals(tmp_path, capsys):
         stepper = TwinStepper(facility, "stroke", ["Q1"])
         stepper.advance(0.0, STEP)
         stepper.advance(0.0, 2 * STEP)
+    with pytest.raises(ValueError, match="one step late since its first step came without one"):
+        stepper.advance(0.0, STEP, slope=1.0)
+    with pytest.raises(ValueError, match="takes no derivative"):
+        TwinStepper(facility, "force", ["Q1"]).advance(0.0, STEP, slope=1.0)
+    with pytest.raises(ValueError, match="takes no derivative"):
+        build_fmu(facility, tmp_path / "d.fmu", drive="force", input_derivatives=True)
     from twin.cli import main
 
     assert main(["fmu", "--outputs", "Q1,nope", str(tmp_path / "c.fmu")]) == 2
