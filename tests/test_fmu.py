@@ -137,7 +137,7 @@ def test_fmpy_with_derivatives_reproduces_simulate_of_the_record(drive, fmus):
 
 
 @derivatives
-def test_derivatives_on_some_steps_only(fmus):
+def test_derivatives_on_some_steps_only(fmus, tmp_path):
     # FMPy's own FMI calls, a master that gives the slope on a ramp's steps and none on the hold
     # after it: the FMU takes slope 0 there (the value held), which is the hold's own, so the run
     # is `twin.simulate`'s of the ramp-and-hold. Kept slopes, or a reading one step late, would
@@ -150,7 +150,7 @@ def test_derivatives_on_some_steps_only(fmus):
     description = fmpy.read_model_description(str(path))
     reference = {v.name: v.valueReference for v in description.modelVariables}
     u_vr, q4_vr = reference["reference_acceleration"], reference["Q4"]
-    folder = fmpy.extract(str(path))
+    folder = fmpy.extract(str(path), unzipdir=str(tmp_path / "unzipped"))
     n, ramp, peak = 60, 30, 2.0  # steps, of them on the ramp, its end's acceleration [m/s^2]
     acc = peak * np.minimum(np.arange(n + 1), ramp) / ramp
 

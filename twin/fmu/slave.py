@@ -88,7 +88,7 @@ class TwinSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         """pythonfmu's, and the input's derivative at ``DERIVATIVE_OFFSET`` + its reference."""
-        plain = [(vr, value) for vr, value in zip(vrs, values) if vr < DERIVATIVE_OFFSET]
+        plain = [i for i, vr in enumerate(vrs) if vr < DERIVATIVE_OFFSET]
         for vr, value in zip(vrs, values):
             if vr >= DERIVATIVE_OFFSET:
                 if vr - DERIVATIVE_OFFSET != self._input_reference:
@@ -96,7 +96,7 @@ class TwinSlave(Fmi2Slave):
                                      f"the FMU's input ({self._input_reference})")
                 self._slope = float(value)
         if plain:
-            super().set_real(*map(list, zip(*plain)))
+            super().set_real([vrs[i] for i in plain], [values[i] for i in plain])
 
     def _set_parameter(self, key, value):
         if self._stepper is not None:

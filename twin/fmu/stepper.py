@@ -86,7 +86,7 @@ def on_grid(record, step_size: float, *, name: str | None = None) -> Record:
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"step_size = {step_size!r}: must be finite and > 0 [s]")
     times = np.arange(int(math.floor(record.duration / h + 1e-9)) + 1) * h
-    return Record(h, np.interp(times, record.t, record.acc), name=name or f"{record.name} on a {h:g} s grid")
+    return Record(h, np.interp(times, record.t, record.acc), name=name or f"{record.name or 'record'} on a {h:g} s grid")
 
 
 class TwinStepper:
