@@ -158,10 +158,10 @@ def build_fmu(facility, path, *, drive: str = DEFAULT_DRIVE, outputs=None, rtol:
         raise ValueError("input_derivatives: the force drive holds its input, it takes no derivative" if drive == "force"
                          else "input_derivatives: twin's FMU shim is not installed (64-bit Linux, a C compiler when "
                               "twin was installed)")
+    TwinStepper(facility, drive, outputs, rtol=rtol)  # refuses what the FMU could not run, before writing
     if input_derivatives is None and shim is None and drive != "force":
         warnings.warn("twin's FMU shim is not installed: the FMU takes no input derivatives and follows "
                       f"{input_name} one communication step late", stacklevel=2)
-    TwinStepper(facility, drive, outputs, rtol=rtol)  # refuses what the FMU could not run, before writing
     settings = {"drive": drive, "outputs": outputs, "rtol": float(rtol), "model_name": model_name,
                 "payload_mass": None if facility.payload is None else facility.payload.mass}
     with tempfile.TemporaryDirectory(prefix="twin_fmu_") as tmp:
