@@ -114,26 +114,28 @@ def test_fmpy_reproduces_simulate(drive, excerpt, fmus):
 
 
 # Strong-motion excerpts of two records whose samples fall on the 1 ms grid: El Centro 1940
-# (dt 0.01 s) and Loma Prieta 1989 at Corralitos (dt 0.005 s, PGA 0.64 g at 2.6 s).
-RECORDS = {"el_centro": (None, (1.0, 2.0)),
-           "loma_prieta": ("/work/shared/records/RSN753_LOMAP_CLS000-hor1.AT2", (2.25, 2.75))}
+# (dt 0.01 s, bundled) and Loma Prieta 1989 at Corralitos (dt 0.005 s, PGA 0.64 g at 2.6 s; one
+# of the shared PEER files, tests/test_records.py, skipped when they are absent).
+SHARED_RECORDS = Path(__file__).resolve().parents[2] / "shared" / "records"
+RECORDS = {"el_centro": (None, (1.0, 2.0)), "loma_prieta": ("RSN753_LOMAP_CLS000-hor1.AT2", (2.25, 2.75))}
 
 
 @derivatives
+@pytest.mark.parametrize("key", RECORDS)
 @pytest.mark.parametrize("drive", ["stroke", "servo"])
-def test_fmpy_with_derivatives_reproduces_simulate_of_the_record(drive, fmus):
+def test_fmpy_with_derivatives_reproduces_simulate_of_the_record(drive, key, fmus):
+    file, (start, end) = RECORDS[key]
+    if file is not None and not (SHARED_RECORDS / file).is_file():
+        pytest.skip(f"{SHARED_RECORDS / file} is absent")
+    whole = el_centro() if file is None else read_record(SHARED_RECORDS / file)
+    keep = (whole.t >= start - 1e-9) & (whole.t <= end + 1e-9)
+    record = twin.Record(whole.dt, whole.acc[keep], name=key)
     facility = twin.Facility.eucentre()
     path, outputs = fmus(drive)
     assert fmpy.read_model_description(str(path)).coSimulation.canInterpolateInputs
-    for key, (file, (start, end)) in RECORDS.items():
-        if file is not None and not Path(file).is_file():
-            continue
-        whole = el_centro() if file is None else read_record(file)
-        keep = (whole.t >= start - 1e-9) & (whole.t <= end + 1e-9)
-        record = twin.Record(whole.dt, whole.acc[keep], name=key)
-        out = fmpy_run(path, record.t, record.acc, record.duration, derivatives=True)
-        result = twin.simulate(facility, on_grid(record, STEP), drive=drive, baseline=None)
-        assert_reproduces(facility, out, result, outputs, int(round(record.duration / STEP)), (drive, key))
+    out = fmpy_run(path, record.t, record.acc, record.duration, derivatives=True)
+    result = twin.simulate(facility, on_grid(record, STEP), drive=drive, baseline=None)
+    assert_reproduces(facility, out, result, outputs, int(round(record.duration / STEP)), (drive, key))
 
 
 @derivatives
