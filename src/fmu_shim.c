@@ -6,8 +6,7 @@
  * at value reference vr + TWIN_DERIVATIVE_OFFSET (pythonfmu numbers its variables 0, 1, ...; the
  * slave, twin.fmu.slave.TwinSlave, takes those references as its inputs' slopes; they are no
  * variables of the model description; 2^30 stays below 2^31, as pythonfmu hands references to
- * Python as C ints). fmi2GetRealOutputDerivatives stays pythonfmu's
- * (unsupported).
+ * Python as C ints). fmi2GetRealOutputDerivatives stays pythonfmu's (unsupported).
  *
  * The types are FMI 2.0's (fmi2TypesPlatform.h, fmi2FunctionTypes.h) declared here as far as the
  * shim needs them: it passes the others through as opaque pointers. */
