@@ -88,7 +88,7 @@ def soil(runs):
 
 
 def modes(runs):
-    """`twin modes` for EUCENTRE (open loop and servo), the oil column and the first-order hold."""
+    """`twin modes` for EUCENTRE (open loop and servo) and the oil column."""
     twin, facility = runs.twin, runs.eucentre
     found = twin.modes(facility)
     rows = ["| mode | f_n [Hz] | damping | energy share Q1/Q2/Q3/Q4 [%] |", "|---|---|---|---|"]
@@ -102,8 +102,6 @@ def modes(runs):
     return {"modes_table": "\n".join(rows), "oil_hz": _f(oil.frequency, 1), "oil_hz_3": _f(oil.frequency, 2),
             "oil_damping_pct": _f(100 * oil.damping_ratio, 1),
             "oil_uncoupled_hz": _f(math.sqrt(facility.oil_column_stiffness / facility.table_mass) / (2 * math.pi), 1),
-            "hold_loss_pct": _f(100 * (2 * math.pi * oil.frequency * runs.record.dt) ** 2 / 12, 1),
-            "record_dt_s": _f(runs.record.dt, 2),
             "servo_oil_hz": _f(closed["oil column"].frequency, 2),
             "servo_oil_damping_pct": _f(100 * closed["oil column"].damping_ratio, 1),
             "servo_valve_hz": _f(closed["valve"].frequency, 1),

@@ -5,7 +5,7 @@
 // tests/test_kernel.py. Term for term in the same order, so both kernels agree to round-off:
 // the soil's closed-form resultant over the ten LinearSoil sums (or, per element, over the
 // element arrays), the slide force, the joint elements (linear spring-dashpots, Bouc-Wen
-// springs with their internal variable), the piecewise-linear drive command, the energy
+// springs with their internal variable), the piecewise-polynomial drive command, the energy
 // powers, Pinocchio's compiled ABA on the model Pinocchio's own URDF parser builds from the
 // facility's URDF text, and an adaptive Dormand-Prince 5(4) integrator with Hairer's error
 // norm and step-size control, as in scipy's dopri5, whose steps land on the record's samples.
@@ -337,7 +337,8 @@ class Kernel {
          Mat2 spring_position, Vec1 spring_angle, Vec1 spring_coefficient,
          Mat2 dashpot_position, Vec1 dashpot_angle, Vec1 dashpot_coefficient,
          double oil_column_stiffness, double oil_column_damping, Mat2 joint_springs,
-         Mat2 joint_damping, Mat2 hysteretic, Vec1 q_eq, double t0, double dt, Vec1 command, double after_end,
+         Mat2 joint_damping, Mat2 hysteretic, Vec1 q_eq, double t0, double dt, Vec1 command, Mat2 pieces,
+         double after_end,
          bool per_element, Vec1 servo, Vec1 controller, double stroke_zero, Vec1 table_point, double half_stroke,
          const std::string &free_urdf)
       : model_(model_of(urdf, gravity)),
@@ -394,7 +395,7 @@ class Kernel {
     n_ = 2 * nv_ + ni_ + (has_servo_ ? 4 : 0);
     expect_size(q_eq, nv_, "q_eq");
     q_eq_.assign(q_eq.data(), q_eq.data() + nv_);
-    set_command(t0, dt, command, after_end);
+    set_command(t0, dt, command, pieces, after_end);
     q_.setZero(model_.nq);
     v_.setZero(nv_);
     free_q_.setZero(free_model_.nq);
@@ -411,34 +412,37 @@ class Kernel {
   int size() const { return n_; }
   int nv() const { return nv_; }
 
-  // The command table: samples from t0 every dt, `after_end` after the last. Also between runs:
-  // the estimator's streamed measured force sets each interval's end points before predicting.
-  void set_command(double t0, double dt, Vec1 command, double after_end) {
+  // The command table: samples from t0 every dt, `after_end` after the last, and between samples
+  // k, k+1 the cubic of row k of `pieces` in tau = t - t_k (twin.drive.Drive.pieces). Also between
+  // runs: the estimator's streamed measured force sets each interval's end points before predicting.
+  void set_command(double t0, double dt, Vec1 command, Mat2 pieces, double after_end) {
     if (!(dt > 0) || !std::isfinite(dt) || !std::isfinite(t0))
       throw std::invalid_argument("drive: t0 = " + std::to_string(t0) + ", dt = " +
                                   std::to_string(dt) + ": need finite t0 and dt > 0");
     if (command.size() < 2)
       throw std::invalid_argument("drive: command needs >= 2 samples, got " +
                                   std::to_string(command.size()));
+    if (pieces.shape(0) + 1 != command.size() || pieces.shape(1) != 4)
+      throw std::invalid_argument("drive: pieces must be (" + std::to_string(command.size() - 1) +
+                                  ", 4), one cubic per interval");
     t0_ = t0;
     dt_ = dt;
     after_end_ = after_end;
     command_.assign(command.data(), command.data() + command.size());
-    slope_.clear();
-    for (size_t k = 0; k + 1 < command_.size(); ++k)
-      slope_.push_back((command_[k + 1] - command_[k]) / dt_);
+    pieces_.assign(pieces.data(), pieces.data() + pieces.size());
   }
 
-  // F_cmd(t) [N], piecewise linear between the record's samples (twin.drive.Drive.command_at).
-  // Before the first sample it holds the first value; the index is computed in double and cast
-  // only once it is known to be in range (no overflow for any t).
+  // F_cmd(t) [N] (twin.drive.Drive.command_at). Before the first sample it holds the first value;
+  // the index is computed in double and cast only once it is known to be in range (no overflow
+  // for any t).
   double command_at(double t) const {
     const auto last = static_cast<std::int64_t>(command_.size()) - 1;
     const double u = (t - t0_) / dt_;
     if (!(u < static_cast<double>(last))) return t <= t0_ + last * dt_ ? command_.back() : after_end_;
     if (!(u > 0.0)) return command_.front();
     const auto k = static_cast<std::int64_t>(u);
-    return command_[k] + (t - t0_ - k * dt_) * slope_[k];
+    const double tau = t - t0_ - k * dt_, *c = &pieces_[4 * k];
+    return c[0] + tau * (c[1] + tau * (c[2] + tau * c[3]));
   }
 
   // Q'' (nv) for absolute (Q, Q'), the command force [N] and the joint forces already in tau_
@@ -1069,7 +1073,7 @@ class Kernel {
   std::vector<JointSpring> joint_springs_;
   std::vector<DampingEntry> joint_damping_;
   std::vector<Hysteretic> hysteretic_;
-  std::vector<double> q_eq_, Q_, command_, slope_;
+  std::vector<double> q_eq_, Q_, command_, pieces_;
   State k1_, k2_, k3_, k4s_, k5_, k6_, k7_, y1_, ys_, err_, f1_;
   Powers p1_{}, p2_{}, p3_{}, p4_{}, p5_{}, p6_{}, p7_{}, scratch_{}, energy_{};
   Eigen::VectorXd q_, v_, tau_;
@@ -1085,14 +1089,15 @@ NB_MODULE(twin_kernel, m) {
   m.attr("n_energy") = N_ENERGY;
   nb::class_<Kernel>(m, "Kernel")
       .def(nb::init<const std::string &, Vec1, Vec1, Vec1, Mat2, Vec1, Vec1, Mat2, Vec1, Vec1,
-                    double, double, Mat2, Mat2, Mat2, Vec1, double, double, Vec1, double, bool, Vec1, Vec1,
+                    double, double, Mat2, Mat2, Mat2, Vec1, double, double, Vec1, Mat2, double, bool, Vec1, Vec1,
                     double, Vec1, double, const std::string &>(),
            nb::arg("urdf"), nb::arg("gravity"), nb::arg("spring_sums"), nb::arg("dashpot_sums"),
            nb::arg("spring_position"), nb::arg("spring_angle"), nb::arg("spring_coefficient"),
            nb::arg("dashpot_position"), nb::arg("dashpot_angle"), nb::arg("dashpot_coefficient"),
            nb::arg("oil_column_stiffness"), nb::arg("oil_column_damping"),
            nb::arg("joint_springs"), nb::arg("joint_damping"), nb::arg("hysteretic"), nb::arg("q_eq"), nb::arg("t0"),
-           nb::arg("dt"), nb::arg("command"), nb::arg("after_end"), nb::arg("per_element"), nb::arg("servo"),
+           nb::arg("dt"), nb::arg("command"), nb::arg("pieces"), nb::arg("after_end"), nb::arg("per_element"),
+           nb::arg("servo"),
            nb::arg("controller"), nb::arg("stroke_zero"), nb::arg("table_point"), nb::arg("half_stroke"),
            nb::arg("free_urdf") = "")
       .def("run", &Kernel::run, nb::arg("t_out"), nb::arg("y0"), nb::arg("rtol"), nb::arg("atol"),
@@ -1105,7 +1110,7 @@ NB_MODULE(twin_kernel, m) {
       .def("powers", &Kernel::powers_py, nb::arg("t"), nb::arg("z"))
       .def("command_at", &Kernel::command_at, nb::arg("t"))
       .def("set_command", &Kernel::set_command, nb::arg("t0"), nb::arg("dt"), nb::arg("command"),
-           nb::arg("after_end"))
+           nb::arg("pieces"), nb::arg("after_end"))
       // twin.estimation's batch propagation (the separate block of Kernel)
       .def("propagate_batch", &Kernel::propagate_batch, nb::arg("t0"), nb::arg("t1"), nb::arg("states"),
            nb::arg("spring_sums"), nb::arg("dashpot_sums"), nb::arg("rtol"), nb::arg("atol"), nb::arg("max_steps"),

@@ -297,6 +297,22 @@ def column_error(analytic, numeric):
     return np.abs(analytic - numeric).max(axis=0) / scale
 
 
+def lsim_of_stroke_drive(model, reference):
+    """The outputs (n_times x outputs) of a stroke-driven linear model (inputs r, r') under a
+    `twin.ReferenceMotion`, at its samples: the model with r and r' as two more states,
+    ``(r, r')' = (r', a_r)``, driven by a_r, which is linear between samples, so that lsim's
+    first-order hold is exact and r, r' are the exact integrals the drive follows."""
+    from scipy.signal import StateSpace, lsim
+
+    n, m = model.A.shape[0], model.B.shape[1]
+    A = np.block([[model.A, model.B], [np.zeros((2, n)), np.array([[0.0, 1.0], [0.0, 0.0]])]])
+    B = np.concatenate([np.zeros((n + 1, 1)), [[1.0]]])
+    C = np.hstack([model.C, model.D])
+    x0 = np.concatenate([np.zeros(n), [reference.disp[0], reference.vel[0]]])
+    assert m == 2
+    return lsim(StateSpace(A, B, C, np.zeros((C.shape[0], 1))), reference.acc, reference.t, X0=x0)[1]
+
+
 def h1_estimate(reference, response, dt, *, nperseg=2048, band=(1.0, 20.0), coherence_above=0.98):
     """``(f, H1)`` of ``response`` per ``reference`` (Welch cross over auto spectrum, ``nperseg``
     samples a segment, sample interval ``dt`` [s]) at the frequencies of ``band`` [Hz] where the

@@ -137,11 +137,12 @@ def test_stroke_beyond_the_limit_is_a_clear_error(eucentre, excerpt):
 
 
 def test_the_drives_stroke_is_checked_too(eucentre, excerpt):
-    # a model that asks for 20 times the motion at low frequencies: the drive, not the target, overshoots
+    # a model that asks for 20 times the motion at low frequencies: a corrected drive (iteration 1
+    # or 2, as the first run's low-frequency error decides), not the target, overshoots
     model = identify_frf(eucentre, excerpt.dt, drive="stroke", identification="linear")
     weak = IdentifiedFRF(model.frequency, np.where(model.frequency < 1.0, 0.05, 1.0) * model.response,
                          model.coherence)
-    with pytest.raises(CompensationError, match="the drive of iteration 1 needs a stroke"):
+    with pytest.raises(CompensationError, match="the drive of iteration [12] needs a stroke"):
         compensate(eucentre, excerpt.scaled(4.0), drive="stroke", identification=weak, gain=1.0,
                    regularisation=0.0, max_iterations=2, tol=0.0)
 

@@ -146,8 +146,10 @@ def test_the_streamed_force_is_the_history_given_up_front_linearly():
     for k in range(m.t.size):  # sample by sample, the force with the other channels
         streamed.update(float(m.t[k]), dict(zip(names, columns[k])))
     # the same numbers but the times' round-off (t0 + k dt against the samples' t), grown through
-    # 60 nonlinear updates (measured: 3e-10 of the mean, 2e-9 of the covariance)
-    np.testing.assert_allclose(streamed.mean, given.mean, rtol=0, atol=1e-8 * np.abs(given.mean).max())
+    # 60 nonlinear updates by an amount the data decide (measured over the noise seeds 1-6:
+    # 9e-10 to 3.6e-8 of the mean, 3e-10 to 4.1e-8 of the covariance); a force history off by
+    # its 1 % noise would move them by ~1e-2
+    np.testing.assert_allclose(streamed.mean, given.mean, rtol=0, atol=1e-7 * np.abs(given.mean).max())
     np.testing.assert_allclose(streamed.cov, given.cov, rtol=0, atol=1e-7 * np.abs(given.cov).max())
     assert streamed.force_gaps == 0
     # a gap holds the last force (counted); no force at all is refused, naming the channel

@@ -134,10 +134,20 @@ def test_single_evaluations_and_command_match_python(compiled):
     for t in times:
         assert closed_form.command_at(t) == reference.command_at(t) or np.isnan(t)  # same bits
     finite = np.array(times[:-1])
-    # and an independent interpolation (np.interp) says the same, to round-off
+    # and an independent route says the same, to round-off: k4 d_r + d4 v_r with d_r and v_r the
+    # reference's state at the sample before, carried by numpy's integrals of its linear piece
     inside = finite[(finite >= drive.t[0]) & (finite <= drive.t[-1])]
-    np.testing.assert_allclose([drive.command_at(t) for t in inside], np.interp(inside, drive.t, drive.command),
-                               rtol=1e-12, atol=1e-9 * np.abs(drive.command).max())
+    ref, dt = drive.reference, drive.t[1] - drive.t[0]
+    expected = []
+    for t in inside:
+        k = min(int((t - drive.t[0]) / dt), drive.t.size - 2)
+        acc = np.polynomial.Polynomial([ref.acc[k], (ref.acc[k + 1] - ref.acc[k]) / dt])
+        vel = acc.integ(k=ref.vel[k])
+        disp = vel.integ(k=ref.disp[k])
+        tau = t - drive.t[k]
+        expected.append(facility.oil_column_stiffness * disp(tau) + facility.oil_column_damping * vel(tau))
+    np.testing.assert_allclose([drive.command_at(t) for t in inside], expected, rtol=1e-12,
+                               atol=1e-9 * np.abs(drive.command).max())
     for _ in range(20):
         t = rng.uniform(0, drive.t[-1])
         z = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 0.1, 1), rng.normal(0, 1e-2, 4)])
@@ -242,5 +252,6 @@ def test_compiled_errors_name_the_argument(compiled):
     with pytest.raises(RuntimeError, match="integration failed at t = .*more than 1 steps"):
         kernel._kernel.run(t, np.zeros(n), 1e-10, atol * 1e-4, 1)
     with pytest.raises(ValueError, match="drive: command needs >= 2 samples"):
-        short = types.SimpleNamespace(kind="stroke", t=drive.t, command=drive.command[:1], after_end=0.0)
+        short = types.SimpleNamespace(kind="stroke", t=drive.t, command=drive.command[:1], pieces=drive.pieces[:0],
+                                      after_end=0.0)
         kernels.CompiledKernel(facility, short, np.zeros(4))

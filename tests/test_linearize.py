@@ -3,10 +3,9 @@ against finite differences of the full nonlinear right-hand side, and the time-d
 linear model against the nonlinear twin."""
 import numpy as np
 import pytest
-from scipy.signal import StateSpace, lsim
 
 import twin
-from conftest import central_difference, column_error
+from conftest import central_difference, column_error, lsim_of_stroke_drive
 from twin.analysis.linearize import linearize
 from twin.drive import make_drive
 from twin.dynamics import Dynamics
@@ -83,15 +82,14 @@ def test_state_space_matches_finite_differences(eucentre, drive, at_equilibrium)
 
 def test_linear_model_reproduces_the_nonlinear_twin_in_time(eucentre):
     """The stroke-driven twin under a small sine and the linear model under the same (r, r')
-    (scipy lsim): the responses differ by the neglected nonlinearity, O(amplitude) ~ 1e-5
-    relative at 0.1 mm of reaction-mass motion, plus the integrator's rtol 1e-9."""
+    (scipy lsim of the model driven by a_r): the responses differ by the neglected nonlinearity,
+    O(amplitude) ~ 1e-5 relative at 0.1 mm of reaction-mass motion, plus the integrator's rtol
+    1e-9."""
     t = np.arange(0.0, 2.0, 0.002)
     record = Record(dt=0.002, acc=np.sin(2 * np.pi * 3.0 * t), name="sine 3 Hz", source="test")
     result = twin.simulate(eucentre, record, drive="stroke", rtol=1e-9)
     model = linearize(eucentre, drive="stroke")
-    ref = make_drive(eucentre, record, "stroke").reference
-    _, y, _ = lsim(StateSpace(model.A, model.B, model.C, model.D),
-                   np.column_stack([ref.disp, ref.vel]), ref.t)
+    y = lsim_of_stroke_drive(model, make_drive(eucentre, record, "stroke").reference)
     channels = result.channels()
     for name in ("table_acc_x", "B_acc_x", "A_acc_y", "Q3"):
         linear = y[:, model.output_index(name)]

@@ -8,11 +8,10 @@ import math
 
 import numpy as np
 import pytest
-from scipy.signal import StateSpace, lsim
 
 import twin
 from twin.force_elements import JointElements
-from conftest import central_difference, column_error
+from conftest import central_difference, column_error, lsim_of_stroke_drive
 from twin.analysis.linearize import linearize
 from twin.analysis.modes import format_modes, frequency_response, modes
 from twin.drive import make_drive
@@ -198,13 +197,13 @@ def test_bad_operating_points_are_named(frame_facility):
 
 def linear_and_nonlinear(facility, scale, names, rtol):
     """The stroke-driven twin under a 3 Hz sine (scaled by ``scale``) and the linear model under
-    the same (r, r') (scipy lsim): the largest difference of each output over its peak."""
+    the same (r, r') (scipy lsim of the model driven by a_r): the largest difference of each
+    output over its peak."""
     t = np.arange(0.0, 2.0, 0.002)
     record = twin.Record(dt=0.002, acc=np.sin(2 * np.pi * 3.0 * t), name="sine 3 Hz", source="test")
     result = twin.simulate(facility, record, drive="stroke", rtol=rtol, scale=scale)
     model = linearize(facility, drive="stroke")
-    ref = make_drive(facility, record, "stroke", scale=scale).reference
-    _, y, _ = lsim(StateSpace(model.A, model.B, model.C, model.D), np.column_stack([ref.disp, ref.vel]), ref.t)
+    y = lsim_of_stroke_drive(model, make_drive(facility, record, "stroke", scale=scale).reference)
     channels = result.channels()
     floors_at_rest = np.cumsum(result.equilibrium[4:])  # the channels' floor displacements are absolute
     errors = {}

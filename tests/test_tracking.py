@@ -44,19 +44,19 @@ def test_bands_must_hold_periods():
 
 @pytest.mark.parametrize("dt", [0.01, 0.002])
 def test_a_slow_stroke_drive_tracks_its_reference(dt):
-    # A 0.5 Hz sine, far below the oil-column mode (wn^2 = k4 / m_II, 10.9 Hz). Two closed-form
-    # effects set the table's gain: the mode's quasi-static gain 1 / (1 - (f/fn)^2) (+0.2 %),
-    # and the drive's piecewise-linear command k4 r(t): between samples the chord of r sits
-    # below the curve by dt^2 r'' / 8, on average dt^2 r'' / 12, which the stiff oil column
-    # turns into a table-acceleration gain 1 - (wn dt)^2 / 12 (-3.9 % at dt = 0.01 s). The
-    # reaction mass's motion adds < 1e-3 at 0.5 Hz; the baseline correction the same to both.
+    # A 0.5 Hz sine, far below the oil-column mode (wn^2 = k4 / m_II, 10.9 Hz): the table's gain
+    # is the mode's quasi-static 1 / (1 - (f/fn)^2) (+0.2 %) at any sampling, since the drive's
+    # command k4 r + d4 r' follows the exact reference between samples (a chord of r between
+    # them would sit below the curve by dt^2 r'' / 12 on average, which the stiff oil column
+    # would turn into a gain 1 - (wn dt)^2 / 12, -3.9 % at dt = 0.01 s). The reaction mass's
+    # motion adds < 1e-3 at 0.5 Hz; the baseline correction the same to both.
     facility = twin.Facility.eucentre()
     t = np.arange(0.0, 12.0, dt)
     record = Record(dt, 2.0 * np.sin(2 * np.pi * 0.5 * t) * np.sin(np.pi * t / t[-1]) ** 2, name="slow sine")
     result = twin.simulate(facility, record, drive="stroke")
     tr = table_tracking(result, periods=np.geomspace(0.5, 4.0, 12), bands=((0.5, 4.0),))
     wn = np.sqrt(facility.oil_column_stiffness / facility.table_mass)
-    gain = (1 - (wn * dt) ** 2 / 12) / (1 - (2 * np.pi * 0.5 / wn) ** 2)
+    gain = 1 / (1 - (2 * np.pi * 0.5 / wn) ** 2)
     assert tr.peak_ratio == pytest.approx(gain, abs=1.5e-3)
     assert tr.band_ratios[0][2] == pytest.approx(gain, abs=1.5e-3)
     assert tr.nrmse < abs(1 - gain) + 2e-3  # the error is that gain, in phase

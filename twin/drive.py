@@ -1,16 +1,18 @@
 """Drives: what the actuator is told to do during a run.
 
-Both drives reduce to a piecewise-linear command force ``F_cmd(t)`` [N] on the table (and
-``-F_cmd`` on the reaction mass), with the oil column ``-k4 Q4 - d4 Q4'`` always in parallel
-(`twin.force_elements.slide_force`, the one definition of the force along the slide):
+Both drives reduce to a command force ``F_cmd(t)`` [N] on the table (and ``-F_cmd`` on the
+reaction mass), a polynomial between the record's samples, with the oil column
+``-k4 Q4 - d4 Q4'`` always in parallel (`twin.force_elements.slide_force`, the one definition of
+the force along the slide):
 
 - ``"force"``: the paper's follower load, ``F_cmd = m_II a_ref(t)`` (Eq. (35)'s ``Q4*``, signed,
-  not its absolute value; see ERRATA);
+  not its absolute value; see ERRATA), linear between samples as the acceleration is;
 - ``"stroke"``: the piston follows the reference stroke ``r(t)`` and the oil column sits in
-  series, ``F = k4 (r - Q4) + d4 (r' - Q4')``, i.e. ``F_cmd = k4 r + d4 r'``; at the samples
-  r and r' are the reference's ``disp`` and ``vel`` (the exact integrals of its piecewise-linear
-  acceleration, `twin.records.integrate`), between them F_cmd is linear (a first-order hold:
-  the kernels take the command at the samples only).
+  series, ``F = k4 (r - Q4) + d4 (r' - Q4')``, i.e. ``F_cmd = k4 r + d4 r'``, with r and r' the
+  exact integrals of the piecewise-linear reference acceleration at every time (the
+  reference's ``disp`` and ``vel`` at the samples, `twin.records.integrate`; a cubic and a
+  quadratic between them, `stroke_pieces`): a run does not depend on how finely its record is
+  sampled.
 
 The reference motion is the scaled record, baseline-corrected (``baseline="polynomial"``, the
 default) or exactly as given (``baseline=None``: records already processed, test signals with a
@@ -30,7 +32,8 @@ import numpy as np
 from .force_elements import slide_force
 from .records import G, MAX_GROUND_ACCELERATION, Record, RecordError, ReferenceMotion, reference_motion
 
-__all__ = ["DEFAULT_DRIVE", "DRIVES", "Drive", "make_drive", "measured_data_drive", "slide_force"]
+__all__ = ["DEFAULT_DRIVE", "DRIVES", "Drive", "linear_pieces", "make_drive", "measured_data_drive", "slide_force",
+           "stroke_pieces"]
 
 DRIVES = ("force", "stroke", "servo")
 DEFAULT_DRIVE = "stroke"
@@ -48,12 +51,14 @@ def measured_data_drive(facility) -> str:
 
 @dataclass(frozen=True, eq=False)
 class Drive:
-    """A piecewise-linear command force at the record's samples.
+    """A command force, a polynomial of time between the record's samples.
 
     kind : "force" or "stroke"; t : sample times [s], evenly spaced; command : F_cmd at t [N];
     after_end : F_cmd held after the last sample [N] (0 for "force": the table is let go;
     k4 r_end for "stroke": the piston holds its last position); reference : the scaled
-    record (baseline-corrected or as given) and its integrals.
+    record (baseline-corrected or as given) and its integrals; pieces : (n - 1, 4) [N, N/s,
+    N/s^2, N/s^3], F_cmd on [t_k, t_k+1] is ``c0 + c1 tau + c2 tau^2 + c3 tau^3`` with
+    ``tau = t - t_k`` (None: linear between the samples, `linear_pieces`).
     """
 
     kind: str
@@ -61,26 +66,54 @@ class Drive:
     command: np.ndarray
     after_end: float
     reference: ReferenceMotion
+    pieces: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.pieces is None:
+            object.__setattr__(self, "pieces", linear_pieces(self.command, float(self.t[1] - self.t[0])))
 
     @functools.cached_property
     def _table(self) -> tuple:
         # plain floats: `command_at` is on the Python kernel's hot path
         dt = float(self.t[1] - self.t[0])
         values = self.command.tolist()
-        slopes = [(b - a) / dt for a, b in zip(values[:-1], values[1:])]
-        return float(self.t[0]), dt, len(values) - 1, values, slopes, float(self.after_end)
+        return float(self.t[0]), dt, len(values) - 1, values, [tuple(p) for p in self.pieces.tolist()], \
+            float(self.after_end)
 
     def command_at(self, t: float) -> float:
-        """F_cmd(t) [N] at one time ``t`` [s]: linear between samples, the first value held
+        """F_cmd(t) [N] at one time ``t`` [s]: its piece between samples, the first value held
         before the first sample, ``after_end`` after the last (mirrored by the compiled kernel)."""
-        t0, dt, last, values, slopes, after_end = self._table
+        t0, dt, last, values, pieces, after_end = self._table
         u = (t - t0) / dt
         if not u < last:
             return values[-1] if t <= t0 + last * dt else after_end
         if not u > 0.0:
             return values[0]
         k = int(u)
-        return values[k] + (t - t0 - k * dt) * slopes[k]
+        c0, c1, c2, c3 = pieces[k]
+        tau = t - t0 - k * dt
+        return c0 + tau * (c1 + tau * (c2 + tau * c3))
+
+
+def linear_pieces(values, dt: float) -> np.ndarray:
+    """`Drive.pieces` of a command linear between its samples ``values`` (n,) [N], ``dt`` [s]
+    apart: (n - 1, 4)."""
+    values = np.asarray(values, dtype=float)
+    pieces = np.zeros((values.size - 1, 4))
+    pieces[:, 0], pieces[:, 1] = values[:-1], np.diff(values) / dt
+    return pieces
+
+
+def stroke_pieces(oil_column_stiffness: float, oil_column_damping: float, reference: ReferenceMotion) -> np.ndarray:
+    """`Drive.pieces` of the stroke drive's ``F_cmd = k4 d_r + d4 v_r`` [N] (k4 [N/m], d4
+    [N s/m]) with d_r and v_r the exact integrals of the reference acceleration, linear between
+    its samples (jerk ``j_k`` on [t_k, t_k+1]): a cubic and a quadratic in ``tau``, so that the
+    run does not depend on how finely the record is sampled. (n - 1, 4)."""
+    k4, d4 = float(oil_column_stiffness), float(oil_column_damping)
+    dt = float(reference.t[1] - reference.t[0])
+    a, v, d = (np.asarray(x, dtype=float)[:-1] for x in (reference.acc, reference.vel, reference.disp))
+    jerk = np.diff(np.asarray(reference.acc, dtype=float)) / dt
+    return np.column_stack([k4 * d + d4 * v, k4 * v + d4 * a, 0.5 * (k4 * a + d4 * jerk), k4 * jerk / 6.0])
 
 
 def make_drive(facility, record: Record | ReferenceMotion, kind: str = DEFAULT_DRIVE, *, scale: float = 1.0,
@@ -118,10 +151,11 @@ def make_drive(facility, record: Record | ReferenceMotion, kind: str = DEFAULT_D
         return ServoDrive("servo", facility.servo, ref, tuple(float(v) for v in facility.table_offset))
     if kind == "force":
         command = facility.table_mass * ref.acc
-        after_end = 0.0
+        after_end, pieces = 0.0, None
     else:
         command = facility.oil_column_stiffness * ref.disp + facility.oil_column_damping * ref.vel
         after_end = float(facility.oil_column_stiffness * ref.disp[-1])
+        pieces = stroke_pieces(facility.oil_column_stiffness, facility.oil_column_damping, ref)
     command = np.array(command, dtype=float)
     command.flags.writeable = False
-    return Drive(kind, ref.t, command, after_end, ref)
+    return Drive(kind, ref.t, command, after_end, ref, pieces)

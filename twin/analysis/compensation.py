@@ -10,7 +10,7 @@ practised"). `compensate` does it on the twin:
    of the twin, ``H1 = G_xy / G_xx`` by Welch averaging (Hann windows, half overlap) with the
    coherence ``|G_xy|^2 / (G_xx G_yy)`` (Bendat & Piersol, Random Data, ch. 9); or ``"linear"``,
    the linear model (`twin.linearize`) as the sampled drive and output see it, with the
-   first-order hold between samples and its aliases
+   acceleration's first-order hold between samples and its aliases
    (`twin.analysis.frequency_response.sampled_frequency_response`); or a given
    `IdentifiedFRF`.
 2. **Regularised inverse** ``H+ = conj(H) / (|H|^2 + eps^2)``, ``eps`` = ``regularisation`` x

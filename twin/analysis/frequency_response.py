@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..drive import DEFAULT_DRIVE
-from ..records import integrate_transfer
 from ..dynamics.linear import LinearModel, LinearSystem
 from ..servo.loop import reference_vector
 from .linearize import linearize
@@ -213,43 +212,23 @@ def sampled_frequency_response(facility, frequency, dt: float, *, drive: str = D
     hold, spectrum ``dt sinc^2(f dt)``), the plant ``H_c`` filters it and the output is sampled,
     which folds every alias ``f_m = f + m / dt`` back onto f:
     ``H_d(f) = sum_m H_c(f_m) sinc^2(f_m dt)`` (the sampled-data equivalent of a hold; e.g.
-    Franklin, Powell & Workman, Digital Control of Dynamic Systems, ch. 4). ``H_c`` is per unit
-    of the interpolated input: for the force drive the force ``m_II a`` (so sum_m sinc^2 = 1 makes
-    a mass-like plant's response flat, where sinc^2 alone would droop); for the stroke drive the
-    two inputs the drive interpolates, the stroke ``r`` and its rate ``r'``, whose samples are the
-    exact integrals of the interpolated acceleration, ``I_r`` and ``I_r'`` per acceleration sample
-    (`twin.records.integrate_transfer`; periodic in f, the same for every alias):
-    ``H_d = sum_m (H_r(f_m) I_r + H_r'(f_m) I_r') sinc^2(f_m dt)``. For the servo drive, whose
-    reference generator integrates the interpolated acceleration exactly between the samples
-    too, ``H_c`` is `frequency_response`'s per reference acceleration (the
-    digital loop, `twin.analysis.linearize.servo_closed_loop`), summed over the aliases below the
-    controller's Nyquist frequency.
+    Franklin, Powell & Workman, Digital Control of Dynamic Systems, ch. 4). ``H_c`` is
+    `frequency_response`'s per reference acceleration, the interpolated input of every drive:
+    the force drive's ``m_II a`` is linear between samples, the stroke drive's ``k4 r + d4 r'``
+    and the servo's reference generator follow its exact integrals between them too. For the
+    servo (the digital loop, `twin.analysis.linearize.servo_closed_loop`) the aliases are summed
+    below the controller's Nyquist frequency.
     """
     f = np.asarray(frequency, dtype=float)
     m = np.arange(-aliases, aliases + 1)
     fm = f[:, None] + m[None, :] / dt  # (n_f, n_aliases)
     hold = np.sinc(fm * dt) ** 2
     name = OUTPUT_ALIASES.get(output, output)
-    if drive == "servo":
-        # the digital loop's response is defined below its controller's Nyquist frequency; the hold's
-        # sinc^2 has fallen to ~(dt rate / 2 pi)^-2 beyond it, and those aliases are left out
-        nyquist = 0.5 * facility.servo.controller_rate
-        valid = (np.abs(fm) > 0) & (np.abs(fm) < nyquist * (1 - 1e-9))
-        values = frequency_response(facility, np.abs(fm[valid]), drive="servo", output=name).of(name)
-        hc = np.zeros(fm.shape, dtype=complex)
-        hc[valid] = np.where(fm[valid] < 0, np.conj(values), values)
-        return np.sum(hc * hold, axis=1)
-    model = linearize(facility, drive=drive)
-    row = model.output_index(name)
-    n = model.A.shape[0]
-    eye = np.eye(n)
-    columns = np.empty(fm.shape + (model.B.shape[1],), dtype=complex)
-    for j in range(fm.shape[1]):
-        s = 2j * np.pi * fm[:, j]
-        x = np.linalg.solve(s[:, None, None] * eye - model.A, np.broadcast_to(model.B, (s.size,) + model.B.shape))
-        columns[:, j] = model.C[row] @ x + model.D[row]
-    if drive == "force":
-        return facility.table_mass * np.sum(columns[:, :, 0] * hold, axis=1)
-    rate, stroke = integrate_transfer(f, dt)
-    per_input = columns[:, :, 0] * stroke[:, None] + columns[:, :, 1] * rate[:, None]
-    return np.sum(per_input * hold, axis=1)
+    # the servo's digital loop is defined below its controller's Nyquist frequency; the hold's
+    # sinc^2 has fallen to ~(dt rate / 2 pi)^-2 beyond it, and those aliases are left out
+    nyquist = 0.5 * facility.servo.controller_rate if drive == "servo" else math.inf
+    valid = (np.abs(fm) > 0) & (np.abs(fm) < nyquist * (1 - 1e-9))
+    values = frequency_response(facility, np.abs(fm[valid]), drive=drive, output=name).of(name)
+    hc = np.zeros(fm.shape, dtype=complex)
+    hc[valid] = np.where(fm[valid] < 0, np.conj(values), values)
+    return np.sum(hc * hold, axis=1)

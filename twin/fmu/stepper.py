@@ -43,7 +43,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..channels import channels as channel_registry
-from ..drive import DRIVES, make_drive
+from ..drive import DRIVES, make_drive, stroke_pieces
 from ..dynamics import static_equilibrium
 from ..kernels import CompiledKernel, KernelRun, StateLayout, load
 from ..records import Record, ReferenceMotion, integrate
@@ -188,7 +188,8 @@ class TwinStepper:
             if self.kind == "stroke":
                 k4, d4 = self.facility.oil_column_stiffness, self.facility.oil_column_damping
                 command = k4 * window.disp[-2:] + d4 * window.vel[-2:]  # `make_drive`'s stroke command
-                run = self.kernel.run_piece(t0, t1, self.z, self.rtol, self.atol, command=command)
+                run = self.kernel.run_piece(t0, t1, self.z, self.rtol, self.atol, command=command,
+                                            pieces=stroke_pieces(k4, d4, window)[-1:])
             else:
                 run = self.kernel.run_piece(t0, t1, self.z, self.rtol, self.atol, reference=window,
                                             resume=self.steps > 0)

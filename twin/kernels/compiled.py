@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from ..drive import linear_pieces
 from ..servo.controller import event_grid
 from ..servo.reference import reference_at
 from ..facility.urdf import locked_foundation_urdf
@@ -81,11 +82,12 @@ class CompiledKernel:
             servo, controller = drive.servo.numbers(), drive.controller_numbers()
             stroke_zero, half_stroke = drive.start(facility, q_eq)[0], drive.servo.half_stroke
             oil_column = (0.0, 0.0)  # the chambers are the oil column
-            t0, dt, command, after_end = 0.0, 1.0, np.zeros(2), 0.0
+            t0, dt, command, pieces, after_end = 0.0, 1.0, np.zeros(2), np.zeros((1, 4)), 0.0
         else:
             servo, controller, stroke_zero, half_stroke = (), (), 0.0, 0.0
             oil_column = (facility.oil_column_stiffness, facility.oil_column_damping)
             t0, dt, command, after_end = float(drive.t[0]), float(drive.t[1] - drive.t[0]), drive.command, drive.after_end
+            pieces = drive.pieces
         self._kernel = module.Kernel(
             urdf=facility.urdf, gravity=_c(facility.model.gravity.vector),
             spring_sums=_sums(facility.spring_sums), dashpot_sums=_sums(facility.dashpot_sums),
@@ -95,7 +97,8 @@ class CompiledKernel:
             dashpot_coefficient=_c(dashpots.coefficient),
             oil_column_stiffness=oil_column[0], oil_column_damping=oil_column[1],
             joint_springs=_c(joint_springs), joint_damping=_c(joint_damping), hysteretic=_c(hysteretic),
-            q_eq=_c(q_eq), t0=t0, dt=dt, command=_c(command), after_end=float(after_end), per_element=per_element,
+            q_eq=_c(q_eq), t0=t0, dt=dt, command=_c(command), pieces=_c(pieces), after_end=float(after_end),
+            per_element=per_element,
             servo=_c(servo), controller=_c(controller), stroke_zero=float(stroke_zero),
             table_point=_c(drive.table_point if self.servo else (0.0, 0.0)), half_stroke=float(half_stroke),
             free_urdf=locked_foundation_urdf(facility.urdf) if facility.foundation == "rigid" else "")
@@ -117,13 +120,13 @@ class CompiledKernel:
         return KernelRun(*self._kernel.run_servo(_c(grid), _c(output), _c(tick), _c(apply), _c(reference), _c(z0),
                                                  float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))  # six arrays: peaks last
 
-    def run_piece(self, t0: float, t1: float, z0, rtol: float, atol, *, command=None, reference=None,
+    def run_piece(self, t0: float, t1: float, z0, rtol: float, atol, *, command=None, pieces=None, reference=None,
                   resume: bool = False):
         """One piece of a run that goes on piece by piece (`twin.fmu`'s communication steps), from
         t0 to t1 [s], from ``z0`` (size,) at t0; a `KernelRun` at (t0, t1).
 
-        The open-loop drives: ``command`` = F_cmd [N] at t0 and t1, linear between (it replaces
-        the kernel's command table). The servo: the controller's ticks numbered from t = 0, those
+        The open-loop drives: ``command`` = F_cmd [N] at t0 and t1, ``pieces`` (1, 4) its cubic
+        between (`twin.drive.Drive.pieces`; None: linear); they replace the kernel's command table. The servo: the controller's ticks numbered from t = 0, those
         in [t0, t1) acting in this piece (one at t1 belongs to the next), their reference
         generator `reference_at` of ``reference`` (a `twin.ReferenceMotion` whose samples span
         them); ``resume``: the controller's memory and the commands still on their way to the
@@ -132,7 +135,8 @@ class CompiledKernel:
         t_out = np.array([t0, t1], dtype=float)
         if not self.servo:
             command = _c(command)
-            self._kernel.set_command(float(t0), float(t1 - t0), command, float(command[-1]))
+            pieces = linear_pieces(command, float(t1 - t0)) if pieces is None else pieces
+            self._kernel.set_command(float(t0), float(t1 - t0), command, _c(pieces), float(command[-1]))
             return KernelRun(*self._kernel.run(t_out, _c(z0), float(rtol), _c(atol), MAX_STEPS_PER_SAMPLE))
         servo = self.drive.servo
         grid, output, tick, apply = event_grid(t_out, servo.controller_rate, servo.valve_delay, origin=0.0, last=False)
