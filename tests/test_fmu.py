@@ -68,11 +68,12 @@ def fmus(tmp_path_factory):
     return fmu
 
 
-def fmpy_run(path, t, values, stop, start_values=None, name="reference_acceleration", derivatives=False):
+def fmpy_run(path, t, values, stop, start_values=None, name="reference_acceleration", derivatives=False, rtol=None):
     t = np.asarray(t, dtype=float) - (HAIR if derivatives else 0.0)
     signal = np.array(list(zip(t, values)), dtype=[("time", float), (name, float)])
     return fmpy.simulate_fmu(str(path), start_time=0.0, stop_time=stop, step_size=STEP, output_interval=STEP,
-                             input=signal, start_values=start_values or {}, set_input_derivatives=derivatives)
+                             input=signal, start_values=start_values or {}, set_input_derivatives=derivatives,
+                             relative_tolerance=rtol)
 
 
 def off_ticks(facility, times, got, expected, name):
@@ -85,17 +86,22 @@ def off_ticks(facility, times, got, expected, name):
         return got, expected
     rate = facility.servo.controller_rate
     on_tick = np.abs(times * rate - np.round(times * rate)) < 1e-9
-    assert np.count_nonzero(on_tick) == int(times[-1] * 8 + 1e-9) + 1
+    eighths = {round(k / 8, 9) for k in range(int(times[-1] * 8 + 1e-9) + 1)}  # the ticks on the 1 ms grid
+    assert np.count_nonzero(on_tick) == len(eighths & {round(float(x), 9) for x in times})
     return got[~on_tick], expected[~on_tick]
 
 
 def assert_reproduces(facility, out, result, outputs, n, where):
+    """The FMU's outputs at the communication points that are ``result``'s samples (all of them
+    on the communication grid, or every k-th) equal its channels within 1e-6 of each peak."""
     times = np.arange(n + 1) * STEP
     assert np.allclose(out["time"], times, rtol=0, atol=1e-12)
+    stride = int(round((result.t[1] - result.t[0]) / STEP))
+    times, rows = times[::stride], slice(None, None, stride)
     channels = result.channels()
     errors = {}
     for name in outputs:
-        got, expected = off_ticks(facility, times, out[name], channels[name][0][: n + 1], name)
+        got, expected = off_ticks(facility, times, out[name][rows], channels[name][0][: times.size], name)
         errors[name] = np.abs(got - expected).max() / np.abs(expected).max()
     assert max(errors.values()) < 1e-6, (where, errors)
 
@@ -133,8 +139,11 @@ def test_fmpy_with_derivatives_reproduces_simulate_of_the_record(drive, key, fmu
     facility = twin.Facility.eucentre()
     path, outputs = fmus(drive)
     assert fmpy.read_model_description(str(path)).coSimulation.canInterpolateInputs
-    out = fmpy_run(path, record.t, record.acc, record.duration, derivatives=True)
-    result = twin.simulate(facility, on_grid(record, STEP), drive=drive, baseline=None)
+    # both at rtol 1e-9 (the FMU takes the master's tolerance): at twin.simulate's default 1e-6 its
+    # own integration error is 1e-6 to 5e-6 of the peaks on these excerpts (stroke drive), as far
+    # from the FMU's as the bar; at 1e-9 they agree to 1e-9-1e-8
+    out = fmpy_run(path, record.t, record.acc, record.duration, derivatives=True, rtol=1e-9)
+    result = twin.simulate(facility, record, drive=drive, baseline=None, rtol=1e-9)
     assert_reproduces(facility, out, result, outputs, int(round(record.duration / STEP)), (drive, key))
 
 
