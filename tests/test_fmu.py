@@ -6,14 +6,15 @@ late (`twin.fmu.stepper`), so "the same input" for `twin.simulate` is `twin.fmu.
 of the values FMPy hands it: FMPy interpolates its input signal linearly to the communication
 points, and the record route's acceleration is linear between those points too. With them
 (FMPy's ``set_input_derivatives=True``) it follows the line through each point's value with its
-slope, and "the same input" is the record itself on the communication grid (`twin.fmu.on_grid`:
-its samples fall on it). Both routes then integrate the same piecewise-linear reference with the
-same Dormand-Prince steps between the same points (the FMU one communication step a call, the
-servo's controller carried across calls); they differ by round-off only (1e-12 of a peak
-measured; 5e-11 with derivatives, the signal's hair of a shift, `HAIR`). The bar, 1e-6 of each
-output's peak, leaves room for the rounding of a time that falls on a sample in one route and a
-hair off it in the other; a reading one step late, or with the slope before a sample, misses it
-by 1e-3 to 5e-2.
+slope, and "the same input" is the record itself (its samples fall on the communication points).
+Without derivatives both routes integrate the same piecewise-linear reference with the same
+Dormand-Prince steps between the same points (the FMU one communication step a call, the
+servo's controller carried across calls): they differ by round-off only (1e-12 of a peak
+measured). With them the FMU steps every 1 ms, `twin.simulate` between the record's samples:
+they differ by their integrators' tolerance (1e-9 to 1e-8 of the peaks at rtol 1e-9, the
+signal's hair of a shift, `HAIR`). The bar, 1e-6 of each output's peak, leaves room for that and
+for the rounding of a time that falls on a sample in one route and a hair off it in the other; a
+reading one step late, or with the slope before a sample, misses it by 1e-3 to 5e-2.
 """
 from pathlib import Path
 
@@ -22,7 +23,7 @@ import pytest
 
 import twin
 from twin.force_elements import soil_variant
-from twin.fmu import TwinStepper, build_fmu, default_outputs, followed_record, on_grid
+from twin.fmu import TwinStepper, build_fmu, default_outputs, followed_record
 from twin.fmu.build import shim_library
 from twin.records import el_centro, read_record
 from twin.servo import event_grid

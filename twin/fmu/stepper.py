@@ -13,7 +13,7 @@ The input at each communication point ``t_i = i h`` (h the fixed communication s
     ``fmi2SetRealInputDerivatives``, the value u_i and the slope s_i at t_i): the acceleration
     over the step is the line u_i + s_i (t - t_i), no lag. A record whose samples fall on the
     communication points, its slopes those after each point, is followed exactly: the outputs
-    are `twin.simulate`'s of the record on the communication grid (`on_grid`), to round-off.
+    at its samples are `twin.simulate`'s of the record, to the integrators' tolerance.
     Where u_i differs from the last step's line at t_i (a slope that was not the input's), the
     acceleration jumps there; its velocity and stroke stay continuous. A later step without a
     slope takes slope 0 (the value held over the step, FMI's reading of an input without
@@ -50,7 +50,7 @@ from ..records import Record, ReferenceMotion, integrate
 from ..servo.tuning import tuned_servo
 from ..simulation import result_of_run
 
-__all__ = ["INPUTS", "TwinStepper", "default_outputs", "followed_record", "on_grid"]
+__all__ = ["INPUTS", "TwinStepper", "default_outputs", "followed_record"]
 
 INPUTS = {"stroke": ("reference_acceleration", "m/s^2", "table's reference acceleration (linear over the step with "
                      "its derivative, else followed one step late)"),
@@ -74,19 +74,6 @@ def followed_record(acceleration, step_size: float, *, name: str = "followed") -
     gives the FMU's outputs at the communication points."""
     values = np.asarray(acceleration, dtype=float)
     return Record(step_size, np.concatenate([[0.0], values]), name=name)
-
-
-def on_grid(record, step_size: float, *, name: str | None = None) -> Record:
-    """``record`` on the communication grid ``i step_size`` [s] up to its duration, its
-    acceleration linear between its samples (the signal an FMU given each point's value and
-    slope follows): where the record's samples fall on the grid, the same acceleration, and
-    `twin.simulate` of it with ``baseline=None`` gives the FMU's outputs at the communication
-    points."""
-    h = float(step_size)
-    if not (math.isfinite(h) and h > 0):
-        raise ValueError(f"step_size = {step_size!r}: must be finite and > 0 [s]")
-    times = np.arange(int(math.floor(record.duration / h + 1e-9)) + 1) * h
-    return Record(h, np.interp(times, record.t, record.acc), name=name or f"{record.name or 'record'} on a {h:g} s grid")
 
 
 class TwinStepper:
