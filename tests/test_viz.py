@@ -1,9 +1,11 @@
 """twin.viz: the meshcat scene, the HTML export, the server's lifecycle, the plots, and what a
 real (headless Chromium) browser shows of the live viewer and of the exported file."""
 import base64
+import json
 import math
 import os
 import re
+import select
 import shutil
 import signal
 import subprocess
@@ -587,10 +589,127 @@ def headless_chromium(url: str, action: str, *, budget_ms: int) -> str:
     pytest.fail(f"chromium hung {SCREENSHOT_ATTEMPTS} times on {url}")
 
 
-def screenshot(url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
-    """RGB (HEIGHT x WIDTH x 3, 0..255) of ``url`` after ``budget_ms`` of virtual time."""
-    headless_chromium(url, f"--screenshot={out}", budget_ms=budget_ms)
-    return np.round(255 * matplotlib.image.imread(out)[:, :, :3]).astype(int)
+class Chromium:
+    """One headless Chromium for a module's screenshots, driven over its DevTools pipe
+    (``--remote-debugging-pipe``: JSON commands on fd 3, answers and events on fd 4, each ended
+    by a NUL): each screenshot is a navigation of its one tab, then what ``--virtual-time-budget``
+    and ``--screenshot`` do from the command line, Emulation.setVirtualTimePolicy
+    (pauseIfNetworkFetchesPending, the budget) and Page.captureScreenshot at the budget's end
+    (measured: the exported page at rest is the same pixels either way). A browser start costs ~2
+    CPU s (SwiftShader's GPU process, the renderers), a page ~1-3; an attempt that hangs (virtual
+    time that never runs out, see `headless_chromium`) ends this browser and runs in a new one."""
+
+    def __init__(self):
+        self.process = None
+
+    def _start(self):
+        self.profile = tempfile.mkdtemp(prefix="twin-chromium-")
+        commands, self._commands = os.pipe()
+        self._answers, answers = os.pipe()
+
+        def on_fds_3_and_4():  # in the child, before exec
+            os.dup2(commands, 3)
+            os.dup2(answers, 4)
+
+        self.process = subprocess.Popen([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={self.profile}",
+                                         "--remote-debugging-pipe", "about:blank"],
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                        preexec_fn=on_fds_3_and_4, pass_fds=(3, 4), start_new_session=True)
+        os.close(commands)
+        os.close(answers)
+        self._pending, self._next_id, self._events = b"", 0, []
+        tab = next(t for t in self._call("Target.getTargets")["targetInfos"] if t["type"] == "page")
+        self._session = self._call("Target.attachToTarget", {"targetId": tab["targetId"], "flatten": True})["sessionId"]
+        self._call("Page.enable", session=True)
+        # the command line's --window-size is the window; its page would be a little shorter
+        self._call("Emulation.setDeviceMetricsOverride", {"width": WIDTH, "height": HEIGHT, "deviceScaleFactor": 1,
+                                                          "mobile": False}, session=True)
+
+    def _message(self, deadline):
+        while b"\0" not in self._pending:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self._answers], [], [], left)[0]:
+                raise TimeoutError("chromium did not answer in time")
+            chunk = os.read(self._answers, 1 << 20)
+            if not chunk:
+                raise EOFError(f"chromium exited ({self.process.poll()})")
+            self._pending += chunk
+        message, _, self._pending = self._pending.partition(b"\0")
+        return json.loads(message)
+
+    def _call(self, method, params=None, *, session=False, deadline=None):
+        self._next_id += 1
+        command = {"id": self._next_id, "method": method, "params": params or {}}
+        if session:
+            command["sessionId"] = self._session
+        os.write(self._commands, json.dumps(command).encode() + b"\0")
+        deadline = deadline or time.monotonic() + SCREENSHOT_TIMEOUT
+        while True:
+            message = self._message(deadline)
+            if message.get("id") == self._next_id:
+                assert "error" not in message, f"chromium: {method}: {message['error']}"
+                return message["result"]
+            self._events.append(message)
+
+    def _event(self, method, deadline, where=lambda params: True):
+        while True:
+            for k, message in enumerate(self._events):
+                if message.get("method") == method and message.get("sessionId") == self._session \
+                        and where(message["params"]):
+                    return self._events.pop(k)["params"]
+            self._events.append(self._message(deadline))
+
+    def _screenshot(self, url, budget_ms):
+        deadline = time.monotonic() + SCREENSHOT_TIMEOUT
+        self._events.clear()
+        loader = self._call("Page.navigate", {"url": url}, session=True, deadline=deadline)["loaderId"]
+        # the budget starts on the new document (set before the navigation, it would run out on the
+        # old one: the file or server is another renderer)
+        self._event("Page.frameNavigated", deadline, lambda p: p["frame"]["loaderId"] == loader
+                    and "parentId" not in p["frame"])
+        self._events.clear()
+        self._call("Emulation.setVirtualTimePolicy", {"policy": "pauseIfNetworkFetchesPending", "budget": budget_ms},
+                   session=True, deadline=deadline)
+        self._event("Emulation.virtualTimeBudgetExpired", deadline)
+        return base64.b64decode(self._call("Page.captureScreenshot", {"format": "png"}, session=True,
+                                           deadline=deadline)["data"])
+
+    def screenshot(self, url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
+        """RGB (HEIGHT x WIDTH x 3, 0..255) of ``url`` after ``budget_ms`` of virtual time (also
+        written to ``out``)."""
+        for _ in range(SCREENSHOT_ATTEMPTS):
+            try:
+                if self.process is None:
+                    self._start()
+                out.write_bytes(self._screenshot(url, budget_ms))
+                return np.round(255 * matplotlib.image.imread(out)[:, :, :3]).astype(int)
+            except (TimeoutError, EOFError):
+                self.close()
+        pytest.fail(f"chromium hung {SCREENSHOT_ATTEMPTS} times on {url}")
+
+    def close(self):
+        if self.process is None:
+            return
+        try:
+            self._call("Browser.close", deadline=time.monotonic() + 10)
+            self.process.wait(10)
+        except (TimeoutError, EOFError, OSError, subprocess.TimeoutExpired):
+            pass
+        finally:
+            if self.process.poll() is None:
+                os.killpg(self.process.pid, signal.SIGKILL)  # the browser and its helper processes
+                self.process.wait()
+            os.close(self._commands)
+            os.close(self._answers)
+            shutil.rmtree(self.profile, ignore_errors=True)
+            self.process = None
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    browser = Chromium()
+    yield browser
+    browser.close()
 
 
 def regions(image):
@@ -614,10 +733,11 @@ def check_scene(image):
 
 
 @needs_chromium
-def test_browser_shows_the_live_viewer(facility, run, tmp_path):
+@pytest.mark.xdist_group("chromium")  # one browser for the module's screenshots
+def test_browser_shows_the_live_viewer(facility, run, chromium, tmp_path):
     with viz.MeshcatServer() as server:
         viz.view(facility, run, server=server, exaggeration=EXAGGERATION)  # drawn, then animated
-        image = screenshot(server.web_url, tmp_path / "live.png", budget_ms=4000)
+        image = chromium.screenshot(server.web_url, tmp_path / "live.png", budget_ms=4000)
     check_scene(image)
 
 
@@ -630,17 +750,18 @@ def paused_at(page: Path, t: float, out: Path) -> Path:
 
 
 @needs_chromium
-def test_browser_plays_the_exported_file(run, exported, tmp_path):
-    rest = screenshot(paused_at(exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
+@pytest.mark.xdist_group("chromium")
+def test_browser_plays_the_exported_file(run, exported, chromium, tmp_path):
+    rest = chromium.screenshot(paused_at(exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
     check_scene(rest)
     assert regions(rest)[2].sum() < 50 * PX2  # at t = 0 no element is loaded beyond its static force
     # at the largest reaction-mass excursion the compressed springs turn green
     peak = float(run.t[np.argmax(np.abs(run.q[:, 0] - run.equilibrium[0]))])
-    at_peak = screenshot(paused_at(exported, peak, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
+    at_peak = chromium.screenshot(paused_at(exported, peak, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
     check_scene(at_peak)
     assert regions(at_peak)[2].sum() > 500 * PX2, "no element is drawn in compression at the peak"
     # left alone, the page plays: a few (virtual) seconds in, the elements have changed colour
-    playing = screenshot(exported.as_uri(), tmp_path / "playing.png")
+    playing = chromium.screenshot(exported.as_uri(), tmp_path / "playing.png")
     check_scene(playing)
     changed = np.abs(playing - rest).max(axis=2) > 30
     soil = slice(round(400 * PX), round(560 * PX))  # image rows of the soil elements (from the screenshots)
@@ -666,12 +787,13 @@ def floor_pixels(image):
 
 
 @needs_chromium
-def test_browser_shows_the_frame_leaning_with_its_drifts(frame_run, frame_exported, tmp_path):
-    rest = screenshot(paused_at(frame_exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
+@pytest.mark.xdist_group("chromium")
+def test_browser_shows_the_frame_leaning_with_its_drifts(frame_run, frame_exported, chromium, tmp_path):
+    rest = chromium.screenshot(paused_at(frame_exported, 0.0, tmp_path / "rest.html").as_uri(), tmp_path / "rest.png")
     top = frame_run.specimen_response.displacement[:, 2]
     k = int(np.argmax(np.abs(top)))
     at = float(frame_run.t[k] - frame_run.t[0])
-    peak = screenshot(paused_at(frame_exported, at, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
+    peak = chromium.screenshot(paused_at(frame_exported, at, tmp_path / "peak.html").as_uri(), tmp_path / "peak.png")
     at_rest, at_peak = floor_pixels(rest), floor_pixels(peak)
     assert len(at_rest) == len(at_peak) == 3 and min(map(len, at_rest)) > 200 * PX2  # three floors drawn
     table_columns = np.nonzero(regions(rest)[0])[1]
