@@ -28,9 +28,6 @@ markdown_extensions:
       check_paths: true
 plugins:
   - search
-  - mkdocs-jupyter:
-      execute: false
-      include_source: true
   - mkdocstrings:
       default_handler: python
       handlers:

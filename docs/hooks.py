@@ -8,14 +8,21 @@
   linked to its documentation where it is defined.
 - ``{{ fig.NAME }}`` becomes the figure NAME of ``docs/generated/figures.json``, written by
   ``python docs/generate.py`` and recomputed by tests/test_docs.py; an unknown name fails the build.
+- Each notebook of ``notebooks/`` is a page (a tutorial): its committed cells and outputs as
+  Markdown (`notebook_markdown`), its figures as PNG files beside it, the notebook itself to
+  download (read here from the .ipynb's JSON: a converter such as mkdocs-jupyter's nbconvert
+  cost ~3 s of the build and its imports).
 """
 from __future__ import annotations
 
 import argparse
 import ast
+import base64
 import json
 import re
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+
+from mkdocs.structure.files import File
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "generated" / "figures.json"
@@ -128,6 +135,67 @@ def render(markdown: str, where: str = "page") -> str:
     if unknown:
         raise ValueError(f"{where}: figures {unknown} are not in {FIGURES} (run python docs/generate.py)")
     return FIGURE.sub(lambda m: str(values[m.group(1)]), markdown)
+
+
+def _fenced(language: str, text: str) -> str:
+    """``text`` in a fenced block of ``language``, its fence longer than any run of backticks in it."""
+    fence = "`" * max(3, 1 + max((len(run) for run in re.findall(r"`+", text)), default=0))
+    return f"{fence}{language}\n{text.rstrip()}\n{fence}"
+
+
+def notebook_markdown(notebook: dict, stem: str) -> tuple[str, list]:
+    """(Markdown, [(file name, PNG bytes)]) of a notebook's JSON: its Markdown cells as written
+    (a link to ``{stem}/{stem}.ipynb`` under the title), each code cell in a ``python`` block
+    followed by its outputs (text in ``text`` blocks, each PNG figure as an image
+    ``{stem}/figure-N.png`` beside the page)."""
+    parts, figures = [], []
+    for cell in notebook["cells"]:
+        source = "".join(cell["source"])
+        if cell["cell_type"] == "markdown":
+            parts.append(source)
+            continue
+        if cell["cell_type"] != "code" or not source.strip():
+            continue
+        parts.append(_fenced("python", source))
+        for output in cell.get("outputs", []):
+            data = output.get("data", {})
+            if output["output_type"] == "stream":
+                parts.append(_fenced("text", "".join(output["text"])))
+            elif "image/png" in data:
+                name = f"figure-{len(figures) + 1}.png"
+                figures.append((name, base64.b64decode("".join(data["image/png"]))))
+                parts.append(f"![figure {len(figures)}]({stem}/{name})")
+            elif "text/plain" in data:
+                parts.append(_fenced("text", "".join(data["text/plain"])))
+    download = f"[Download the notebook]({stem}/{stem}.ipynb) (executed: the outputs below are its own)."
+    title, _, rest = parts[0].partition("\n") if parts and parts[0].startswith("# ") else ("", "", "")
+    parts[:1 if title else 0] = [part for part in (title, download, rest) if part]
+    return "\n\n".join(parts) + "\n", figures
+
+
+class _NotebookPage(File):
+    """A notebook as a page: MkDocs makes pages of Markdown files only."""
+
+    def is_documentation_page(self) -> bool:
+        return True
+
+
+def on_files(files, config):
+    """Each notebook becomes a page at its own path (links to ``notebooks/X.ipynb`` reach the
+    page), with its figures and a copy of the notebook beside it."""
+    for file in [f for f in files if f.src_uri.startswith("notebooks/") and f.src_uri.endswith(".ipynb")]:
+        stem = PurePosixPath(file.src_uri).stem
+        markdown, figures = notebook_markdown(json.loads(Path(file.abs_src_path).read_text(encoding="utf-8")), stem)
+        page = _NotebookPage(file.src_uri, src_dir=None, dest_dir=config.site_dir,
+                             use_directory_urls=config.use_directory_urls)
+        page.content_string = markdown
+        files.remove(file)
+        files.append(page)
+        folder = f"notebooks/{stem}"
+        files.append(File.generated(config, f"{folder}/{stem}.ipynb", abs_src_path=file.abs_src_path))
+        for name, png in figures:
+            files.append(File.generated(config, f"{folder}/{name}", content=png))
+    return files
 
 
 def on_page_markdown(markdown, page, config, files):
