@@ -238,6 +238,18 @@ def el_centro_compensation():
     return twin.compensate(twin.Facility.eucentre(), twin.el_centro(), drive="servo")
 
 
+@pytest.fixture(scope="session")
+def chromium():
+    """One headless Chromium (`test_viz.Chromium`) for the screenshots and DOM dumps of
+    test_viz and test_dashboard: their tests are in ``xdist_group("chromium")``, so one worker
+    starts it, once (a start costs ~2 CPU s)."""
+    from test_viz import Chromium
+
+    browser = Chromium()
+    yield browser
+    browser.close()
+
+
 def record_head(seconds):
     """The first ``seconds`` [s] of the bundled El Centro record."""
     import twin

@@ -16,7 +16,7 @@ import twin
 from twin.live.dashboard import PLOT_BUCKETS, FacilityView, decimate_history, serve, strict_json
 
 from conftest import meshcat_replay
-from test_viz import headless_chromium, needs_chromium
+from test_viz import needs_chromium
 
 SCALE = 5.0  # El Centro x 5 on EUCENTRE (servo, 200 Hz): the valve command reaches 0.86 of saturation, the rest < 0.82
 BAND = 0.2  # the stand-in forecast's band: peak x (1 -+ 20 %), so only the valve command's reaches capacity
@@ -202,11 +202,6 @@ def scene_transforms(meshcat):
 
 # --- in headless Chromium ---------------------------------------------------------------------
 
-def dump_dom(url, *, budget_ms):
-    """The page's DOM after ``budget_ms`` of virtual time (test_viz's guarded Chromium run)."""
-    return headless_chromium(url, "--dump-dom", budget_ms=budget_ms)
-
-
 class Drawing(HTMLParser):
     """What a dumped dashboard holds: each plot's attributes and paths (class -> d), the margin
     rows, the alarm items, the iframe's and the body's attributes."""
@@ -254,7 +249,8 @@ def drawn_points(plot, css_class):
 
 
 @needs_chromium
-def test_browser_draws_the_stream_the_estimate_the_bands_and_the_alarm(run):
+@pytest.mark.xdist_group("chromium")  # one browser for the session's pages (conftest.py)
+def test_browser_draws_the_stream_the_estimate_the_bands_and_the_alarm(run, chromium):
     from twin import viz
 
     # the facility in meshcat for the iframe, moved to the received state at each status
@@ -263,7 +259,7 @@ def test_browser_draws_the_stream_the_estimate_the_bands_and_the_alarm(run):
         with serve(RunSession(run, step=200, view=view)) as server:
             session = server.session
             # the page polls every 0.5 s: 601 samples arrive in 4 polls, the rest find nothing new
-            page = Drawing(dump_dom(server.url, budget_ms=3500))
+            page = Drawing(chromium.dump_dom(server.url, budget_ms=3500))
             asked = list(session.since_asked)
         view.close()  # draws the last state shown
         with urllib.request.urlopen(meshcat.web_url, timeout=10) as answer:

@@ -560,44 +560,23 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-back
                   "--disable-component-update", "--no-first-run", "--disable-quic", "--disable-sync",
                   "--enable-unsafe-swiftshader", "--run-all-compositor-stages-before-draw",
                   f"--window-size={WIDTH},{HEIGHT}"]
-# A screenshot takes 3-12 s here (2 cores, loaded). Now and then Chromium 156's virtual time never
-# runs out, whatever the page (idle, past any limit: 3 in 5 runs of one page without the flag above,
+# A page takes 1-3 s here (2 cores, loaded). Now and then Chromium 156's virtual time never runs
+# out, whatever the page (idle, past any limit: 3 in 5 runs of one page without the flag above,
 # still now and then with it under load): such an attempt is ended after 60 s and tried again.
 SCREENSHOT_TIMEOUT = 60.0
 SCREENSHOT_ATTEMPTS = 3
 
 
-def headless_chromium(url: str, action: str, *, budget_ms: int) -> str:
-    """Chromium's standard output for ``url`` with ``action`` (``--dump-dom``, ``--screenshot=F``)
-    after ``budget_ms`` of virtual time, an attempt that hangs ended and tried again."""
-    for _ in range(SCREENSHOT_ATTEMPTS):
-        profile = tempfile.mkdtemp(prefix="twin-chromium-")
-        browser = subprocess.Popen([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
-                                    f"--virtual-time-budget={budget_ms}", action, url],
-                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                                   start_new_session=True)
-        try:
-            out, _ = browser.communicate(timeout=SCREENSHOT_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            os.killpg(browser.pid, signal.SIGKILL)  # the browser and its helper processes
-            browser.communicate()
-            continue
-        finally:
-            shutil.rmtree(profile, ignore_errors=True)
-        assert browser.returncode == 0, f"chromium exited with {browser.returncode} on {url}"
-        return out
-    pytest.fail(f"chromium hung {SCREENSHOT_ATTEMPTS} times on {url}")
-
-
 class Chromium:
-    """One headless Chromium for a module's screenshots, driven over its DevTools pipe
-    (``--remote-debugging-pipe``: JSON commands on fd 3, answers and events on fd 4, each ended
-    by a NUL): each screenshot is a navigation of its one tab, then what ``--virtual-time-budget``
-    and ``--screenshot`` do from the command line, Emulation.setVirtualTimePolicy
-    (pauseIfNetworkFetchesPending, the budget) and Page.captureScreenshot at the budget's end
-    (measured: the exported page at rest is the same pixels either way). A browser start costs ~2
-    CPU s (SwiftShader's GPU process, the renderers), a page ~1-3; an attempt that hangs (virtual
-    time that never runs out, see `headless_chromium`) ends this browser and runs in a new one."""
+    """One headless Chromium for the session's pages (the ``chromium`` fixture of conftest.py),
+    driven over its DevTools pipe (``--remote-debugging-pipe``: JSON commands on fd 3, answers and
+    events on fd 4, each ended by a NUL): each page is a navigation of its one tab, then what
+    ``--virtual-time-budget`` with ``--screenshot`` or ``--dump-dom`` do from the command line,
+    Emulation.setVirtualTimePolicy (pauseIfNetworkFetchesPending, the budget), at the budget's
+    end Page.captureScreenshot or the document's outerHTML (measured: the exported page at rest is
+    the same pixels either way). A browser start costs ~2 CPU s (SwiftShader's GPU process, the
+    renderers), a page ~1-3; an attempt that hangs (virtual time that never runs out, above) ends
+    this browser and runs in a new one."""
 
     def __init__(self):
         self.process = None
@@ -659,8 +638,8 @@ class Chromium:
                     return self._events.pop(k)["params"]
             self._events.append(self._message(deadline))
 
-    def _screenshot(self, url, budget_ms):
-        deadline = time.monotonic() + SCREENSHOT_TIMEOUT
+    def _load(self, url, budget_ms, deadline):
+        """Navigate to ``url`` and run it for ``budget_ms`` of virtual time."""
         self._events.clear()
         loader = self._call("Page.navigate", {"url": url}, session=True, deadline=deadline)["loaderId"]
         # the budget starts on the new document (set before the navigation, it would run out on the
@@ -671,21 +650,33 @@ class Chromium:
         self._call("Emulation.setVirtualTimePolicy", {"policy": "pauseIfNetworkFetchesPending", "budget": budget_ms},
                    session=True, deadline=deadline)
         self._event("Emulation.virtualTimeBudgetExpired", deadline)
-        return base64.b64decode(self._call("Page.captureScreenshot", {"format": "png"}, session=True,
-                                           deadline=deadline)["data"])
 
-    def screenshot(self, url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
-        """RGB (HEIGHT x WIDTH x 3, 0..255) of ``url`` after ``budget_ms`` of virtual time (also
-        written to ``out``)."""
+    def _attempts(self, url, budget_ms, take):
+        """``take(deadline)`` once ``url`` ran for ``budget_ms``, in a new browser after a hang."""
         for _ in range(SCREENSHOT_ATTEMPTS):
             try:
                 if self.process is None:
                     self._start()
-                out.write_bytes(self._screenshot(url, budget_ms))
-                return np.round(255 * matplotlib.image.imread(out)[:, :, :3]).astype(int)
+                deadline = time.monotonic() + SCREENSHOT_TIMEOUT
+                self._load(url, budget_ms, deadline)
+                return take(deadline)
             except (TimeoutError, EOFError):
                 self.close()
         pytest.fail(f"chromium hung {SCREENSHOT_ATTEMPTS} times on {url}")
+
+    def screenshot(self, url: str, out: Path, *, budget_ms: int = 3000) -> np.ndarray:
+        """RGB (HEIGHT x WIDTH x 3, 0..255) of ``url`` after ``budget_ms`` of virtual time (also
+        written to ``out``)."""
+        png = self._attempts(url, budget_ms, lambda deadline: self._call(
+            "Page.captureScreenshot", {"format": "png"}, session=True, deadline=deadline)["data"])
+        out.write_bytes(base64.b64decode(png))
+        return np.round(255 * matplotlib.image.imread(out)[:, :, :3]).astype(int)
+
+    def dump_dom(self, url: str, *, budget_ms: int) -> str:
+        """The document of ``url`` (its outerHTML) after ``budget_ms`` of virtual time."""
+        return self._attempts(url, budget_ms, lambda deadline: self._call(
+            "Runtime.evaluate", {"expression": "document.documentElement.outerHTML", "returnByValue": True},
+            session=True, deadline=deadline)["result"]["value"])
 
     def close(self):
         if self.process is None:
@@ -703,13 +694,6 @@ class Chromium:
             os.close(self._answers)
             shutil.rmtree(self.profile, ignore_errors=True)
             self.process = None
-
-
-@pytest.fixture(scope="module")
-def chromium():
-    browser = Chromium()
-    yield browser
-    browser.close()
 
 
 def regions(image):
@@ -733,7 +717,7 @@ def check_scene(image):
 
 
 @needs_chromium
-@pytest.mark.xdist_group("chromium")  # one browser for the module's screenshots
+@pytest.mark.xdist_group("chromium")  # one browser for the session's pages (conftest.py)
 def test_browser_shows_the_live_viewer(facility, run, chromium, tmp_path):
     with viz.MeshcatServer() as server:
         viz.view(facility, run, server=server, exaggeration=EXAGGERATION)  # drawn, then animated
