@@ -22,8 +22,6 @@ import json
 import re
 from pathlib import Path, PurePosixPath
 
-from mkdocs.structure.files import File
-
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "generated" / "figures.json"
 FIGURE = re.compile(r"\{\{ fig\.([A-Za-z0-9_]+) \}\}")
@@ -173,20 +171,21 @@ def notebook_markdown(notebook: dict, stem: str) -> tuple[str, list]:
     return "\n\n".join(parts) + "\n", figures
 
 
-class _NotebookPage(File):
-    """A notebook as a page: MkDocs makes pages of Markdown files only."""
-
-    def is_documentation_page(self) -> bool:
-        return True
-
-
 def on_files(files, config):
     """Each notebook becomes a page at its own path (links to ``notebooks/X.ipynb`` reach the
     page), with its figures and a copy of the notebook beside it."""
+    from mkdocs.structure.files import File  # here: tests/test_docs.py imports this module at collection
+
+    class NotebookPage(File):
+        """A notebook as a page: MkDocs makes pages of Markdown files only."""
+
+        def is_documentation_page(self) -> bool:
+            return True
+
     for file in [f for f in files if f.src_uri.startswith("notebooks/") and f.src_uri.endswith(".ipynb")]:
         stem = PurePosixPath(file.src_uri).stem
         markdown, figures = notebook_markdown(json.loads(Path(file.abs_src_path).read_text(encoding="utf-8")), stem)
-        page = _NotebookPage(file.src_uri, src_dir=None, dest_dir=config.site_dir,
+        page = NotebookPage(file.src_uri, src_dir=None, dest_dir=config.site_dir,
                              use_directory_urls=config.use_directory_urls)
         page.content_string = markdown
         files.remove(file)
