@@ -1,6 +1,7 @@
 """twin.viz: the meshcat scene, the HTML export, the server's lifecycle, the plots, and what a
 real (headless Chromium) browser shows of the live viewer and of the exported file."""
 import base64
+import fcntl
 import json
 import math
 import os
@@ -586,9 +587,10 @@ class Chromium:
         commands, self._commands = os.pipe()
         self._answers, answers = os.pipe()
 
-        def on_fds_3_and_4():  # in the child, before exec
-            os.dup2(commands, 3)
-            os.dup2(answers, 4)
+        def on_fds_3_and_4():  # in the child, before exec (via fds above 4: a pipe's own may be 3 or 4)
+            high = [fcntl.fcntl(fd, fcntl.F_DUPFD, 10) for fd in (commands, answers)]
+            os.dup2(high[0], 3)
+            os.dup2(high[1], 4)
 
         self.process = subprocess.Popen([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={self.profile}",
                                          "--remote-debugging-pipe", "about:blank"],
