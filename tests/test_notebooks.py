@@ -4,7 +4,7 @@ The cells run in this worker's interpreter, each notebook in a fresh namespace w
 notebook's folder as the working directory, as a kernel would run them: a kernel per notebook
 cost ~2.5 s of start-up and imports each (10 notebooks, ~25 s of the suite's CPU). Their
 committed outputs come from a real kernel: ``jupyter nbconvert --to notebook --execute
---inplace notebooks/*.ipynb``.
+--inplace notebooks/*.ipynb`` (``pip install ".[notebooks]"``).
 """
 import json
 from pathlib import Path
