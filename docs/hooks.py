@@ -165,6 +165,9 @@ def notebook_markdown(notebook: dict, stem: str) -> tuple[str, list]:
                 parts.append(f"![figure {len(figures)}]({stem}/{name})")
             elif "text/plain" in data:
                 parts.append(_fenced("text", "".join(data["text/plain"])))
+            else:  # an error, or a kind of output this page would leave out
+                raise ValueError(f"{stem}.ipynb: an output the site cannot show ({output['output_type']}, "
+                                 f"{sorted(data)})")
     download = f"[Download the notebook]({stem}/{stem}.ipynb) (executed: the outputs below are its own)."
     title, _, rest = parts[0].partition("\n") if parts and parts[0].startswith("# ") else ("", "", "")
     parts[:1 if title else 0] = [part for part in (title, download, rest) if part]
