@@ -17,6 +17,7 @@ The rules:
   its consistency and the README's copy of it are checked.
 """
 import functools
+import html
 import importlib.util
 import json
 import os
@@ -120,6 +121,16 @@ def test_site_builds_strict(tmp_path):
         for action in command._actions:
             for flag in action.option_strings:
                 assert flag in cli, f"the CLI reference lacks twin {name} {flag}"
+    # each notebook is a tutorial page with its committed outputs: every text line, every figure
+    for notebook in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        folder = tmp_path / "site" / "notebooks" / notebook.stem
+        page = html.unescape(re.sub(r"<[^>]+>", "", (folder / "index.html").read_text(encoding="utf-8")))
+        outputs = [o for c in json.loads(notebook.read_text(encoding="utf-8"))["cells"] for o in c.get("outputs", [])]
+        lines = {line.strip() for o in outputs if o["output_type"] == "stream" for line in "".join(o["text"]).splitlines()}
+        assert [line for line in sorted(lines) if line not in page] == [], notebook.name
+        figures = sum("image/png" in o.get("data", {}) for o in outputs)
+        assert figures and sorted(folder.glob("figure-*.png")) == [folder / f"figure-{k + 1}.png" for k in range(figures)]
+        assert (folder / notebook.name).read_bytes() == notebook.read_bytes()  # to download
 
 
 # ----------------------------------------------------------------------------- figures
