@@ -223,13 +223,15 @@ def test_bench_readme_reports_drift():
     row = {tuple(r[:2]): r for r in cells}
     factor = float(row["force", "python"][3].rstrip("×"))
     evaluations = row["stroke", "compiled"][4]
-    slow = f"{factor / 2.05:.0f}×"  # just over 2x slower than the README says
+    slow = f"{factor / 2.2:.0f}×"  # over 2x slower than the README says (as the table rounds it)
+    apart = factor / float(slow.rstrip("×"))
+    assert apart > 2.0
     slower = [(*r[:3], slow, *r[4:]) if r[:2] == ("force", "python") else r for r in cells]
     recounted = [(*r[:4], "1", *r[5:]) if r[:2] == ("stroke", "compiled") else r for r in cells]
     assert bench_readme.drift(cells, cells, 2.0) == []
     assert bench_readme.drift(cells, slower, 2.0) == [
         f"force / python: real-time factor {factor:.0f}× in the README, measured {slow} (more than 2x apart)"]
-    assert bench_readme.drift(cells, slower, 2.1) == []
+    assert bench_readme.drift(cells, slower, 1.01 * apart) == []
     assert bench_readme.drift(cells, recounted, 2.0) == [
         f"stroke / compiled: rhs evaluations {evaluations} in the README, measured 1"]
     with pytest.raises(ValueError, match="no speed table between the markers"):
