@@ -9,7 +9,7 @@ import numpy as np
 
 from ..channels import channels as channel_registry, name_list
 from ..dynamics.equilibrium import static_equilibrium
-from ..drive import DEFAULT_DRIVE, Drive, make_drive, slide_force
+from ..drive import DEFAULT_DRIVE, Drive, linear_pieces, make_drive, slide_force
 from ..dynamics import SLIDE_INDEX, TABLE_JOINT, Dynamics
 from ..kernels import CompiledKernel, MAX_STEPS_PER_SAMPLE, StateLayout
 from ..kernels.compiled import load
@@ -455,8 +455,8 @@ class Estimator:
             raise ValueError(f"Estimator.predict: no measured actuator_force yet at t = {b!r} s (streamed input: "
                              "each update brings values['actuator_force'])")
         end = start if end is None else end
-        self._k.set_command(a, b - a, np.array([start, end]), np.array([[start, (end - start) / (b - a), 0.0, 0.0]]),
-                            end)
+        ends = np.array([start, end])
+        self._k.set_command(a, b - a, ends, linear_pieces(ends, b - a), end)
         self._force = end
 
     def _substeps(self, a, b):
@@ -584,8 +584,8 @@ class Estimator:
                 value = self._take_force(force)
                 self._force = self._force if value is None else value
                 if self._force is not None:  # the command the measurement's prediction sees
-                    self._k.set_command(t, 1.0, np.array([self._force, self._force]),
-                                        np.array([[self._force, 0.0, 0.0, 0.0]]), self._force)
+                    held = np.array([self._force, self._force])
+                    self._k.set_command(t, 1.0, held, linear_pieces(held, 1.0), self._force)
         elif t > self.t + 1e-12:
             self.predict(t)
         names = [k for k, v in values.items() if v is not None and math.isfinite(v)]
