@@ -192,13 +192,16 @@ def test_derivatives_on_some_steps_only(fmus, tmp_path):
     expected = twin.simulate(facility, twin.Record(STEP, acc), baseline=None).channels()["Q4"][0]
     assert np.abs(np.array(q4) - expected).max() < 1e-6 * np.abs(expected).max()
 
-    # the first step without a slope: the run reads its input one step late, a slope later fails the step
+    # the first step without a slope: the run reads its input one step late, a slope later fails
+    # the step (fmi2Discard: the slave raises nothing into pythonfmu's binary, twin.fmu.slave), and
+    # every step after it
     fmu = instance("late slope")
     fmu.setReal([u_vr], [0.0])
     fmu.doStep(0.0, STEP)
     set_slope(fmu, 1.0)
-    with pytest.raises(FMICallException):
-        fmu.doStep(STEP, STEP)
+    for t in (STEP, STEP):
+        with pytest.raises(FMICallException, match="fmi2DoStep failed with status 2"):
+            fmu.doStep(t, STEP)
     fmu.freeInstance()
 
 

@@ -9,6 +9,11 @@ Input derivatives: the FMU's binary (src/fmu_shim.c, in front of pythonfmu's) an
 ``fmi2SetRealInputDerivatives`` (order 1) for the input with value reference ``vr`` by
 ``fmi2SetReal`` at ``vr + DERIVATIVE_OFFSET``, a reference no variable of the FMU has (pythonfmu
 numbers them from 0): the slave takes it as the input's slope for the next ``doStep`` only.
+
+No exception leaves the slave: pythonfmu's binary (0.7) releases the slave's objects when a call
+raises and again when the master frees the instance, which corrupts the host's interpreter (a
+segmentation fault later, in its garbage collector). An error is logged to the master
+(``logStatusError``) and every ``doStep`` from then on is refused (``fmi2Discard``).
 """
 from __future__ import annotations
 
@@ -17,6 +22,7 @@ import math
 from pathlib import Path
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
 
 from ..channels import channels as channel_registry
 from ..facility import Facility
@@ -59,6 +65,7 @@ class TwinSlave(Fmi2Slave):
         self._input = 0.0
         self._slope = None  # the input's derivative for the next doStep, when the master set one
         self._start = 0.0
+        self._error = None  # what went wrong, once something did (`_refuse`)
         name, unit, text = INPUTS[self._drive]
         variable = Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                         start=0.0, description=f"[{unit}] {text}", getter=lambda: self._input, setter=self._set_input)
@@ -88,15 +95,18 @@ class TwinSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         """pythonfmu's, and the input's derivative at ``DERIVATIVE_OFFSET`` + its reference."""
-        plain = [i for i, vr in enumerate(vrs) if vr < DERIVATIVE_OFFSET]
-        for vr, value in zip(vrs, values):
-            if vr >= DERIVATIVE_OFFSET:
-                if vr - DERIVATIVE_OFFSET != self._input_reference:
-                    raise ValueError(f"fmi2SetRealInputDerivatives: value reference {vr - DERIVATIVE_OFFSET} is not "
-                                     f"the FMU's input ({self._input_reference})")
-                self._slope = float(value)
-        if plain:
-            super().set_real([vrs[i] for i in plain], [values[i] for i in plain])
+        try:
+            plain = [i for i, vr in enumerate(vrs) if vr < DERIVATIVE_OFFSET]
+            for vr, value in zip(vrs, values):
+                if vr >= DERIVATIVE_OFFSET:
+                    if vr - DERIVATIVE_OFFSET != self._input_reference:
+                        raise ValueError(f"fmi2SetRealInputDerivatives: value reference {vr - DERIVATIVE_OFFSET} is "
+                                         f"not the FMU's input ({self._input_reference})")
+                    self._slope = float(value)
+            if plain:
+                super().set_real([vrs[i] for i in plain], [values[i] for i in plain])
+        except Exception as err:  # noqa: BLE001 (no exception may reach pythonfmu's binary)
+            self._refuse("setReal", err)
 
     def _set_parameter(self, key, value):
         if self._stepper is not None:
@@ -109,15 +119,30 @@ class TwinSlave(Fmi2Slave):
             self._rtol = float(tolerance)  # the master's relative tolerance, else the FMU's own
 
     def exit_initialization_mode(self):
-        facility = fmu_facility(self._facility, self._parameters)
-        self._stepper = TwinStepper(facility, self._drive, self._outputs, rtol=self._rtol)
-        self._values = self._stepper.values
+        try:
+            facility = fmu_facility(self._facility, self._parameters)
+            self._stepper = TwinStepper(facility, self._drive, self._outputs, rtol=self._rtol)
+            self._values = self._stepper.values
+        except Exception as err:  # noqa: BLE001 (no exception may reach pythonfmu's binary)
+            self._refuse("exitInitializationMode", err)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        stepper = self._stepper
-        if not math.isclose(current_time - self._start, stepper.time, rel_tol=1e-9, abs_tol=1e-12):
-            raise ValueError(f"doStep at t = {current_time!r} s: the twin is at {self._start + stepper.time!r} s "
-                             "(steps go on from the last one's end)")
-        slope, self._slope = self._slope, None
-        self._values = stepper.advance(self._input, step_size, slope)
-        return True
+        if self._error is not None:
+            self.log(f"doStep at t = {current_time!r} s refused: {self._error}", status=Fmi2Status.error)
+            return False
+        try:
+            stepper = self._stepper
+            if not math.isclose(current_time - self._start, stepper.time, rel_tol=1e-9, abs_tol=1e-12):
+                raise ValueError(f"doStep at t = {current_time!r} s: the twin is at {self._start + stepper.time!r} s "
+                                 "(steps go on from the last one's end)")
+            slope, self._slope = self._slope, None
+            self._values = stepper.advance(self._input, step_size, slope)
+            return True
+        except Exception as err:  # noqa: BLE001 (no exception may reach pythonfmu's binary)
+            return self._refuse("doStep", err)
+
+    def _refuse(self, where: str, err: Exception) -> bool:
+        """Log ``err`` (raised in ``where``) to the master and refuse every step from now on."""
+        self._error = f"{where}: {type(err).__name__}: {err}"
+        self.log(self._error, status=Fmi2Status.error)
+        return False
