@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 import twin
+from twin.cli import load_facility
 from twin.facility import write_facility
 from twin.force_elements import soil_variant
 from twin.live.forecast import REACHED
@@ -226,8 +227,7 @@ def main():
                         help="the nominal payload [kg], a 0.5 m high rigid block, for a facility without one")
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="twin-live-rehearsal-"))
-    nominal = twin.Facility.bundled(args.facility) if not args.facility.endswith(".toml") else \
-        twin.Facility.from_files(None, args.facility)
+    nominal = load_facility(args.facility)
     if nominal.payload is None or nominal.payload.mass == 0:
         nominal = nominal.with_specimen(twin.RigidBlock(mass=args.block, height=0.5))
     write_facility(nominal, folder / "nominal.toml")

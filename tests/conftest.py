@@ -218,6 +218,7 @@ def eucentre():
 
 # a made-up small table: a 2 t platen, a first-order linear valve, P control at 2 V/cm
 SMALL_TABLE = Path(__file__).parent / "data" / "small_table.toml"
+SHARED_RECORDS = Path(__file__).resolve().parents[2] / "shared" / "records"  # ../shared's PEER files, when present
 
 
 @pytest.fixture(scope="session")
@@ -316,12 +317,12 @@ def lsim_of_stroke_drive(model, reference):
     first-order hold is exact and r, r' are the exact integrals the drive follows."""
     from scipy.signal import StateSpace, lsim
 
-    n, m = model.A.shape[0], model.B.shape[1]
+    n = model.A.shape[0]
+    assert model.B.shape[1] == 2, "a stroke-driven model's inputs are (r, r')"
     A = np.block([[model.A, model.B], [np.zeros((2, n)), np.array([[0.0, 1.0], [0.0, 0.0]])]])
     B = np.concatenate([np.zeros((n + 1, 1)), [[1.0]]])
     C = np.hstack([model.C, model.D])
     x0 = np.concatenate([np.zeros(n), [reference.disp[0], reference.vel[0]]])
-    assert m == 2
     return lsim(StateSpace(A, B, C, np.zeros((C.shape[0], 1))), reference.acc, reference.t, X0=x0)[1]
 
 

@@ -16,12 +16,13 @@ signal's hair of a shift, `HAIR`). The bar, 1e-6 of each output's peak, leaves r
 for the rounding of a time that falls on a sample in one route and a hair off it in the other; a
 reading one step late, or with the slope before a sample, misses it by 1e-3 to 5e-2.
 """
-from pathlib import Path
+import ctypes
 
 import numpy as np
 import pytest
 
 import twin
+from conftest import SHARED_RECORDS
 from twin.force_elements import soil_variant
 from twin.fmu import TwinStepper, build_fmu, default_outputs, followed_record
 from twin.fmu.build import shim_library
@@ -123,7 +124,6 @@ def test_fmpy_reproduces_simulate(drive, excerpt, fmus):
 # Strong-motion excerpts of two records whose samples fall on the 1 ms grid: El Centro 1940
 # (dt 0.01 s, bundled) and Loma Prieta 1989 at Corralitos (dt 0.005 s, PGA 0.64 g at 2.6 s; one
 # of the shared PEER files, tests/test_records.py, skipped when they are absent).
-SHARED_RECORDS = Path(__file__).resolve().parents[2] / "shared" / "records"
 RECORDS = {"el_centro": (None, (1.0, 2.0)), "loma_prieta": ("RSN753_LOMAP_CLS000-hor1.AT2", (2.25, 2.75))}
 
 
@@ -155,7 +155,9 @@ def test_derivatives_on_some_steps_only(fmus, tmp_path):
     # is `twin.simulate`'s of the ramp-and-hold. Kept slopes, or a reading one step late, would
     # overshoot the hold.
     from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import FMU2Slave, fmi2Integer, fmi2Real, fmi2ValueReference
+    from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer,
+                           fmi2Real, fmi2ValueReference)
+    from fmpy.logging import addLoggerProxy
 
     facility = twin.Facility.eucentre()
     path, outputs = fmus("stroke")
@@ -166,10 +168,16 @@ def test_derivatives_on_some_steps_only(fmus, tmp_path):
     n, ramp, peak = 60, 30, 2.0  # steps, of them on the ramp, its end's acceleration [m/s^2]
     acc = peak * np.minimum(np.arange(n + 1), ramp) / ramp
 
+    logged = []  # the FMU's messages to this master: (status, text)
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, text: logged.append((status, text)))
+    callbacks.allocateMemory, callbacks.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+    addLoggerProxy(ctypes.byref(callbacks))
+
     def instance(name):
         fmu = FMU2Slave(guid=description.guid, unzipDirectory=folder,
                         modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
-        fmu.instantiate()
+        fmu.instantiate(callbacks=callbacks, loggingOn=True)
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
@@ -202,6 +210,8 @@ def test_derivatives_on_some_steps_only(fmus, tmp_path):
     for t in (STEP, STEP):
         with pytest.raises(FMICallException, match="fmi2DoStep failed with status 2"):
             fmu.doStep(t, STEP)
+    errors = [text.decode() for status, text in logged if status == 3]  # fmi2Error
+    assert len(errors) == 2 and all("one step late since its first step came without one" in e for e in errors), errors
     fmu.freeInstance()
 
 

@@ -4,8 +4,8 @@ run, for each drive.
 
 The linear model is exact to O(Q3) ~ 1e-5 for these small motions; the estimate's error is the
 spectral estimate's (120 s of noise, 2048-sample segments: ~2-3 % where the coherence passes
-0.98) plus the first-order hold of the sampled reference acceleration, (w dt)^2 / 12 < 0.2 %
-below 20 Hz at 2 ms. Measured: 2.5 % (stroke) and 2.5 % (force) in magnitude, 3.8 % and 3.0 %
+0.98) plus the first-order hold of the sampled reference acceleration, (w dt)^2 / 12 < 0.6 %
+below 20 Hz at 2 ms (0.2 % below 12 Hz). Measured: 2.5 % (stroke) and 2.5 % (force) in magnitude, 3.8 % and 3.0 %
 complex; the bar is 5 %.
 """
 import numpy as np

@@ -447,7 +447,7 @@ ANALYSIS_REFUSALS = {
     "estimate: too few samples": ("t [s],Q4 [mm]\n" + "".join(f"{0.01 * k:.2f},{k}\n" for k in range(5)),
      ["estimate", "FILE", "--record", "RECORD", "--out", "OUT"], ("channel 'Q4'", "too few samples")),
     "frf: too few samples": ("t [s],reference_stroke [mm],Q4 [mm]\n0,1,1\n0.01,2,2\n0.02,1,1\n",
-     ["frf", "--measured", "FILE"], ("32",)),
+     ["frf", "--measured", "FILE"], (">= 32", "(3,)")),
     "frf: band past Nyquist": ("t [s],reference_stroke [mm],Q4 [mm]\n" + "".join(
         f"{0.05 * k:.2f},{(-1) ** k},{k % 3}\n" for k in range(100)), ["frf", "--measured", "FILE", "--f-max", "30"],
      ("30.0", "Nyquist")),

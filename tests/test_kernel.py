@@ -24,6 +24,7 @@ import pytest
 
 import twin
 from conftest import joint, link, random_two_body, two_storey
+from test_reference_motion import exact_integrals
 from twin import kernels
 from twin.dynamics import pinocchio_configuration, pinocchio_velocity
 
@@ -135,19 +136,12 @@ def test_single_evaluations_and_command_match_python(compiled):
         assert closed_form.command_at(t) == reference.command_at(t) or np.isnan(t)  # same bits
     finite = np.array(times[:-1])
     # and an independent route says the same, to round-off: k4 d_r + d4 v_r with d_r and v_r the
-    # reference's state at the sample before, carried by numpy's integrals of its linear piece
+    # exact integrals of the reference acceleration from rest (50-digit decimals, test_reference_motion)
     inside = finite[(finite >= drive.t[0]) & (finite <= drive.t[-1])]
-    ref, dt = drive.reference, drive.t[1] - drive.t[0]
-    expected = []
-    for t in inside:
-        k = min(int((t - drive.t[0]) / dt), drive.t.size - 2)
-        acc = np.polynomial.Polynomial([ref.acc[k], (ref.acc[k + 1] - ref.acc[k]) / dt])
-        vel = acc.integ(k=ref.vel[k])
-        disp = vel.integ(k=ref.disp[k])
-        tau = t - drive.t[k]
-        expected.append(facility.oil_column_stiffness * disp(tau) + facility.oil_column_damping * vel(tau))
-    np.testing.assert_allclose([drive.command_at(t) for t in inside], expected, rtol=1e-12,
-                               atol=1e-9 * np.abs(drive.command).max())
+    disp, vel, _ = exact_integrals(drive.t[1] - drive.t[0], drive.reference.acc, inside)
+    expected = facility.oil_column_stiffness * disp + facility.oil_column_damping * vel
+    np.testing.assert_allclose([drive.command_at(t) for t in inside], expected, rtol=0,
+                               atol=1e-12 * np.abs(drive.command).max())
     for _ in range(20):
         t = rng.uniform(0, drive.t[-1])
         z = np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 0.1, 1), rng.normal(0, 1e-2, 4)])

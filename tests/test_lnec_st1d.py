@@ -146,8 +146,8 @@ def test_the_specimen_has_its_published_modes():
 def test_the_recordings_specimen_has_its_identified_modes():
     # ResultadosIdent_RandTestW1.xls, gain 1: n4sid modes 0.40058 Hz (5.20526 %), 3.02644 Hz
     # (0.68896 %), and the stiffnesses its authors fitted to them; the frequencies are printed to
-    # 5 decimals, 0.40058 +- 5e-6 Hz: 1.25e-5 of it
+    # 5 decimals: +- 5e-6 Hz
     frame = read_specimen(MODELS / "specimens" / "lnec_isolated_2dof.toml")
     omega, _ = frame.fixed_base_modes()
-    assert omega / (2 * math.pi) == pytest.approx([0.40058, 3.02644], rel=2e-5)
+    assert omega / (2 * math.pi) == pytest.approx([0.40058, 3.02644], rel=0, abs=5e-6)
     assert tuple(frame.modal_damping_ratios()) == (0.0520526, 0.0068896)

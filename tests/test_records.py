@@ -9,11 +9,11 @@ import dataclasses
 import math
 import re
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import SHARED_RECORDS
 from twin.records import (
     DEFAULT_RECORD_NOTE,
     EL_CENTRO_FILE,
@@ -29,7 +29,6 @@ from twin.records import (
 )
 
 G_STD = 9.80665  # standard gravity [m/s^2], written out so that a wrong G in twin fails
-SHARED_RECORDS = Path(__file__).resolve().parents[2] / "shared" / "records"
 SHARED_FILES = [
     # file name, NPTS, DT [s] as printed in each header
     ("RSN6_IMPVALL.I_I-ELC180-hor1.AT2", 5372, 0.01),

@@ -111,7 +111,8 @@ def h1_coherence(x, y, dt: float, segment_samples: int, *, detrend="constant") -
     return f, h, np.clip(coherence.real, 0.0, 1.0), averages
 
 
-def measured_frf(t, input, output, *, band: tuple, segment: float | None = None) -> MeasuredFRF:
+def measured_frf(t, input, output, *, band: tuple, segment: float | None = None,
+                 labels: tuple = ("the input", "the output")) -> MeasuredFRF:
     """The frequency response from ``input`` to ``output`` measured on a test (see the module).
 
     Parameters
@@ -125,6 +126,8 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
         The band the test excited [Hz], 0 < f_low < f_high <= the Nyquist frequency.
     segment : float, optional
         Welch segment length [s] (rounded to whole samples) in place of the module's rule.
+    labels : (str, str)
+        What the refusals call the input and the output (a file's columns, say).
 
     Returns
     -------
@@ -152,10 +155,10 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None)
         raise ValueError(f"measured_frf: band = {band!r} Hz: need 0 < f_low < f_high <= {nyquist:g} Hz "
                          f"(the Nyquist frequency of dt = {dt:g} s)")
     if np.ptp(x) == 0:
-        raise ValueError(f"measured_frf: the input is constant ({float(x[0])!r} throughout): it excites nothing, "
+        raise ValueError(f"measured_frf: {labels[0]} is constant ({float(x[0])!r} throughout): it excites nothing, "
                          "there is no response per it")
     if np.ptp(y) == 0:
-        raise ValueError(f"measured_frf: the output is constant ({float(y[0])!r} throughout): a sensor that "
+        raise ValueError(f"measured_frf: {labels[1]} is constant ({float(y[0])!r} throughout): a sensor that "
                          "read nothing (a dead or unplugged channel?), not a response")
     if segment is None:
         samples, note = welch_segment(dt, t.size, f_low)
@@ -218,15 +221,10 @@ def measured_frf_of(measurements, input: str = "reference_stroke", output: str =
         if gaps.size:
             raise ValueError(f"{where}: row {gaps[0] + 1} (line {gaps[0] + 2}), column {name!r}: a gap; Welch "
                              "averaging needs every sample")
-        values = measurements.channels[name]
-        if values.size and np.ptp(values) == 0:
-            raise ValueError(f"{where}: column {name!r} is constant ({float(values[0])!r} throughout): "
-                             + ("it excites nothing, there is no response per it" if name == input else
-                                "a sensor that read nothing (a dead or unplugged channel?), not a response"))
     try:
         return measured_frf(measurements.t, measurements.channels[input], measurements.channels[output], band=band,
-                            segment=segment)
-    except ValueError as err:  # too few samples, a band past the file's Nyquist frequency: the file's
+                            segment=segment, labels=(f"column {input!r}", f"column {output!r}"))
+    except ValueError as err:  # too few samples, a band past the file's Nyquist frequency, a dead column: the file's
         raise ValueError(f"{where}: {err}") from None
 
 
