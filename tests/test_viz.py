@@ -661,7 +661,11 @@ class Chromium:
                     self._start()
                 deadline = time.monotonic() + SCREENSHOT_TIMEOUT
                 self._load(url, budget_ms, deadline)
-                return take(deadline)
+                taken = take(deadline)
+                # a page left on the tab keeps SwiftShader's GPU process drawing its frames: a core
+                # busy for the rest of the session (measured: 4 CPU min in a 4 min suite)
+                self._call("Page.navigate", {"url": "about:blank"}, session=True, deadline=deadline)
+                return taken
             except (TimeoutError, EOFError):
                 self.close()
         pytest.fail(f"chromium hung {SCREENSHOT_ATTEMPTS} times on {url}")
