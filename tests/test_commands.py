@@ -104,7 +104,7 @@ def test_bad_commands_are_refused(eucentre):
     t = np.arange(5) * 0.01
     with pytest.raises(RecordError, match=r"sample 2 \(stroke\): nan is not a finite number \[m\]"):
         command_reference(t, [0, 1e-3, np.nan, 0, 0])
-    with pytest.raises(RecordError, match=r"even steps; sample 3 at t = 0\.05 s"):
+    with pytest.raises(RecordError, match=r"even steps: sample 3 at 0\.05 s follows 0\.02 s"):
         command_reference([0, 0.01, 0.02, 0.05, 0.06, 0.07], np.zeros(6))
     with pytest.raises(ValueError, match="not both"):
         twin.simulate(eucentre, twin.el_centro(), command=(t, np.zeros(5)))

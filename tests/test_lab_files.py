@@ -435,3 +435,25 @@ def test_a_hosts_jittered_time_stamps_are_kept_and_said(run, tmp_path):
     scipy.io.savemat(path, {"exp_01": controldesk(jittered, stored, struct_array=True)})
     with pytest.raises(MeasurementError, match=r"jittered\.mat through channel map: time base 'Time' is not evenly spaced"):
         twin.read_measurements(path, map=_map())
+
+
+def test_a_csv_through_a_map_takes_a_hosts_jitter_the_twins_own_csv_does_not(run, tmp_path):
+    """A lab's CSV read through a channel map is a lab file: its stamps may depart from their
+    even grid by `CLOCK_JITTER` of a step (0.4 % here, read as stamped, said in the notes). The
+    twin's own CSV (no map) keeps its 0.1 % step rule and names the row."""
+    _, _, result, si, stored = run
+    dt = result.t[1] - result.t[0]
+    jittered = result.t + dt * 4e-3 * np.sin(np.arange(result.t.size))
+    path = tmp_path / "jittered.csv"
+    header = ",".join(["t [s]"] + [f"{lab} [V]" for lab in stored])
+    np.savetxt(path, np.column_stack([jittered, *stored.values()]), delimiter=",", header=header, comments="",
+               fmt="%.17g")
+    m = twin.read_measurements(path, map=_map())
+    np.testing.assert_array_equal(m.t, jittered)
+    np.testing.assert_allclose(m.channels["Q4"], si["Q4"], rtol=0, atol=1e-12 * np.abs(si["Q4"]).max())
+    assert any("depart from an even grid" in note for note in m.notes), m.notes
+    own = tmp_path / "own.csv"
+    np.savetxt(own, np.column_stack([jittered, si["Q4"]]), delimiter=",", header="t [s],Q4 [m]", comments="",
+               fmt="%.17g")
+    with pytest.raises(MeasurementError, match=r"own\.csv: uneven sampling at row 2 \(line 3\)"):
+        twin.read_measurements(own)

@@ -44,7 +44,7 @@ import numpy as np
 from .channels import dimension as channel_dimension
 from .errors import FacilityError, MeasurementError
 from .files import read_toml
-from .lab_files import CLOCK_JITTER, stamp_jitter
+from .lab_files import clock_break, stamp_jitter
 from .units import SI, UNITS, unit as lookup_unit
 
 __all__ = ["WAVEFORM", "ChannelMap", "MappedChannel", "MappedSignals", "TimeBase", "apply_channel_map",
@@ -287,19 +287,14 @@ def _even(t, key, where, notes):
     has them. A host stamps evenly clocked samples with a jitter (0.15 % of a step on the LNEC
     ST1D's dSPACE recordings): the stamps may depart from the even grid of their mean step by
     `twin.lab_files.CLOCK_JITTER` of a step, said in ``notes`` when they do by more than round-off
-    (what needs an even grid takes that one); further is refused (a dropped or doubled sample, a
-    clock that changes its rate)."""
+    (what needs an even grid takes that one); further is refused (`twin.lab_files.clock_break`: a
+    dropped or doubled sample, a clock that changes its rate)."""
     if t.size < 2:
         raise MeasurementError(f"{where}: time base {key!r} has {t.size} sample(s): need >= 2")
-    steps = np.diff(t)
-    if not (np.all(np.isfinite(t)) and np.all(steps > 0)):
-        raise MeasurementError(f"{where}: time base {key!r} is not finite and increasing")
+    why = clock_break(t)
+    if why:
+        raise MeasurementError(f"{where}: time base {key!r} is not evenly spaced: {why}")
     dt, jitter = stamp_jitter(t)
-    if jitter > CLOCK_JITTER * dt:
-        k = int(np.argmax(np.abs(t - (t[0] + dt * np.arange(t.size)))))
-        raise MeasurementError(f"{where}: time base {key!r} is not evenly spaced: sample {k} at {float(t[k])!r} s is "
-                               f"{jitter:.3g} s off the even grid of its mean step {dt:.6g} s (at most "
-                               f"{CLOCK_JITTER:.0%} of a step)")
     if jitter > 1e-9 * dt:
         notes.append(f"time base {key!r}: its stamps depart from an even grid of {dt:.9g} s by up to "
                      f"{jitter:.3g} s ({jitter / dt:.2%} of a step)")

@@ -144,18 +144,18 @@ def _simulate(args) -> int:
 
 def _check(args) -> int:
     payload = _payload(args)
-    facility = load_facility(args.facility)
-    record = load_record(args.record)
-    if args.record is None:
-        print(f"record: {DEFAULT_RECORD_NOTE}")
+    if payload is not None and args.specimen is not None:
+        raise ValueError("--mass and --specimen: plan a rigid payload or a specimen file, not both")
     limits = {name: value for name, value in (("drift", args.drift_limit),
                                               ("floor_acceleration", args.floor_acceleration_limit)) if value is not None}
     if limits and args.specimen is None:
         raise ValueError("--drift-limit and --floor-acceleration-limit need --specimen")
-    # mounted here first so that what this facility cannot carry (a pier gravity topples) names the file
-    specimen = None if args.specimen is None else _with_specimen(facility, args.specimen).structure
-    planned = plan(facility, record, payload=payload, scale=args.scale, drive=args.drive, specimen=specimen,
-                   specimen_limits=limits, find_max_scale=not args.no_search)
+    facility = _with_specimen(load_facility(args.facility), args.specimen)
+    record = load_record(args.record)
+    if args.record is None:
+        print(f"record: {DEFAULT_RECORD_NOTE}")
+    planned = plan(facility, record, payload=payload, scale=args.scale, drive=args.drive, specimen_limits=limits,
+                   find_max_scale=not args.no_search)
     print(planned.format())
     return 0 if planned.passed else 1
 

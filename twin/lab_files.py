@@ -42,7 +42,7 @@ import numpy as np
 from .errors import MeasurementError
 
 __all__ = ["CLOCK_JITTER", "LAB_SUFFIXES", "RATE_NAMES", "START_NAMES", "STEP_NAMES", "TIME_NAMES", "Recording",
-           "Signal", "Waveform", "csv_recording", "read_lab_file", "stamp_jitter"]
+           "Signal", "Waveform", "clock_break", "csv_recording", "read_lab_file", "stamp_jitter"]
 
 # suffixes read as a lab file (anything else: the twin's CSV reader, unless a map is given)
 LAB_SUFFIXES = (".tdms", ".h5", ".hdf5", ".hdf", ".mat")
@@ -117,6 +117,35 @@ def stamp_jitter(t) -> tuple:
     t = np.asarray(t, dtype=float)
     dt = (t[-1] - t[0]) / (t.size - 1)
     return float(dt), float(np.abs(t - (t[0] + dt * np.arange(t.size))).max())
+
+
+def clock_break(t) -> str | None:
+    """Why the times ``t`` (n >= 2,) [s] are not an evenly clocked acquisition's, naming the first
+    sample that breaks it, or None: a time that is not finite or does not follow the one before, a
+    step more than twice `CLOCK_JITTER` off the median step (two stamps, each off by the jitter;
+    the odd one out is the one named), or a stamp more than `CLOCK_JITTER` of a step off the even
+    grid of the mean step (a clock that changes its rate)."""
+    t = np.asarray(t, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        return f"sample {bad[0]} is not a finite time ({float(t[bad[0]])!r})"
+    steps = np.diff(t)
+    back = np.flatnonzero(~(steps > 0))
+    if back.size:
+        k = int(back[0]) + 1
+        return f"sample {k} at {float(t[k])!r} s does not follow {float(t[k - 1])!r} s"
+    typical = float(np.median(steps))
+    odd = np.flatnonzero(np.abs(steps - typical) > 2 * CLOCK_JITTER * typical)
+    if odd.size:
+        k = int(odd[0]) + 1
+        return (f"sample {k} at {float(t[k])!r} s follows {float(t[k - 1])!r} s by {float(steps[k - 1]):.6g} s against "
+                f"a median step of {typical:.6g} s (at most {2 * CLOCK_JITTER:.0%} off)")
+    dt, jitter = stamp_jitter(t)
+    if jitter > CLOCK_JITTER * dt:
+        k = int(np.argmax(np.abs(t - (t[0] + dt * np.arange(t.size)))))
+        return (f"sample {k} at {float(t[k])!r} s is {jitter:.3g} s off the even grid of its mean step {dt:.6g} s (at "
+                f"most {CLOCK_JITTER:.0%} of a step)")
+    return None
 
 
 def read_lab_file(path, run: str | None = None) -> Recording:

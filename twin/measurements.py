@@ -22,7 +22,7 @@ import numpy as np
 from .channels import dimension as channel_dimension
 from .errors import MeasurementError
 from .files import write_atomic
-from .lab_files import CLOCK_JITTER, LAB_SUFFIXES
+from .lab_files import LAB_SUFFIXES
 from .units import SI, UNITS, unit as lookup_unit
 
 CSV_STEP_TOLERANCE = 1e-3
@@ -359,8 +359,6 @@ def _read_mapped(path, map) -> Measurements:
     for lab, entry in channel_map.channels.items():
         if not np.any(np.isfinite(mapped.channels[entry.channel])):
             raise MeasurementError(f"{path}: channel {lab!r} ({entry.channel}) has no values (every sample a gap)")
-    # a lab file's stamps are within CLOCK_JITTER of their grid (`channel_maps`): a step within twice that
-    _check_times(mapped.t, path, 2 * CLOCK_JITTER if path.suffix.lower() in LAB_SUFFIXES else CSV_STEP_TOLERANCE)
     return Measurements(mapped.t, mapped.channels, mapped.units, source=str(path), notes=mapped.notes)
 
 
@@ -378,10 +376,9 @@ def _mapping(channels, names, time_index, path) -> dict:
     return mapping
 
 
-def _check_times(t, path, tolerance=None):
-    """Finite, increasing and evenly spaced (each step within ``tolerance`` of a step of the
-    median; default `CSV_STEP_TOLERANCE`); the row is named (1 = the first data row, the file's
-    line 2)."""
+def _check_times(t, path):
+    """Finite, increasing and evenly spaced (each step within `CSV_STEP_TOLERANCE` of the median
+    step); the row is named (1 = the first data row, the file's line 2)."""
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
         raise MeasurementError(f"{path}: row {bad[0] + 1} (line {bad[0] + 2}): time is missing")
@@ -394,8 +391,7 @@ def _check_times(t, path, tolerance=None):
                                f"{float(t[k - 1])!r} s; times must increase")
     # the median step: the step of most rows (the odd one out is the row named)
     dt = float(np.median(steps))
-    tolerance = CSV_STEP_TOLERANCE if tolerance is None else tolerance
-    uneven = np.flatnonzero(np.abs(steps - dt) > tolerance * dt)
+    uneven = np.flatnonzero(np.abs(steps - dt) > CSV_STEP_TOLERANCE * dt)
     if uneven.size:
         k = int(uneven[0] + 1)
         raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {float(t[k])!r} s "

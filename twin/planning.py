@@ -222,4 +222,4 @@ def plan(facility: Facility, record, *, payload: Payload | None = None, specimen
             max_scale, governing = best
     return Plan(variant.name, record.name, drive, float(scale), payload, tuple(demands),
                 None if max_scale is None else float(max_scale),
-                governing if max_scale is not None else None, runs, specimen, variant.foundation)
+                governing if max_scale is not None else None, runs, variant.structure, variant.foundation)

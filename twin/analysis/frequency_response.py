@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..drive import DEFAULT_DRIVE
-from ..dynamics.linear import LinearModel, LinearSystem
+from ..dynamics.linear import LinearModel, LinearSystem, transfer_matrix
 from ..servo.loop import reference_vector
 from .linearize import linearize
 
@@ -150,13 +150,9 @@ def _model_response(model: LinearModel, frequency, outputs=None) -> FrequencyRes
     f = _frequencies(frequency)
     names = list(model.output_names) if outputs is None else list(outputs)
     rows = [model.output_index(n) for n in names]
-    C, D = model.C[rows], model.D[rows]
-    n = model.A.shape[0]
-    response = np.empty((f.size, len(rows)), dtype=complex)
-    for i, fi in enumerate(f):
-        s = 2j * math.pi * fi
-        H = C @ np.linalg.solve(s * np.eye(n) - model.A, model.B) + D
-        response[i] = H[:, 0] if H.shape[1] == 1 else H[:, 0] + s * H[:, 1]
+    s = 2j * math.pi * f
+    H = transfer_matrix(model.A, model.B, model.C[rows], model.D[rows], s)
+    response = H[:, :, 0] if H.shape[2] == 1 else H[:, :, 0] + s[:, None] * H[:, :, 1]  # stroke: (r, r')
     units = tuple(f"{model.output_units[r]}/{INPUT_UNITS[model.drive]}" for r in rows)
     return FrequencyResponse(f, response, model.input_names[0], tuple(names), units)
 

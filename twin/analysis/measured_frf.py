@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..drive import measured_data_drive
-from ..lab_files import CLOCK_JITTER, stamp_jitter
+from ..lab_files import clock_break
 
 __all__ = ["LINES_BELOW_BAND", "MIN_AVERAGES", "MeasuredFRF", "format_measured_frf", "frf_errors", "h1_coherence",
            "measured_frf", "measured_frf_of", "per_reference_stroke", "responses_per_reference_stroke",
@@ -143,9 +143,10 @@ def measured_frf(t, input, output, *, band: tuple, segment: float | None = None,
         if not np.all(np.isfinite(v)):
             raise ValueError(f"measured_frf: {label} has a gap or a value that is not finite at sample "
                              f"{int(np.flatnonzero(~np.isfinite(v))[0])}")
-    dt, jitter = stamp_jitter(t)
-    if not (dt > 0 and np.all(np.diff(t) > 0) and jitter <= CLOCK_JITTER * dt):
-        raise ValueError("measured_frf: t must increase in even steps")
+    why = clock_break(t)
+    if why:
+        raise ValueError(f"measured_frf: t must increase in even steps: {why}")
+    dt = (t[-1] - t[0]) / (t.size - 1)
     try:
         f_low, f_high = (float(b) for b in band)
     except (TypeError, ValueError):

@@ -116,6 +116,24 @@ class LinearModel(LinearSystem):
         return self.state_names[:self.nv]
 
 
+RESOLVENT_CHUNK = 1024
+"""Frequencies per batched solve of `transfer_matrix` (a chunk of n x n complex systems: 16 MB
+for n = 32, where one solve per frequency cost 14 us of numpy's call overhead each)."""
+
+
+def transfer_matrix(A, B, C, D, points) -> np.ndarray:
+    """``C (p I - A)^-1 B + D`` at each complex ``points`` (n_p,) (``s = i w`` of a continuous
+    system, ``z = e^(i w dt)`` of a sampled one): (n_p x n_outputs x n_inputs), batched solves
+    of `RESOLVENT_CHUNK` points."""
+    points = np.asarray(points, dtype=complex)
+    identity = np.eye(A.shape[0])
+    out = np.empty((points.size, C.shape[0], B.shape[1]), dtype=complex)
+    for start in range(0, points.size, RESOLVENT_CHUNK):
+        p = points[start:start + RESOLVENT_CHUNK]
+        out[start:start + p.size] = C @ np.linalg.solve(p[:, None, None] * identity - A, B) + D
+    return out
+
+
 def output_index(names, name: str) -> int:
     """Index of output ``name`` in ``names``; a ValueError listing them for an unknown one."""
     try:

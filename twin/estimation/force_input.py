@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..drive import Drive
-from ..lab_files import CLOCK_JITTER, stamp_jitter
+from ..lab_files import clock_break
 from ..measurements import Measurements
 
 __all__ = ["FORCE_CHANNEL", "FORCE_UPSAMPLING", "INPUTS", "ForceInput", "force_input", "measured_force_drive"]
@@ -61,9 +61,10 @@ def measured_force_drive(t, force, *, reference, upsampling: int = 1) -> Drive:
     if not np.all(np.isfinite(command)):
         first = int(np.argmax(~np.isfinite(command)))
         raise ValueError(f"measured_force_drive: channel {FORCE_CHANNEL!r} has a gap at t = {t[first]:.6g} s")
-    dt, jitter = stamp_jitter(t)
-    if not (dt > 0 and np.all(np.diff(t) > 0) and jitter <= CLOCK_JITTER * dt):
-        raise ValueError("measured_force_drive: the force's samples must be evenly spaced")
+    why = clock_break(t)
+    if why:
+        raise ValueError(f"measured_force_drive: the force's samples must be evenly spaced: {why}")
+    dt = (t[-1] - t[0]) / (t.size - 1)
     t = t[0] + dt * np.arange(t.size)  # a host's jittered stamps: the samples' own even clock
     if int(upsampling) > 1:
         from scipy.interpolate import CubicSpline

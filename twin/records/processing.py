@@ -13,7 +13,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..lab_files import CLOCK_JITTER, stamp_jitter
+from ..lab_files import clock_break
 from .readers import Record, RecordError
 
 __all__ = ["BASELINES", "ReferenceMotion", "bandpass", "baseline_correct", "command_reference", "integrate",
@@ -290,18 +290,10 @@ def command_reference(t, stroke, *, name: str = "command") -> ReferenceMotion:
         if bad.size:
             raise RecordError(f"command {name!r}: sample {bad[0]} ({label}): {float(v[bad[0]])!r} is not a finite "
                               f"number [{unit}] (a command has no gaps)")
-    steps = np.diff(times)
-    typical = float(np.median(steps))  # the step of most samples: the odd one out is the one named
-    # two stamps each within CLOCK_JITTER of a step of the even grid: a step within twice that
-    uneven = np.flatnonzero(~(np.abs(steps - typical) <= 2 * CLOCK_JITTER * typical))
-    if not typical > 0 or uneven.size:
-        k = int(uneven[0]) + 1 if uneven.size else 1
-        raise RecordError(f"command {name!r}: t must increase in even steps; sample {k} at t = {float(times[k])!r} s "
-                          f"after {float(times[k - 1])!r} s against a step of {typical:.6g} s")
-    dt, jitter = stamp_jitter(times)
-    if jitter > CLOCK_JITTER * dt:
-        raise RecordError(f"command {name!r}: t drifts off the even grid of its mean step {dt:.6g} s by {jitter:.3g} s "
-                          f"(at most {CLOCK_JITTER:.0%} of a step: a clock that changes its rate)")
+    why = clock_break(times)
+    if why:
+        raise RecordError(f"command {name!r}: t must increase in even steps: {why}")
+    dt = (times[-1] - times[0]) / (times.size - 1)
     # The accelerations a_i at the samples: `integrate`'s displacement step on each interval,
     # d_(i+1) = d_i + h v_i + h^2 (2 a_i + a_(i+1)) / 6, written for the intervals either side of a
     # sample and v eliminated, is the spline's three-term equation

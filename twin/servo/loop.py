@@ -42,7 +42,7 @@ from ..coordinates import free_coordinates
 from ..dynamics import SLIDE_INDEX
 from ..dynamics.equilibrium import static_equilibrium
 from ..dynamics.linear import (LinearModel, LinearSystem, _mechanical_rows, _outputs, acceleration_jacobian,
-                               moving_states, state_names)
+                               moving_states, state_names, transfer_matrix)
 from .controller import flow_compensation, highpass_alpha
 from .drive import servo_start
 from .hydraulics import ServoState, friction_slope, orifice
@@ -206,10 +206,7 @@ class DiscreteLinearModel(LinearSystem):
         scale = _state_scale(self.A)
         A = self.A * scale[None, :] / scale[:, None]
         B, C, D = self.B / scale[:, None], self.C[rows] * scale[None, :], self.D[rows]
-        z = np.exp(2j * math.pi * np.asarray(frequency, dtype=float) * self.dt)
-        resolvent = np.linalg.solve(z[:, None, None] * np.eye(A.shape[0]) - A,
-                                    np.broadcast_to(B, (z.size,) + B.shape))  # one batched solve
-        return C @ resolvent + D
+        return transfer_matrix(A, B, C, D, np.exp(2j * math.pi * np.asarray(frequency, dtype=float) * self.dt))
 
 
 def reference_vector(frequency) -> np.ndarray:
