@@ -107,6 +107,11 @@ SPECIMENS = {
     "inf stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, inf, 2.0e7]"), ("[specimen] stiffnesses =", "inf")),
     "negative mass": (frame("[20e3, 20e3, 15e3]", "[20e3, -20e3, 15e3]"), ("[specimen] masses =", "-20000.0")),
     "zero mass": (frame("[20e3, 20e3, 15e3]", "[20e3, 0.0, 15e3]"), ("[specimen] masses =", "0.0")),
+    # beyond MAX_SPECIMEN_MASS the static equilibrium was lost ("residual 9.81e+300 N"), no file named
+    "mass 1e300": (frame("[20e3, 20e3, 15e3]", "[20e3, 1e300, 15e3]"), ("[specimen] masses =", "1e+300", "1e+08 kg")),
+    # the mass matrix's Cholesky factor failed ("Matrix is not positive definite"), no field named
+    "mass 1e-300": (frame("[20e3, 20e3, 15e3]", "[20e3, 1e-300, 15e3]"), ("[specimen] masses =", "1e-300", "too far")),
+    "pier mass 1e300": (PIER.replace("value = 20e3", "value = 1e300"), ("[specimen] mass = 1e+300", "1e+08 kg")),
     "zero stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, 0, 2.0e7]"), ("[specimen] stiffnesses =", "0")),
     "negative stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, -2.5e7, 2.0e7]"), ("[specimen] stiffnesses =",)),
     "zero height": (frame("[3.0, 6.0, 9.0]", "[0.0, 6.0, 9.0]"), ("[specimen] heights =", "0.0")),
@@ -579,6 +584,10 @@ def options(tmp_path, short_record, measured):
         "check mass negative": (["check", "--record", short_record, "--mass", "-5", "--no-search"],
                                 ("mass", "-5")),
         "check mass zero": (["check", "--record", short_record, "--mass", "0", "--no-search"], ("mass", "0")),
+        "check mass 1e300": (["check", "--record", short_record, "--mass", "1e300", "--no-search"],
+                             ("--mass", "1e+300", "1e+08 kg")),
+        "check mass and specimen": (["check", "--record", short_record, "--mass", "1e4", "--specimen",
+                                     MODELS / "specimens" / "three_storey_frame.toml"], ("--mass", "--specimen")),
         "check mass nan": (["check", "--record", short_record, "--mass", "nan", "--no-search"], ("mass", "nan")),
         "check height negative": (["check", "--record", short_record, "--mass", "1e4", "--height", "-1",
                                    "--no-search"], ("height", "-1")),

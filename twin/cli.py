@@ -163,8 +163,11 @@ def _check(args) -> int:
 def _payload(args):
     """The `Payload` of ``--mass/--height/--footprint``, or None (the facility's own specimen)."""
     if args.mass is not None:
-        return Payload(args.mass, DEFAULT_PAYLOAD_HEIGHT if args.height is None else args.height,
-                       DEFAULT_PAYLOAD_FOOTPRINT if args.footprint is None else tuple(args.footprint))
+        try:
+            return Payload(args.mass, DEFAULT_PAYLOAD_HEIGHT if args.height is None else args.height,
+                           DEFAULT_PAYLOAD_FOOTPRINT if args.footprint is None else tuple(args.footprint))
+        except FacilityError as err:
+            raise ValueError(f"--mass/--height/--footprint: {err}") from None
     given = [option for option, value in (("--height", args.height), ("--footprint", args.footprint))
              if value is not None]
     if given:

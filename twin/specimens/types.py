@@ -18,7 +18,7 @@ from ..errors import FacilityError
 from ..force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot
 from .urdf import joint_element, link_element
 
-__all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "Cantilever", "RigidBlock", "ShearFrame"]
+__all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "MAX_SPECIMEN_MASS", "Cantilever", "RigidBlock", "ShearFrame"]
 
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
@@ -30,6 +30,11 @@ FLOOR_GYRATION = 1.0
 # below ~100 Hz, so a mode above this is rigid for every test, and the explicit integrator would
 # need steps shorter than its period (16 us) to follow it: such a specimen is a rigid payload.
 MAX_SPECIMEN_FREQUENCY = 1.0e4
+
+MAX_SPECIMEN_MASS = 1.0e8
+"""The heaviest specimen (payload, frame or pier, all its masses) [kg]: ~80 times the heaviest a
+table carries (E-Defense, Miki: 1200 t), so a larger one is a unit slip; far beyond it the static
+equilibrium is lost in round-off instead."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +69,7 @@ class ShearFrame:
         stiffnesses = _positive(self.stiffnesses, "stiffnesses")
         if len(stiffnesses) != n:
             raise ValueError(f"ShearFrame: {n} masses and {len(stiffnesses)} stiffnesses; one of each per storey")
+        _below_max_mass(sum(masses), "ShearFrame", f"masses = {list(masses)!r}")
         zeta = _modal_damping_ratios(self.damping_ratio, n)
         heights = tuple(3.0 * (i + 1) for i in range(n)) if self.heights is None else _positive(self.heights, "heights")
         if len(heights) != n or any(b <= a for a, b in zip(heights[:-1], heights[1:])):
@@ -103,7 +109,11 @@ class ShearFrame:
         """``(omega (N,) [rad/s], Phi (N x N))``: the fixed-base modes in drift coordinates,
         ascending, mass-normalised (``Phi^T M Phi = I``)."""
         M, K = self.mass_matrix(), self.stiffness_matrix()
-        factor = np.linalg.cholesky(M)
+        try:
+            factor = np.linalg.cholesky(M)
+        except np.linalg.LinAlgError:  # positive masses whose sums round off: 1e-300 kg beside 2000
+            raise ValueError(f"ShearFrame: masses = {list(self.masses)!r} [kg] are too far apart for a mass matrix "
+                             "in double precision (a floor lighter than round-off of the others)") from None
         inverse = np.linalg.inv(factor)
         eigenvalues, vectors = np.linalg.eigh(inverse @ K @ inverse.T)
         return np.sqrt(eigenvalues), inverse.T @ vectors
@@ -184,6 +194,7 @@ class Cantilever:
                     or not (math.isfinite(value) and value > 0):
                 raise ValueError(f"Cantilever: {name} = {value!r} must be a finite number > 0")
             object.__setattr__(self, name, float(value))
+        _below_max_mass(self.mass, "Cantilever", f"mass = {self.mass!r}")
         object.__setattr__(self, "damping_ratio", _damping_ratio(self.damping_ratio, "Cantilever"))
         # gravity only lowers it: sqrt(k / J) bounds the pier's frequency from above
         _below_max_frequency(math.sqrt(self.stiffness / (self.mass * self.height ** 2 + self.top_inertia)),
@@ -248,6 +259,10 @@ class RigidBlock:
                     or not math.isfinite(value) or value <= 0:
                 raise FacilityError(f"RigidBlock {label} = {value!r} must be a finite number > 0 "
                                     "[kg for mass, m otherwise]")
+        try:
+            _below_max_mass(self.mass, "RigidBlock", f"mass = {self.mass!r}")
+        except ValueError as err:
+            raise FacilityError(str(err)) from None
 
     def inertia(self) -> tuple:
         """(ixx, iyy, izz) about its centre of mass [kg m^2]: box x, 2 height, z."""
@@ -272,6 +287,13 @@ def _positive(values, name) -> tuple:
     if not out or not all(math.isfinite(v) and v > 0 for v in out):
         raise ValueError(f"ShearFrame: {name} = {values!r} must be finite numbers > 0")
     return out
+
+
+def _below_max_mass(total, kind, what):
+    """A ValueError naming ``what`` when the ``total`` mass [kg] is above `MAX_SPECIMEN_MASS`."""
+    if not total <= MAX_SPECIMEN_MASS:
+        raise ValueError(f"{kind}: {what} [kg] lies outside the accepted range: {total:.4g} kg in all, above "
+                         f"{MAX_SPECIMEN_MASS:g} kg (no table carries a specimen that heavy: a unit slip?)")
 
 
 def _below_max_frequency(omega, kind, what):
