@@ -65,6 +65,16 @@ def check_source(table, field, path):
                             "come from)")
 
 
+def check_quantity(node, field, path) -> dict:
+    """The quantity table ``node`` at ``field`` of the file ``path``: a table with ``value`` and
+    only `QUANTITY_KEYS`, its source text."""
+    if not isinstance(node, dict) or "value" not in node:
+        raise FacilityError(f"{path}: field '{field}' must be a table with 'value' (and 'unit', 'source')")
+    check_keys(node, QUANTITY_KEYS, f"{field}.", path)
+    check_source(node, field, path)
+    return node
+
+
 def write_atomic(path, write, *, binary: bool = False) -> Path:
     """Call ``write(file)`` on a temporary file beside ``path`` (text, UTF-8; ``binary``: a binary
     file open for reading too, as h5py wants one), then move it into place: a failed write never

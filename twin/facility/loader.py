@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 from ..coordinates import FOUNDATIONS
-from ..files import QUANTITY_KEYS, check_keys, check_source, read_toml
+from ..files import check_keys, check_quantity, read_toml
 from ..force_elements import ElementSet
 from ..specimens import specimen_from_table
 from ..servo.hydraulics import COMMAND_UNITS, GAIN_FIELDS, SERVO_UNITS, Servo, servo_units
@@ -190,13 +190,7 @@ def _quantity_table(config, dotted, path, required):
     """The ``{value, unit, source}`` table at ``dotted``, its keys and source checked (None when
     absent and not ``required``)."""
     node = _lookup(config, dotted, path, required)
-    if node is None:
-        return None
-    if not isinstance(node, dict) or "value" not in node:
-        raise FacilityError(f"{path}: field '{dotted}' must be a table with 'value' (and 'unit', 'source')")
-    check_keys(node, QUANTITY_KEYS, f"{dotted}.", path)
-    check_source(node, dotted, path)
-    return node
+    return None if node is None else check_quantity(node, dotted, path)
 
 
 def _quantity_value(node, dotted, path) -> float:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import FacilityError
-from ..files import QUANTITY_KEYS, check_keys, check_source, read_toml
+from ..files import check_quantity, check_source, read_toml
 from ..force_elements import BoucWen
 from .types import Cantilever, ShearFrame
 
@@ -117,10 +117,7 @@ def _specimen_quantity(table, name, unit, where, *, prefix="specimen", required=
         if required:
             raise FacilityError(f"{where}: missing field '{prefix}.{name}'")
         return None
-    if not isinstance(node, dict) or "value" not in node:
-        raise FacilityError(f"{where}: field '{prefix}.{name}' must be a table with 'value' and 'unit'")
-    check_keys(node, QUANTITY_KEYS, f"{prefix}.{name}.", where)
-    check_source(node, f"{prefix}.{name}", where)
+    check_quantity(node, f"{prefix}.{name}", where)
     if node.get("unit") != unit:
         raise FacilityError(f"{where}: field '{prefix}.{name}.unit' = {node.get('unit')!r}: expected {unit!r}")
     return node["value"]
