@@ -241,10 +241,10 @@ def el_centro_compensation():
 
 @pytest.fixture(scope="session")
 def chromium():
-    """One headless Chromium (`test_viz.Chromium`) for the screenshots and DOM dumps of
+    """One headless Chromium (`browser.Chromium`) for the screenshots and DOM dumps of
     test_viz and test_dashboard: their tests are in ``xdist_group("chromium")``, so one worker
     starts it, once (a start costs ~2 CPU s)."""
-    from test_viz import Chromium
+    from browser import Chromium
 
     browser = Chromium()
     yield browser

@@ -16,7 +16,7 @@ import twin
 from twin.live.dashboard import PLOT_BUCKETS, FacilityView, decimate_history, serve, strict_json
 
 from conftest import meshcat_replay
-from test_viz import needs_chromium
+from browser import needs_chromium
 
 SCALE = 5.0  # El Centro x 5 on EUCENTRE (servo, 200 Hz): the valve command reaches 0.86 of saturation, the rest < 0.82
 BAND = 0.2  # the stand-in forecast's band: peak x (1 -+ 20 %), so only the valve command's reaches capacity
