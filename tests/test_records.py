@@ -652,6 +652,12 @@ def test_el_centro_bundled():
     assert rec.pga / G == pytest.approx(0.28, abs=0.005)
 
 
+def test_el_centro_is_parsed_once_and_cannot_be_changed():
+    assert el_centro() is el_centro()
+    with pytest.raises(ValueError, match="read-only"):
+        el_centro().acc[0] = 1.0
+
+
 def test_el_centro_matches_shared_copy():
     path = SHARED_RECORDS / EL_CENTRO_FILE
     if not path.exists():

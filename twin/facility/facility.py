@@ -16,6 +16,7 @@ table's displacement relative to the floor (`twin.coordinates.held_coordinates`)
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from importlib import resources
@@ -389,6 +390,7 @@ def bundled_model(name: str):
     return _models_folder() / name
 
 
+@functools.lru_cache(maxsize=1)
 def _models_folder():
     try:
         return resources.files("twin.models")

@@ -26,6 +26,7 @@ The bundled default record is El Centro 1940 (PEER NGA-West2 RSN6, ELC180), see
 """
 from __future__ import annotations
 
+import functools
 import io
 import math
 import os
@@ -471,6 +472,7 @@ def _raise_bad_row(lines, src):
     raise RecordError(f"{src}: cannot read the file as two columns 'time acc'")
 
 
+@functools.lru_cache(maxsize=1)  # parsed once per process (5 ms a parse): a Record's samples are read-only
 def el_centro() -> Record:
     """The bundled default record: El Centro 1940, PEER NGA-West2 RSN6, component 180.
 
