@@ -261,6 +261,14 @@ SERVOS = {
     "cavitation above supply": (dict(field="cavitation_pressure", value="30e6"), ("cavitation_pressure", "30000000.0",
                                                                                   "supply_pressure")),
     "high-pass past Nyquist": (dict(field="pressure_highpass", value="600.0"), ("pressure_highpass", "600.0")),
+    # these five were read, then failed in scipy ("array must not contain infs or NaNs"), in the
+    # integrator ("more than 100000 steps") or ran without a word (a 1000 m piston, a ratio of 70)
+    "friction velocity 1e-300": (dict(field="friction_velocity", value="1e-300"), ("friction_velocity", "1e-300")),
+    "friction beyond the stall force": (dict(field="coulomb_friction", value="1e12"),
+                                        ("coulomb_friction", "1000000000000.0", "stall force")),
+    "leakage of a valve's flow": (dict(field="leakage", value="1.0"), ("leakage", "1.0", "no-load flow")),
+    "valve damping in percent": (dict(field="valve_damping", value="70.0"), ("valve_damping", "70.0")),
+    "half stroke in mm": (dict(field="half_stroke", value="500.0"), ("servo.half_stroke", "500.0", "limits.stroke")),
     "typo suply": (dict(field="supply_pressure", rename="suply_pressure"), ("servo.suply_pressure",)),
     "typo in a quantity": (dict(text=EUCENTRE.replace('[servo.leakage]\nvalue = 1.0e-11\nunit = "m^3/(s Pa)"\n',
                                                       '[servo.leakage]\nvalue = 1.0e-11\nunits = "m^3/(s Pa)"\n')),

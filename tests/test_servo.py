@@ -522,6 +522,8 @@ SERVO_VALUE_ERRORS = {
     "flow compensation": (dict(flow_compensation=2.0), r"flow_compensation = 2.0 must be 1 \(on\) or 0 \(off\)"),
     "supply equals return": (dict(return_pressure=21.0e6), r"supply_pressure = 21000000.0 Pa must exceed"),
     "gains of another type": (dict(gains=(1.0, 2.0)), r"gains = \(1.0, 2.0\) must be a ServoGains or None"),
+    "valve time constant in ms": (dict(valve_time_constant=24.6, valve_frequency=None, valve_damping=None),
+                                  r"valve_time_constant = 24.6 s lies outside the accepted range \(0, 1\] s"),
 }
 
 

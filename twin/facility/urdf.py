@@ -193,6 +193,19 @@ def check_joint_limits(model: pin.Model, limits: Limits, urdf_path, config_path)
                                 f"joint's limit {urdf_value!r} in {urdf_path}")
 
 
+def check_end_caps(limits: Limits, servo, config_path):
+    """The servo's ``half_stroke`` (the piston's travel to an end cap) lies at the file's stroke
+    limit (``limits.stroke``, the URDF's slide limit: `check_joint_limits`) or past it by less
+    than the limit again: end caps sit just past the working stroke."""
+    stroke = limits.stroke
+    if servo is None or stroke is None:
+        return
+    if not stroke <= servo.half_stroke <= 2.0 * stroke:
+        raise FacilityError(f"{config_path}: field 'servo.half_stroke' = {servo.half_stroke!r} m lies outside the "
+                            f"accepted range [{stroke:g}, {2.0 * stroke:g}] m: the piston's end caps lie at the "
+                            f"table's stroke limit (limits.stroke = {stroke:g} m) or just past it; a unit slip?")
+
+
 def _unique(elements, tag, where) -> dict:
     by_name = {}
     for element in elements:

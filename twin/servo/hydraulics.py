@@ -96,6 +96,17 @@ MAX_CONTROLLER_RATE = 1e5
 # few milliseconds (OpenFresco's MTS model: 5 ms, five periods at 1024 Hz), and the linear loop
 # carries one state per period of it (`twin.servo.loop.servo_closed_loop`).
 MAX_DELAY_PERIODS = 100
+# A first-order valve's slowest time constant [s]: servo-valves answer in milliseconds (the LNEC
+# ST1D's 12-25 ms); a second longer puts its corner (0.16 Hz) below every test's band, which is a
+# unit slip (ms for s).
+MAX_VALVE_TIME_CONSTANT = 1.0
+# The largest damping ratio of a second-order valve [-]: spools are damped 0.5-1 (MTS, 0.67 at
+# 50 Hz: SERVO.md); ten is a percentage typed as a ratio.
+MAX_VALVE_DAMPING = 10.0
+# The narrowest smoothing of the seals' Coulomb friction [m/s]: below a micrometre per second it is
+# a step that no integrator steps through (the linear loop's friction slope F_c / v_f and the
+# servo's tuning with it turn to inf and nan).
+MIN_FRICTION_VELOCITY = 1e-6
 
 # The three-variable law's seven gains (a file gives all, none, or displacement_gain alone),
 # then the optional integral gain, by their fields in `ServoGains`.
@@ -256,6 +267,25 @@ class Servo:
             raise ValueError(f"servo: valve_delay = {self.valve_delay!r} s lies outside the accepted range "
                              f"[0, {longest:g}] s ({MAX_DELAY_PERIODS} controller periods at "
                              f"controller_rate = {self.controller_rate!r} Hz; a valve's delay is a few milliseconds)")
+        if self.valve_time_constant is not None and self.valve_time_constant > MAX_VALVE_TIME_CONSTANT:
+            raise ValueError(f"servo: valve_time_constant = {self.valve_time_constant!r} s lies outside the accepted "
+                             f"range (0, {MAX_VALVE_TIME_CONSTANT:g}] s (a servo-valve answers in milliseconds; "
+                             "a unit slip?)")
+        if self.valve_time_constant is None and self.valve_damping > MAX_VALVE_DAMPING:
+            raise ValueError(f"servo: valve_damping = {self.valve_damping!r} lies outside the accepted range "
+                             f"(0, {MAX_VALVE_DAMPING:g}] [-] (a damping ratio: a spool's is 0.5-1; a percentage?)")
+        if self.friction_velocity < MIN_FRICTION_VELOCITY:
+            raise ValueError(f"servo: friction_velocity = {self.friction_velocity!r} m/s lies outside the accepted "
+                             f"range [{MIN_FRICTION_VELOCITY:g}, inf) m/s: the Coulomb friction smoothed over less "
+                             "is a step no integrator steps through")
+        if not self.coulomb_friction < self.max_force:
+            raise ValueError(f"servo: coulomb_friction = {self.coulomb_friction!r} N lies outside the accepted range "
+                             f"[0, {self.max_force:.6g}) N: the seals would hold the piston against the actuator's "
+                             "stall force piston_area (supply_pressure - return_pressure)")
+        if not self.leakage * self.pressure_span < self.no_load_flow:
+            raise ValueError(f"servo: leakage = {self.leakage!r} m^3/(s Pa) lies outside the accepted range [0, "
+                             f"{self.no_load_flow / self.pressure_span:.6g}) m^3/(s Pa): across the supply-return "
+                             "span it would pass more than the valve's no-load flow, and no pressure would build")
         if self.gains is None:
             return
         if not isinstance(self.gains, ServoGains):
