@@ -112,6 +112,11 @@ SPECIMENS = {
     # the mass matrix's Cholesky factor failed ("Matrix is not positive definite"), no field named
     "mass 1e-300": (frame("[20e3, 20e3, 15e3]", "[20e3, 1e-300, 15e3]"), ("[specimen] masses =", "1e-300", "too far")),
     "pier mass 1e300": (PIER.replace("value = 20e3", "value = 1e300"), ("[specimen] mass = 1e+300", "1e+08 kg")),
+    # read without a word: a 0.006 Hz frame (kN/mm typed as N/m) drifting 0.34 m at rest, a 9 km frame
+    "stiffnesses in kN/mm": (frame("[3.0e7, 2.5e7, 2.0e7]", "[30.0, 25.0, 20.0]"),
+                             ("[specimen] masses and stiffnesses", "below 0.01 Hz")),
+    "heights in mm as m": (frame("[3.0, 6.0, 9.0]", "[3000.0, 6000.0, 9000.0]"), ("[specimen] heights =", "9000.0")),
+    "pier height in mm": (PIER.replace("value = 4.0", "value = 4000.0"), ("[specimen] height = 4000.0", "100 m")),
     "zero stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, 0, 2.0e7]"), ("[specimen] stiffnesses =", "0")),
     "negative stiffness": (frame("[3.0e7, 2.5e7, 2.0e7]", "[3.0e7, -2.5e7, 2.0e7]"), ("[specimen] stiffnesses =",)),
     "zero height": (frame("[3.0, 6.0, 9.0]", "[0.0, 6.0, 9.0]"), ("[specimen] heights =", "0.0")),
@@ -594,6 +599,9 @@ def options(tmp_path, short_record, measured):
         "check mass zero": (["check", "--record", short_record, "--mass", "0", "--no-search"], ("mass", "0")),
         "check mass 1e300": (["check", "--record", short_record, "--mass", "1e300", "--no-search"],
                              ("--mass", "1e+300", "1e+08 kg")),
+        # a 100 km payload passed every check (its overturning moment not monotonic in the height)
+        "check height 1e5": (["check", "--record", short_record, "--mass", "6e4", "--height", "1e5", "--no-search"],
+                             ("--height", "height = 100000.0", "100 m")),
         "check mass and specimen": (["check", "--record", short_record, "--mass", "1e4", "--specimen",
                                      MODELS / "specimens" / "three_storey_frame.toml"], ("--mass", "--specimen")),
         "check mass nan": (["check", "--record", short_record, "--mass", "nan", "--no-search"], ("mass", "nan")),

@@ -18,7 +18,8 @@ from ..errors import FacilityError
 from ..force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot
 from .urdf import joint_element, link_element
 
-__all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "MAX_SPECIMEN_MASS", "Cantilever", "RigidBlock", "ShearFrame"]
+__all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "MAX_SPECIMEN_MASS", "MAX_SPECIMEN_SIZE", "MIN_SPECIMEN_FREQUENCY",
+           "Cantilever", "RigidBlock", "ShearFrame"]
 
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
@@ -30,6 +31,15 @@ FLOOR_GYRATION = 1.0
 # below ~100 Hz, so a mode above this is rigid for every test, and the explicit integrator would
 # need steps shorter than its period (16 us) to follow it: such a specimen is a rigid payload.
 MAX_SPECIMEN_FREQUENCY = 1.0e4
+
+# The lowest fixed-base frequency a flexible specimen may have [Hz]: a period of 100 s, far below
+# the 0.4 Hz of a base-isolated specimen (models/specimens/lnec_isolated_2dof.toml) and below every
+# test's band; lower is a unit slip (kN/mm read as N/m: a 0.006 Hz frame drifted 0.34 m at rest).
+MIN_SPECIMEN_FREQUENCY = 0.01
+
+MAX_SPECIMEN_SIZE = 100.0
+"""The largest height or footprint of a specimen [m]: three times the tallest a table carries (a
+full-scale ten-storey building, ~30 m), so a larger one is a unit slip (mm for m)."""
 
 MAX_SPECIMEN_MASS = 1.0e8
 """The heaviest specimen (payload, frame or pier, all its masses) [kg]: ~80 times the heaviest a
@@ -74,6 +84,7 @@ class ShearFrame:
         heights = tuple(3.0 * (i + 1) for i in range(n)) if self.heights is None else _positive(self.heights, "heights")
         if len(heights) != n or any(b <= a for a, b in zip(heights[:-1], heights[1:])):
             raise ValueError(f"ShearFrame: heights = {self.heights!r} must be {n} increasing heights [m]")
+        _within_size(heights[-1], "ShearFrame", f"heights = {list(heights)!r}")
         laws = self.hysteresis
         if laws is not None:
             try:
@@ -85,7 +96,9 @@ class ShearFrame:
         for name, value in (("masses", masses), ("stiffnesses", stiffnesses), ("heights", heights),
                             ("hysteresis", laws), ("damping_ratio", zeta)):
             object.__setattr__(self, name, value)
-        _below_max_frequency(self.fixed_base_modes()[0].max(), "ShearFrame", "masses and stiffnesses")
+        omega = self.fixed_base_modes()[0]
+        _below_max_frequency(omega.max(), "ShearFrame", "masses and stiffnesses")
+        _above_min_frequency(omega.min(), "ShearFrame", "masses and stiffnesses")
 
     @property
     def n_storeys(self) -> int:
@@ -196,7 +209,9 @@ class Cantilever:
             object.__setattr__(self, name, float(value))
         _below_max_mass(self.mass, "Cantilever", f"mass = {self.mass!r}")
         object.__setattr__(self, "damping_ratio", _damping_ratio(self.damping_ratio, "Cantilever"))
-        # gravity only lowers it: sqrt(k / J) bounds the pier's frequency from above
+        _within_size(self.height, "Cantilever", f"height = {self.height!r}")
+        # gravity only lowers it: sqrt(k / J) bounds the pier's frequency from above (a pier too
+        # soft for gravity is refused where it is mounted, P-Delta named)
         _below_max_frequency(math.sqrt(self.stiffness / (self.mass * self.height ** 2 + self.top_inertia)),
                              "Cantilever", "mass, height and stiffness")
         if self.hysteresis is not None and not isinstance(self.hysteresis, BoucWen):
@@ -261,6 +276,8 @@ class RigidBlock:
                                     "[kg for mass, m otherwise]")
         try:
             _below_max_mass(self.mass, "RigidBlock", f"mass = {self.mass!r}")
+            for label in ("height", "footprint[0]", "footprint[1]"):
+                _within_size(values[label], "RigidBlock", f"{label} = {values[label]!r}")
         except ValueError as err:
             raise FacilityError(str(err)) from None
 
@@ -296,12 +313,27 @@ def _below_max_mass(total, kind, what):
                          f"{MAX_SPECIMEN_MASS:g} kg (no table carries a specimen that heavy: a unit slip?)")
 
 
+def _within_size(length, kind, what):
+    """A ValueError naming ``what`` when ``length`` [m] is above `MAX_SPECIMEN_SIZE`."""
+    if not length <= MAX_SPECIMEN_SIZE:
+        raise ValueError(f"{kind}: {what} [m] lies outside the accepted range: {length:.4g} m, above "
+                         f"{MAX_SPECIMEN_SIZE:g} m (no table carries a specimen that large: a unit slip?)")
+
+
 def _below_max_frequency(omega, kind, what):
     """A ValueError naming ``what`` when ``omega`` [rad/s] is above `MAX_SPECIMEN_FREQUENCY`."""
     if not omega / (2.0 * math.pi) <= MAX_SPECIMEN_FREQUENCY:
         raise ValueError(f"{kind}: {what} give a fixed-base mode at {omega / (2.0 * math.pi):.4g} Hz, above "
                          f"{MAX_SPECIMEN_FREQUENCY:g} Hz: a specimen that stiff is rigid at every frequency a "
                          "table reproduces (give it as the rigid payload)")
+
+
+def _above_min_frequency(omega, kind, what):
+    """A ValueError naming ``what`` when ``omega`` [rad/s] is below `MIN_SPECIMEN_FREQUENCY`."""
+    if not omega / (2.0 * math.pi) >= MIN_SPECIMEN_FREQUENCY:
+        raise ValueError(f"{kind}: {what} give a fixed-base mode at {omega / (2.0 * math.pi):.4g} Hz, below "
+                         f"{MIN_SPECIMEN_FREQUENCY:g} Hz (a period of {1 / MIN_SPECIMEN_FREQUENCY:g} s), below every "
+                         "test's band: a unit slip (kN/mm for N/m)?")
 
 
 def _modal_damping_ratios(value, n):
