@@ -162,11 +162,11 @@ def _shifted(m, by):
 def test_measurements_that_miss_the_record_are_refused_with_both_spans(campaign):
     f, record, truth, m = campaign
     late = _shifted(m, 100.0)
-    expected = (f"estimate: measurements span 100.0-{late.t[-1]:.1f} s, record 0.0-{record.duration:.1f} s: "
-                "no overlap")
+    expected = (f"estimate: shifted.csv: measurements span 100.0-{late.t[-1]:.1f} s, record 0.0-"
+                f"{record.duration:.1f} s: no overlap")  # the file named (the Measurements' source)
     with pytest.raises(ValueError, match=re.escape(expected)):
         estimate(f, record, late, parameters=["horizontal_stiffness"])
-    with pytest.raises(ValueError, match=r"estimate: measurements span -200\.0--188\.0 s, .*: no overlap"):
+    with pytest.raises(ValueError, match=r"estimate: shifted\.csv: measurements span -200\.0--188\.0 s, .*: no overlap"):
         estimate(f, record, _shifted(m, -200.0), parameters=["horizontal_stiffness"])
     with pytest.raises(ValueError, match=rf"Estimator: t0 = 60 s is outside the record's span 0\.0-{record.duration:.1f} s"):
         Estimator(f, ["horizontal_stiffness"], record=record, t0=60.0)

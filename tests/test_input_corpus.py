@@ -361,6 +361,11 @@ MEASUREMENTS = {
     "two time columns": (CLEAN.replace("A_acc_x [m/s^2]", "time [s]"), ("'time'", "time")),
     "empty column name": (CLEAN.replace("A_acc_x [m/s^2]", "[m/s^2]"), ("column 3", "no name")),
     "uneven steps": (csv_rows("0,1,2", "0.01,1,2", "0.03,1,2", "0.04,1,2"), ("row 3", "uneven", "0.03")),
+    # read, then the filter diverged ("the predicted channels are not all finite"), no file named
+    "an acceleration of 1e308": (CLEAN.replace("\n0.05,5,0.0\n", "\n0.05,5,1e308\n"),
+                                 ("channel 'A_acc_x', sample 5", "1e+308", "+-490.3")),
+    "1e308 g, past a double": (CLEAN.replace("A_acc_x [m/s^2]", "A_acc_x [g]")
+                               .replace("\n0.05,5,0.0\n", "\n0.05,5,1e308\n"), ("channel 'A_acc_x', sample 5", "inf")),
     "non-increasing": (csv_rows("0,1,2", "0.01,1,2", "0.01,1,2", "0.02,1,2"), ("row 3", "0.01", "increase")),
     "decreasing": (csv_rows("0.02,1,2", "0.01,1,2", "0,1,2"), ("row 2", "increase")),
     "missing time": (csv_rows("0,1,2", ",1,2", "0.02,1,2"), ("row 2", "time is missing")),
@@ -397,6 +402,9 @@ def test_measurement_csv_refused(case, tmp_path, capsys, short_record):
      ("-10.0--9.5 s", "record 0.0-2.0 s", "no overlap")),
     ("a column that is no channel", "".join(f"{0.01 * k:.2f},0.0\n" for k in range(50)),
      ("A_acc_z",)),
+    # times in ms under "t [s]": one sample in the tuning's 5 s window ("need >= 2 times, got shape (1,)")
+    ("times in ms read as s", "".join(f"{10 * k},0.0\n" for k in range(50)),
+     ("sampled every 10 s", "0.0 and 10.0 s", "ms read as s")),
 ])
 def test_measurements_the_estimate_refuses(case, text, fragments, tmp_path, capsys, short_record):
     column = "A_acc_z [m/s^2]" if "channel" in case else "Q4 [m]"

@@ -23,7 +23,16 @@ from .channels import dimension as channel_dimension
 from .errors import MeasurementError
 from .files import write_atomic
 from .lab_files import LAB_SUFFIXES
+from .records.readers import MAX_GROUND_ACCELERATION
 from .units import SI, UNITS, unit as lookup_unit
+
+MEASURABLE = {"acceleration": MAX_GROUND_ACCELERATION, "length": 10.0, "velocity": 10.0, "angle": math.pi,
+              "angular velocity": 100.0, "angular acceleration": 1e4, "force": 1e9, "moment": 1e10,
+              "pressure": 1e9}
+"""The largest magnitude of a measured channel, by dimension [SI]: an acceleration of 50 g (as a
+record's, `twin.records.MAX_GROUND_ACCELERATION`), 10 m, 10 m/s, half a turn, a GN (ten times the
+largest tables' stroke, speed and force: E-Defense's +-1 m, 2 m/s, 1200 t at 1 g); beyond it a
+value is a unit slip or corrupt (1e308 m/s^2 overflowed the filter's covariance)."""
 
 CSV_STEP_TOLERANCE = 1e-3
 """How far a CSV's time step may depart from its median [-, of a step]: far above the rounding of
@@ -58,8 +67,18 @@ class Measurements:
         for name, values in self.channels.items():
             if np.shape(values) != t.shape:
                 raise MeasurementError(f"measurements: column {name!r} has {np.size(values)} values for {t.size} times")
+        channels = {k: np.asarray(v, dtype=float) for k, v in self.channels.items()}
+        for name, values in channels.items():
+            largest = MEASURABLE.get(channel_dimension(name))
+            beyond = np.flatnonzero(np.abs(values) > largest) if largest is not None else ()
+            if len(beyond):
+                k = int(beyond[0])
+                raise MeasurementError(f"{self.source or 'measurements'}: channel {name!r}, sample {k} (t = "
+                                       f"{float(t[k])!r} s): {float(values[k])!r} {SI[channel_dimension(name)]} lies "
+                                       f"outside the accepted range +-{largest:.4g} (no table's sensor reads that "
+                                       "much: a unit slip?)")
         object.__setattr__(self, "t", t)
-        object.__setattr__(self, "channels", {k: np.asarray(v, dtype=float) for k, v in self.channels.items()})
+        object.__setattr__(self, "channels", channels)
 
     @property
     def dt(self) -> float:

@@ -23,7 +23,12 @@ from .noise import measurement_noise, tune_disturbance
 from .result import Estimate, assemble
 from .smoother import filtered_states, rts_smooth
 
-__all__ = ["estimate"]
+__all__ = ["MAX_MEASUREMENT_STEP", "estimate"]
+
+MAX_MEASUREMENT_STEP = 0.1
+"""The longest sample interval of the measurements [s]: a shaking table's sensors are sampled at
+100 Hz or faster, and a filter stepping further cannot follow the oil column's and the soil's
+modes (5-20 Hz); longer is a unit slip (ms read as s)."""
 
 
 def estimate(facility, record, measurements: Measurements, parameters=("horizontal_stiffness", "vertical_stiffness",
@@ -104,7 +109,13 @@ def _within_record(measurements: Measurements, record) -> Measurements:
     """``measurements`` from the record's first sample on; refuses times that miss the record."""
     first, last = record_span(record)
     t = measurements.t
-    span = f"measurements span {t[0]:.1f}-{t[-1]:.1f} s, record {first:.1f}-{last:.1f} s"
+    where = f"{measurements.source}: " if measurements.source else ""
+    if not measurements.dt <= MAX_MEASUREMENT_STEP:
+        raise ValueError(f"estimate: {where}the measurements are sampled every {measurements.dt:.6g} s (the times of "
+                         f"their first two rows, {float(t[0])!r} and {float(t[1])!r} s), outside the accepted range (0, "
+                         f"{MAX_MEASUREMENT_STEP:g}] s: a shaking table's sensors run at 100 Hz or faster (times "
+                         "in ms read as s?)")
+    span = f"{where}measurements span {t[0]:.1f}-{t[-1]:.1f} s, record {first:.1f}-{last:.1f} s"
     if t[-1] < first or t[0] > last:
         raise ValueError(f"estimate: {span}: no overlap (the record drives the model; the measurements' "
                          "times are counted from the record's start)")
