@@ -92,6 +92,11 @@ REFUSED = {
     "columns_uneven_sampling": ("0.0 0.1\n0.01 0.2\n0.025 0.3\n0.03 0.4\n",
                                 ", line 3: time column is not uniformly spaced: step 0.015 s "
                                 "differs from the mean DT=0.01 s by more than 1e-06 relative"),
+    # a time column off by 1e-6: read as 1e-8 s steps, a 0.5 s run asked ~5e7 output samples
+    "columns_microseconds": ("0.0 0.1\n1e-08 0.2\n2e-08 0.3\n3e-08 0.4\n",
+                             ": Record dt=1e-08 s lies outside the accepted range [1e-05, inf) s: records and "
+                             "commands are sampled at 10 kHz or slower; finer than 100 kHz is a time column in "
+                             "another unit"),
     "columns_repeated_time": ("0.0 0.1\n0.0 0.2\n0.01 0.3\n",
                               ", line 2: time column must increase, t=0.0 s follows t=0.0 s"),
     "columns_single_sample": ("0.0 0.1\n", ": two-column file needs at least 2 rows 'time acc', "

@@ -39,7 +39,8 @@ CSV_STEP_TOLERANCE = 1e-3
 a file printed to 10 digits, far below a dropped or doubled sample (a lab file's stamps:
 `twin.lab_files.CLOCK_JITTER`)."""
 
-__all__ = ["Column", "Measurements", "MeasurementError", "RowError", "UNITS", "channel_dimension", "header_columns", "name_unit",
+__all__ = ["MEASURABLE", "Column", "Measurements", "MeasurementError", "RowError", "UNITS", "channel_dimension",
+           "header_columns", "name_unit",
            "parse_row", "read_measurements", "split_header"]
 
 

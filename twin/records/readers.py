@@ -40,11 +40,16 @@ import numpy as np
 
 from ..units import G, unit
 
-__all__ = ["DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "Record",
+__all__ = ["DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION", "MIN_RECORD_DT", "Record",
            "RecordError", "el_centro", "read_record"]
 
 EL_CENTRO_FILE = "RSN6_IMPVALL.I_I-ELC180-hor1.AT2"
 """File name of the bundled El Centro 1940 record inside ``twin/data``."""
+
+MIN_RECORD_DT = 1e-5
+"""Shortest sample interval of a Record [s]: 100 kHz, ten times the fastest acquisition of a
+table's command or a strong-motion record; a record finer than it is a unit slip, and its run's
+output grid would hold ~1e5 samples a second (a time column off by 1e-6 asked 5e7 for 0.5 s)."""
 
 MAX_GROUND_ACCELERATION = 50.0 * G
 """Largest |acceleration| a Record may hold [m/s^2]: 50 g, an order of magnitude above the
@@ -116,6 +121,10 @@ class Record:
             raise RecordError(f"{where}Record dt={self.dt!r} is not a number [s]") from None
         if not (math.isfinite(dt) and dt > 0.0):
             raise RecordError(f"{where}Record dt={self.dt!r} must be finite and > 0 [s]")
+        if dt < MIN_RECORD_DT:
+            raise RecordError(f"{where}Record dt={self.dt!r} s lies outside the accepted range [{MIN_RECORD_DT:g}, inf) "
+                              "s: records and commands are sampled at 10 kHz or slower; finer than 100 kHz is a time "
+                              "column in another unit")
         try:
             raw = np.asarray(self.acc)
         except (TypeError, ValueError) as exc:
