@@ -122,7 +122,7 @@ class Record:
         if not (math.isfinite(dt) and dt > 0.0):
             raise RecordError(f"{where}Record dt={self.dt!r} must be finite and > 0 [s]")
         if dt < MIN_RECORD_DT:
-            raise RecordError(f"{where}Record dt={self.dt!r} s lies outside the accepted range [{MIN_RECORD_DT:g}, inf) "
+            raise RecordError(f"{where}Record dt={dt:.6g} s lies outside the accepted range [{MIN_RECORD_DT:g}, inf) "
                               "s: records and commands are sampled at 10 kHz or slower; finer than 100 kHz is a time "
                               "column in another unit")
         try:
