@@ -666,6 +666,14 @@ def options(tmp_path, short_record, measured):
                                       ("servo",)),
         "live follows a folder": (["live", "--follow", tmp_path, "--out", out, "--idle-timeout", "1"],
                                   (str(tmp_path), "folder")),  # was errno 21, the session's files left in OUT
+        # the session's files were written, then the dashboard could not listen
+        "live http on no host": (["live", "--follow", measured, "--http", "999.1.1.1:80", "--out", out,
+                                  "--idle-timeout", "1", "--no-forecast"], ("--http", "999.1.1.1")),
+        "live noise of no channel": (["live", "--follow", measured, "--noise", "Q9=0.1", "--out", out,
+                                      "--idle-timeout", "1", "--no-forecast"], ("noise", "'Q9'")),  # was ignored
+        "compensate both iteration budgets": (["compensate", "--record", short_record, "--max-iterations", "1",
+                                               "--iterations", "3", "--out", out, "--no-plots"],
+                                              ("--iterations", "--max-iterations")),  # the last one won
         "unknown command": (["simulat"], ("'simulat'",)),
         "unknown option": (run + ["--sacle", "2"], ("--sacle",)),
     }

@@ -364,6 +364,8 @@ def _live(args) -> int:
             dashboard = serve(session, *http)
             print(f"twin live: dashboard at {dashboard.url}", flush=True)
         where = f"{source.address[0]}:{source.address[1]}" if args.listen else args.follow
+        if args.follow and not os.path.exists(args.follow):
+            where += " (not there yet: waiting for it to appear)"
         print(f"twin live: {'listening on' if args.listen else 'following'} {where}", flush=True)
         reason = run(session, source, idle_timeout=args.idle_timeout, stop=stop, log=log)
     finally:
@@ -727,7 +729,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help=f"the drive (default {default_of(compensate, 'drive')})")
     _specimen_option(iterate)
     budget = default_of(compensate, "max_iterations")
-    iterate.add_argument("--max-iterations", type=_number(1, include_low=True, integer=True), default=budget, help=f"compensated runs at most (default {budget})")
+    iterate.add_argument("--max-iterations", type=_number(1, include_low=True, integer=True), default=budget,
+                         action=_GivenOption, help=f"compensated runs at most (default {budget})")
     iterate.add_argument("--iterations", type=_number(1, include_low=True, integer=True), dest="max_iterations", action=_DeprecatedOption,
                          help="deprecated name of --max-iterations")
     iterate.add_argument("--tol", type=_number(include_low=True), default=default_of(compensate, "tol"),
@@ -776,11 +779,29 @@ _BASELINES = {"polynomial": "polynomial", "none": None}
 
 
 class _DeprecatedOption(argparse.Action):
-    """An old option name: stored under the new one's ``dest``, with a warning naming the new one."""
+    """An old option name: stored under the new one's ``dest``, with a warning naming the new one;
+    the new name given too is refused (which of the two was meant?)."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         new = "--" + self.dest.replace("_", "-")
+        if _GivenOption.given(namespace, self.dest, option_string) != option_string:
+            parser.error(f"{option_string} and {new}: give one ({option_string} is the deprecated name of {new})")
         print(f"twin: {option_string} is deprecated; use {new}", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+class _GivenOption(argparse.Action):
+    """A stored option that says it was given (`_DeprecatedOption` refuses its old name beside it)."""
+
+    @staticmethod
+    def given(namespace, dest, option_string):
+        """The first option given for ``dest`` (``option_string`` when none was before it)."""
+        return vars(namespace).setdefault("_given", {}).setdefault(dest, option_string)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        first = self.given(namespace, self.dest, option_string)
+        if first != option_string:
+            parser.error(f"{first} and {option_string}: give one ({first} is the deprecated name of {option_string})")
         setattr(namespace, self.dest, values)
 
 

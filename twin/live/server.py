@@ -52,7 +52,12 @@ def parse_address(text: str, option: str = "address") -> tuple:
         number = -1
     if not sep or not host or not 0 <= number < 65536:
         raise ValueError(f"{option} {text!r}: expected HOST:PORT (e.g. 127.0.0.1:5555; port 0 = a free one)")
-    return host.strip("[]"), number
+    host = host.strip("[]")
+    try:  # before anything is written: an address no socket can take
+        socket.getaddrinfo(host, number, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as err:
+        raise ValueError(f"{option} {text!r}: no such host {host!r} ({err})") from None
+    return host, number
 
 
 class _Source(threading.Thread):

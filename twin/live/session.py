@@ -146,6 +146,11 @@ class LiveSession:
         self.parameter_names = tuple(spec)
         self.estimator_drive = None  # decided with the input, at the first header
         self.noise_given = {k: float(v) for k, v in dict(noise or {}).items()}
+        known = channel_registry(facility, servo=facility.servo is not None)
+        unknown = [k for k in self.noise_given if k not in known]
+        if unknown:
+            raise ValueError(f"LiveSession: noise for {unknown}: no channel of {facility.name} is called so "
+                             f"(its channels: {', '.join(known)})")
         self.noise_window = float(noise_window)
         self.pause = float(pause)
         self.channel_map = channel_map
