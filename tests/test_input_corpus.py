@@ -301,6 +301,9 @@ SERVOS = {
                          ("actuator.oil_colum_damping",)),
     "typo in limits": (dict(text=EUCENTRE.replace("[limits.velocity]", "[limits.velocty]")), ("limits.velocty",)),
     "typo in a sensor": (dict(text=EUCENTRE.replace("[sensors.A]\n", "[sensors.A]\nz = 1.0\n")), ("sensors.A.z",)),
+    # read: its table_acc_x replaced the table's in response.csv, or its name split the CSV's columns
+    "a sensor named table": (dict(text=EUCENTRE.replace("[sensors.D]", "[sensors.table]")), ("'table'", "sensors")),
+    "a sensor name with a comma": (dict(text=EUCENTRE.replace("[sensors.D]", '[sensors."D,E"]')), ("'D,E'",)),
     "typo in a spring": (dict(text=EUCENTRE.replace("[[soil.springs]]\n", "[[soil.springs]]\nkk = [1]\n", 1)),
                          ("soil.springs[0].kk",)),
     "typo in soil": (dict(text=EUCENTRE.replace("[[soil.springs]]", "[[soil.spring]]")), ("soil.spring",)),

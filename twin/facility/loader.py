@@ -246,5 +246,8 @@ def _sensors(config, path) -> dict:
         x, y = spec.get("x") if isinstance(spec, dict) else None, spec.get("y") if isinstance(spec, dict) else None
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (x, y)):
             raise FacilityError(f"{path}: sensor '{name}' needs finite numbers x and y, got x={x!r}, y={y!r}")
-        sensors[name] = Sensor(name, str(spec.get("label", name)), (float(x), float(y)))
+        try:
+            sensors[name] = Sensor(name, str(spec.get("label", name)), (float(x), float(y)))
+        except FacilityError as err:
+            raise FacilityError(f"{path}: [sensors.{name}]: {err}") from None
     return sensors

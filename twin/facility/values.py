@@ -2,6 +2,7 @@
 (`twin.errors`)."""
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from ..errors import FacilityError
@@ -43,6 +44,14 @@ class Sensor:
     name: str
     label: str
     position: tuple[float, float]
+
+    def __post_init__(self):
+        # its channels NAME_acc_x, ... are CSV columns beside the table's own table_acc_x, table_acc_y
+        if not (isinstance(self.name, str) and re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", self.name)) \
+                or self.name.lower() == "table":
+            raise FacilityError(f"sensor name {self.name!r}: a name is a letter, then letters, digits or '_' (its "
+                                "channels NAME_acc_x, ... are CSV columns), and not 'table' (the table's own "
+                                "table_acc_x, table_acc_y)")
 
 
 @dataclass(frozen=True)
