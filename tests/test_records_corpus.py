@@ -4,6 +4,8 @@ Each file of the corpus is written into tmp_path; every one either reads to the 
 written into it (checked against the values typed here, not against twin's parser) or is
 refused with a RecordError whose whole message is asserted: file, line or field, value.
 """
+import re
+
 import numpy as np
 import pytest
 
@@ -196,3 +198,16 @@ def test_scaling_beyond_fifty_g_refused():
 def test_boolean_dt_refused():
     with pytest.raises(RecordError, match=r"^Record dt=True is not a number \[s\]$"):
         Record(True, [0.0, 1.0])
+
+
+def test_a_record_too_short_for_its_baseline_names_the_file(tmp_path):
+    """Two samples read, then the baseline's polynomial (degree 6) refused them naming no file."""
+    from twin.records import reference_motion
+
+    path = tmp_path / "two.txt"
+    path.write_text("0.0 0.1\n0.01 0.2\n")
+    record = read_record(path)
+    with pytest.raises(RecordError, match=re.escape(f"{path}: baseline_correct: degree=6 needs more than 6 samples, "
+                                                    "got 2 (baseline=None")):
+        reference_motion(record)
+    assert reference_motion(record, baseline=None).acc.size == 2

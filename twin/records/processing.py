@@ -233,7 +233,11 @@ def reference_motion(record, *, scale=1.0, baseline="polynomial") -> ReferenceMo
         raise TypeError(f"reference_motion: record must be a Record, got {type(record).__name__}")
     _check_baseline(baseline, "reference_motion")
     rec = record.scaled(scale)
-    acc = baseline_correct(rec.acc, rec.dt) if baseline == "polynomial" else rec.acc
+    try:
+        acc = baseline_correct(rec.acc, rec.dt) if baseline == "polynomial" else rec.acc
+    except RecordError as err:  # a record of a few samples
+        raise RecordError(f"{record.source or record.name or 'record'}: {err} (baseline=None, --baseline none, "
+                          "leaves it uncorrected)") from None
     vel, disp = integrate(acc, rec.dt)
     return ReferenceMotion(t=rec.t, acc=acc, vel=vel, disp=disp, name=rec.name, baseline=baseline)
 
