@@ -334,7 +334,8 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
         raise MeasurementError(f"{path}: no data rows")
     out, out_units = {}, {}
     for column in columns:
-        values = data[:, column.index] * column.factor
+        with np.errstate(over="ignore"):  # a value past a double is refused as out of range (Measurements)
+            values = data[:, column.index] * column.factor
         if not np.any(np.isfinite(values)):
             raise MeasurementError(f"{path}: column {column.name!r} has no values (every cell a gap)")
         out[column.channel] = values
