@@ -7,6 +7,7 @@ committed outputs come from a real kernel: ``jupyter nbconvert --to notebook --e
 --inplace notebooks/*.ipynb`` (``pip install ".[notebooks]"``).
 """
 import json
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -34,6 +35,9 @@ def test_notebook_runs(path, monkeypatch):
             exec(compile(source, f"{path.name}, code cell {k + 1}", "exec"), namespace)
     finally:
         plt.close("all")
+        for value in namespace.values():  # as the kernel's end would, not at a later test's garbage collection
+            if isinstance(value, tempfile.TemporaryDirectory):
+                value.cleanup()
 
 
 def test_notebooks_are_committed_with_outputs():
