@@ -134,6 +134,9 @@ SPECIMENS = {
     "bouc-wen n 0.5": (frame("n = { value = 1.0", "n = { value = 0.5"), ("[specimen.hysteresis] n =", "0.5")),
     "bouc-wen A negative": (frame("A = { value = 1.0", "A = { value = -1.0"), ("[specimen.hysteresis] A =", "-1.0")),
     "bouc-wen beta nan": (frame("beta = { value = 25.0", "beta = { value = nan"), ("[specimen.hysteresis] beta =", "nan")),
+    # read; the run then refused "the spring on 'storey_1'" naming the facility, not this file
+    "bouc-wen beta 1e300": (frame("beta = { value = 25.0", "beta = { value = 1e300"),
+                            ("[specimen.hysteresis]", "yield displacement", "1e-06")),
     "bouc-wen grows": (frame("beta = { value = 25.0", "beta = { value = -30.0"), ("[specimen.hysteresis] beta + gamma",)),
     "bouc-wen unit": (frame('gamma = { value = 25.0, unit = "1/m^n"', 'gamma = { value = 25.0, unit = "1/m"'),
                       ("specimen.hysteresis.gamma.unit", "'1/m'")),

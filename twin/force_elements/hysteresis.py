@@ -7,7 +7,12 @@ from dataclasses import dataclass
 
 from .joints import _check_numbers
 
-__all__ = ["BoucWen", "HystereticSpring", "bouc_wen_rate"]
+__all__ = ["MIN_YIELD_DISPLACEMENT", "BoucWen", "HystereticSpring", "bouc_wen_rate"]
+
+MIN_YIELD_DISPLACEMENT = 1e-6
+"""The smallest yield displacement of a Bouc-Wen law, ``(A / (beta + gamma))^(1/n)`` [m or rad]:
+a micrometre; storeys yield at millimetres, and below it the law is a step its integrator cannot
+follow (beta = 1e300 was read, then the run refused a spring settled beyond its yield)."""
 
 
 @dataclass(frozen=True)
@@ -35,6 +40,12 @@ class BoucWen:
         if self.A > 0 and self.beta + self.gamma < 0:
             raise ValueError(f"BoucWen: beta + gamma = {self.beta + self.gamma!r} < 0 with A = {self.A!r}: "
                              "z would grow without bound on loading")
+        if self.A > 0 and self.beta + self.gamma > 0:
+            yield_displacement = (self.A / (self.beta + self.gamma)) ** (1.0 / self.n)
+            if not yield_displacement >= MIN_YIELD_DISPLACEMENT:
+                raise ValueError(f"BoucWen: beta + gamma = {self.beta + self.gamma!r} (A = {self.A!r}, n = {self.n!r}) "
+                                 f"give a yield displacement (A / (beta + gamma))^(1/n) = {yield_displacement:.3g}, "
+                                 f"below {MIN_YIELD_DISPLACEMENT:g} [m or rad]: a unit slip?")
 
     def rate(self, ud, z):
         """z' [m/s or rad/s] at the rate ``ud`` and the variable ``z``."""
