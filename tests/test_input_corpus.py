@@ -367,6 +367,11 @@ MEASUREMENTS = {
     "two time columns": (CLEAN.replace("A_acc_x [m/s^2]", "time [s]"), ("'time'", "time")),
     "empty column name": (CLEAN.replace("A_acc_x [m/s^2]", "[m/s^2]"), ("column 3", "no name")),
     "uneven steps": (csv_rows("0,1,2", "0.01,1,2", "0.03,1,2", "0.04,1,2"), ("row 3", "uneven", "0.03")),
+    # two blank lines above the header and a comment among the rows: "line 7" named the cell of line 9
+    "lines above the header": ("\n\n" + csv_rows("0,1,2", "# paused", "0.01,1,2", "0.02,1,x", "0.03,1,2"),
+                               ("row 3 (line 7)", "'x'")),
+    "uneven below a comment": (csv_rows("0,1,2", "# paused", "0.01,1,2", "0.03,1,2", "0.04,1,2"),
+                               ("row 3 (line 5)", "uneven")),
     # read, then the filter diverged ("the predicted channels are not all finite"), no file named
     "an acceleration of 1e308": (CLEAN.replace("\n0.05,5,0.0\n", "\n0.05,5,1e308\n"),
                                  ("channel 'A_acc_x', sample 5", "1e+308", "+-490.3")),

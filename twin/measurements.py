@@ -212,18 +212,21 @@ def parse_row(line: str, delimiter, header) -> list:
     return row
 
 
-def _rows(f, delimiter, header, path) -> list:
-    """The data rows below the header (`parse_row`); a MeasurementError names the row, its line
-    and the column of a cell that is not a finite number, or a row of the wrong width."""
-    rows = []
-    for k, line in enumerate(f, start=1):
+def _rows(f, delimiter, header, path, first_line) -> tuple:
+    """``(rows, lines)``: the data rows below the header (`parse_row`) and the file's line number
+    of each (blank and comment lines skipped; the first line below the header is ``first_line``);
+    a MeasurementError names the row, its line and the column of a cell that is not a finite
+    number, or a row of the wrong width."""
+    rows, lines = [], []
+    for number, line in enumerate(f, start=first_line):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         try:
             rows.append(parse_row(line, delimiter, header))
         except RowError as err:
-            raise MeasurementError(err.at(f"{path}: row {k} (line {k + 1})")) from None
-    return rows
+            raise MeasurementError(err.at(f"{path}: row {len(rows) + 1} (line {number})")) from None
+        lines.append(number)
+    return rows, lines
 
 
 def _cell(text: str) -> str:
@@ -233,14 +236,16 @@ def _cell(text: str) -> str:
 
 
 def _table(f, path):
-    """The header's cells and the data rows (n x columns) of an open CSV (`split_header`)."""
-    header_line = f.readline()
+    """The header's cells, the data rows (n x columns) of an open CSV (`split_header`) and each
+    row's line number in the file (n,)."""
+    header_line, number = f.readline(), 1
     while header_line and not header_line.strip():
-        header_line = f.readline()
+        header_line, number = f.readline(), number + 1
     if not header_line.strip():
         raise MeasurementError(f"{path}: empty file (expected a header row)")
     delimiter, header = split_header(header_line)
-    return header, np.array(_rows(f, delimiter, header, path), dtype=float).reshape(-1, len(header))
+    rows, lines = _rows(f, delimiter, header, path, number + 1)
+    return header, np.array(rows, dtype=float).reshape(-1, len(header)), np.array(lines, dtype=int)
 
 
 def name_unit(cell: str) -> tuple:
@@ -328,7 +333,7 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
                                    "map says which signal is which channel and its unit")
         return _read_mapped(Path(path), map)
     path = Path(path)
-    header, data = _read_table(path)
+    header, data, lines = _read_table(path)
     time, *columns = header_columns(header, path, channels, units)
     if data.size == 0:
         raise MeasurementError(f"{path}: no data rows")
@@ -341,7 +346,7 @@ def read_measurements(path, channels=None, units: Mapping[str, str] | None = Non
         out[column.channel] = values
         out_units[column.channel] = column.si_unit
     t = data[:, time.index] * time.factor
-    _check_times(t, path)
+    _check_times(t, path, lines)
     return Measurements(t, out, out_units, source=str(path))
 
 
@@ -371,7 +376,7 @@ def _read_mapped(path, map) -> Measurements:
     if path.suffix.lower() in LAB_SUFFIXES:
         recording = read_lab_file(path, run=None if channel_map is None else channel_map.run)
     else:
-        header, data = _read_table(path)
+        header, data, _ = _read_table(path)
         if data.size == 0:
             raise MeasurementError(f"{path}: no data rows")
         recording = csv_recording(path, [name_unit(h) for h in header], data)
@@ -397,24 +402,27 @@ def _mapping(channels, names, time_index, path) -> dict:
     return mapping
 
 
-def _check_times(t, path):
+def _check_times(t, path, lines):
     """Finite, increasing and evenly spaced (each step within `CSV_STEP_TOLERANCE` of the median
-    step); the row is named (1 = the first data row, the file's line 2)."""
+    step); the row is named (1 = the first data row) with its line in the file (``lines``)."""
+    def row(k):
+        return f"row {k + 1} (line {int(lines[k])})"
+
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise MeasurementError(f"{path}: row {bad[0] + 1} (line {bad[0] + 2}): time is missing")
+        raise MeasurementError(f"{path}: {row(bad[0])}: time is missing")
     if t.size < 2:
         raise MeasurementError(f"{path}: need >= 2 rows, got {t.size}")
     steps = np.diff(t)
     if not np.all(steps > 0):
         k = int(np.flatnonzero(~(steps > 0))[0] + 1)
-        raise MeasurementError(f"{path}: row {k + 1} (line {k + 2}): t = {float(t[k])!r} s does not follow "
+        raise MeasurementError(f"{path}: {row(k)}: t = {float(t[k])!r} s does not follow "
                                f"{float(t[k - 1])!r} s; times must increase")
     # the median step: the step of most rows (the odd one out is the row named)
     dt = float(np.median(steps))
     uneven = np.flatnonzero(np.abs(steps - dt) > CSV_STEP_TOLERANCE * dt)
     if uneven.size:
         k = int(uneven[0] + 1)
-        raise MeasurementError(f"{path}: uneven sampling at row {k + 1} (line {k + 2}): t = {float(t[k])!r} s "
+        raise MeasurementError(f"{path}: uneven sampling at {row(k)}: t = {float(t[k])!r} s "
                                f"after {float(t[k - 1])!r} s, a step of {float(t[k] - t[k - 1]):.6g} s against "
                                f"{dt:.6g} s; resample the file on an even grid")
