@@ -305,6 +305,12 @@ SERVOS = {
     "typo in limits": (dict(text=EUCENTRE.replace("[limits.velocity]", "[limits.velocty]")), ("limits.velocty",)),
     "typo in a sensor": (dict(text=EUCENTRE.replace("[sensors.A]\n", "[sensors.A]\nz = 1.0\n")), ("sensors.A.z",)),
     # read: its table_acc_x replaced the table's in response.csv, or its name split the CSV's columns
+    # read without a word: g = 981 ran (a static actuator force of -2.25e5 N), a sensor 11.5 km away
+    "gravity in cm/s^2": (dict(text=EUCENTRE.replace("[gravity]\nvalue = 9.81\n", "[gravity]\nvalue = 981.0\n")),
+                          ("gravity.value", "981.0", "9.76")),
+    "a sensor in mm": (dict(text=EUCENTRE.replace("[sensors.A]\nlabel = \"up-opposed\"\nx = 11.5\n",
+                                                  "[sensors.A]\nlabel = \"up-opposed\"\nx = 11500.0\n")),
+                       ("sensors.A", "11500.0", "100 m")),
     "a sensor named table": (dict(text=EUCENTRE.replace("[sensors.D]", "[sensors.table]")), ("'table'", "sensors")),
     "a sensor name with a comma": (dict(text=EUCENTRE.replace("[sensors.D]", '[sensors."D,E"]')), ("'D,E'",)),
     "typo in a spring": (dict(text=EUCENTRE.replace("[[soil.springs]]\n", "[[soil.springs]]\nkk = [1]\n", 1)),

@@ -50,7 +50,7 @@ def read_config(path: Path, *, urdf_required: bool) -> dict:
         dashpots=_element_groups(config, "dashpots", "c", path),
         oil_column_stiffness=_quantity(config, "actuator.oil_column_stiffness", path),
         oil_column_damping=_quantity(config, "actuator.oil_column_damping", path),
-        gravity=_quantity(config, "gravity", path),
+        gravity=_gravity(config, path),
         sensors=_sensors(config, path),
         limits=Limits(**{name: _quantity(config, f"limits.{name}", path, required=False)
                          for name in Limits.__dataclass_fields__}),
@@ -184,6 +184,19 @@ def _quantity(config, dotted, path, required=True):
         raise FacilityError(f"{path}: field '{dotted}.unit' = {node.get('unit')!r}: expected "
                             f"{QUANTITY_UNITS[dotted]!r} (the file holds SI values)")
     return _quantity_value(node, dotted, path)
+
+
+EARTH_GRAVITY = (9.76, 9.84)
+"""The range of g at the Earth's surface [m/s^2] (9.78 at the equator to 9.83 at the poles, with a
+margin); a facility file's gravity is in it, or 0 (a weightless study)."""
+
+
+def _gravity(config, path) -> float:
+    g = _quantity(config, "gravity", path)
+    if g != 0.0 and not EARTH_GRAVITY[0] <= g <= EARTH_GRAVITY[1]:
+        raise FacilityError(f"{path}: field 'gravity.value' = {g!r} m/s^2 lies outside the accepted range "
+                            f"[{EARTH_GRAVITY[0]}, {EARTH_GRAVITY[1]}] m/s^2, or 0 (a unit slip, cm/s^2?)")
+    return g
 
 
 def _quantity_table(config, dotted, path, required):

@@ -34,6 +34,11 @@ LIMIT_UNITS = {"stroke": "m", "velocity": "m/s", "acceleration": "m/s^2", "actua
                "overturning_moment": "N m"}
 
 
+MAX_SENSOR_DISTANCE = 100.0
+"""How far from the reaction mass's centre a sensor may sit, along either axis [m]: four times
+the 24 m EUCENTRE block; further is a unit slip (mm for m)."""
+
+
 @dataclass(frozen=True)
 class Sensor:
     """A point of the reaction mass where motion is recorded.
@@ -52,6 +57,9 @@ class Sensor:
             raise FacilityError(f"sensor name {self.name!r}: a name is a letter, then letters, digits or '_' (its "
                                 "channels NAME_acc_x, ... are CSV columns), and not 'table' (the table's own "
                                 "table_acc_x, table_acc_y)")
+        if not all(abs(v) <= MAX_SENSOR_DISTANCE for v in self.position):
+            raise FacilityError(f"sensor {self.name!r}: position = {self.position!r} m lies outside the accepted range "
+                                f"+-{MAX_SENSOR_DISTANCE:g} m of the reaction mass's centre (a unit slip, mm?)")
 
 
 @dataclass(frozen=True)
