@@ -7,9 +7,12 @@ r_II = Q + R(Q3) (a + Q4, b), same angle), soil elements with the elongation of 
 Eq. (22), the oil column k4, d4 and the actuator force F on Q4. The equations of motion are
 Lagrange's, M(Q) Q'' + m_II J^T J' Q' = f, with J = d r_II / dQ (2 x 4).
 """
+import decimal
+import functools
 import json
 from dataclasses import dataclass
 from datetime import datetime
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -371,3 +374,38 @@ def meshcat_replay(web_url: str, quiet: float = 1.0) -> list:
         return [umsgpack.unpackb(m) for m in messages]
 
     return asyncio.run(replay(web_url.replace("http://", "ws://").replace("/static/", "/")))
+
+
+def exact_integrals(dt, acc, times):
+    """(d [m], v [m/s], a [m/s^2]) at ``times`` [s] of the acceleration ``acc`` [m/s^2] sampled
+    every ``dt`` [s] from t = 0 and linear between the samples, from rest at t = 0: Cauchy's
+    formula in 50-digit decimals, each value rounded to a float once."""
+    with decimal.localcontext(PRECISE):
+        h, a, v_at, moment_at = _prefix(float(dt), np.asarray(acc, dtype=float).tobytes())
+        n = len(a)
+        out = np.empty((len(times), 3))
+        for row, time in enumerate(np.asarray(times, dtype=float).tolist()):
+            t = Decimal(time)
+            k = min(max(int(t / h), 0), n - 2)
+            tau, slope = t - k * h, (a[k + 1] - a[k]) / h
+            v = v_at[k] + a[k] * tau + slope * tau * tau / 2
+            moment = (moment_at[k] + k * h * (a[k] * tau + slope * tau * tau / 2) + a[k] * tau * tau / 2
+                      + slope * tau * tau * tau / 3)
+            out[row] = float(t * v - moment), float(v), float(a[k] + slope * tau)
+    return out.T
+
+
+PRECISE = decimal.Context(prec=50)  # the cancellation t v - int s a loses ~3 digits of them
+
+
+@functools.lru_cache(maxsize=16)
+def _prefix(dt, acc_bytes):
+    """h, the samples, int_0^t_k a ds and int_0^t_k s a ds at the samples, in `PRECISE`."""
+    h = Decimal(dt)
+    a = [Decimal(x) for x in np.frombuffer(acc_bytes).tolist()]  # floats convert exactly
+    v_at, moment_at = [Decimal(0)], [Decimal(0)]
+    for i in range(len(a) - 1):
+        area = h * (a[i] + a[i + 1]) / 2
+        v_at.append(v_at[-1] + area)
+        moment_at.append(moment_at[-1] + i * h * area + h * h * (a[i] + 2 * a[i + 1]) / 6)
+    return h, a, v_at, moment_at

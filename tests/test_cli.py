@@ -339,8 +339,9 @@ def test_the_options_defaults_are_the_librarys(capsys):
     run = parser.parse_args(["simulate"])
     assert (run.scale, run.rtol, run.kernel) == (default(twin.simulate, "scale"), default(twin.simulate, "rtol"),
                                                  default(twin.simulate, "kernel"))
-    # --drive unset: DEFAULT_DRIVE for a record, twin.drive.measured_data_drive for --command (and
-    # frf --measured), as the run prints (tests/test_commands.py, tests/test_measured_frf.py)
+    # --drive unset: DEFAULT_DRIVE for a record (the summary's drive, test_simulate_end_to_end
+    # above), twin.drive.measured_data_drive for --command and frf --measured (tests/test_commands.py,
+    # tests/test_measured_frf.py)
     assert run.drive is None and default(twin.simulate, "drive") == DEFAULT_DRIVE
     assert {"polynomial": "polynomial", "none": None}[run.baseline] == default(twin.simulate, "baseline")
     assert parser.parse_args(["check"]).drive == default(twin.plan, "drive") == DEFAULT_DRIVE

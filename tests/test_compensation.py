@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import twin
-from test_reference_motion import exact_integrals
+from conftest import exact_integrals
 from twin.analysis.compensation import (CompensationError, IdentifiedFRF, band_limited_noise, compensate,
                                         identify_frf)
 from twin.records import baseline_correct, resample, write_at2

@@ -104,15 +104,15 @@ def test_design_model_with_the_facilitys_soil_is_the_twins_linearisation(short_r
     # The twin's reaction mass under these same loads, Q2 decoupled (symmetric soil), small
     # rotation: the design model with the twin's own lumped soil must give its Q1, Q3. The
     # residual is the loads' sampling (piecewise-linear at 0.01 s against the twin's
-    # continuous loads, the 10.9 Hz oil-column content): 3.9 % of the peak at dt = 0.01 s,
-    # 0.16 % when the run is made at dt = 0.002 s (measured), with the shape kept.
+    # continuous loads, the 10.9 Hz oil-column content): 1.3 % of the peak at dt = 0.01 s,
+    # 0.07 % when the run is made at dt = 0.002 s (measured), with the shape kept.
     result, facility = short_run, short_run.facility
     force, moment = dm.reaction_mass_loads(result)
     rk = dm.solve_time_domain(result.t, force, moment, mass=facility.reaction_mass_mass,
                               inertia=facility.reaction_mass_inertia,
                               soil=dm.SoilImpedance.of_facility(facility))
     dq = (result.q - result.equilibrium)[:, [0, 2]]
-    assert np.all(relative_error(rk.q, dq) < 0.05)
+    assert np.all(relative_error(rk.q, dq) < 0.02)
     correlation = [np.corrcoef(rk.q[:, i], dq[:, i])[0, 1] for i in range(2)]
     assert min(correlation) > 0.9999
 

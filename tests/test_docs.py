@@ -236,3 +236,15 @@ def test_bench_readme_reports_drift():
         f"stroke / compiled: rhs evaluations {evaluations} in the README, measured 1"]
     with pytest.raises(ValueError, match="no speed table between the markers"):
         bench_readme.parse_table(README.read_text(encoding="utf-8").replace(bench_readme.END, ""))
+
+
+def test_a_notebook_output_the_site_cannot_show_fails_the_build():
+    """An error output (or another kind the page would leave out) is refused, not dropped."""
+    cell = {"cell_type": "code", "source": ["1 / 0"], "outputs": [
+        {"output_type": "error", "ename": "ZeroDivisionError", "evalue": "division by zero", "traceback": []}]}
+    notebook = {"cells": [{"cell_type": "markdown", "source": ["# A notebook"]}, cell]}
+    with pytest.raises(ValueError, match=r"broken\.ipynb: an output the site cannot show \(error, \[\]\)"):
+        hooks.notebook_markdown(notebook, "broken")
+    cell["outputs"] = [{"output_type": "stream", "name": "stdout", "text": ["shown\n"]}]
+    markdown, figures = hooks.notebook_markdown(notebook, "broken")
+    assert "```text\nshown\n```" in markdown and figures == []

@@ -221,7 +221,7 @@ def test_update_names_a_channel_it_cannot_predict():
 
 
 @needs_kernel
-def test_cli_estimate(campaign, tmp_path, monkeypatch):
+def test_cli_estimate(campaign, tmp_path, monkeypatch, capsys):
     import functools
     import json
 
@@ -269,7 +269,9 @@ def test_cli_estimate(campaign, tmp_path, monkeypatch):
     # --specimen reaches the facility (a file that is not one is refused by name, nothing written)
     bad = tmp_path / "frame.toml"
     bad.write_text('[specimen]\nkind = "tower"\n')
+    capsys.readouterr()
     assert main(["estimate", str(path), "--specimen", str(bad), "--out", str(tmp_path / "frame_out")]) == 2
+    assert f"{bad}: field 'specimen.kind' = 'tower'" in capsys.readouterr().err  # not argparse's unknown option
     assert not (tmp_path / "frame_out").exists()
 
 

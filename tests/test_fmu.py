@@ -43,12 +43,17 @@ HAIR = 1e-9 * STEP  # [s]
 derivatives = pytest.mark.skipif(shim_library() is None, reason="twin's FMU shim is not installed")
 
 
+def window(record, start, end, name=""):
+    """The samples of ``record`` from ``start`` to ``end`` [s], a Record from t = 0."""
+    keep = (record.t >= start - 1e-9) & (record.t <= end + 1e-9)
+    return twin.Record(record.dt, record.acc[keep], name=name)
+
+
 @pytest.fixture(scope="module")
 def excerpt():
     """(t, acc) of the excerpt at the record's samples, from t = 0 [s, m/s^2]."""
-    record = el_centro()
-    keep = (record.t >= EXCERPT[0] - 1e-9) & (record.t <= EXCERPT[1] + 1e-9)
-    return record.t[keep] - record.t[keep][0], record.acc[keep]
+    record = window(el_centro(), *EXCERPT)
+    return record.t, record.acc
 
 
 @pytest.fixture(scope="module")
@@ -93,9 +98,9 @@ def off_ticks(facility, times, got, expected, name):
     return got[~on_tick], expected[~on_tick]
 
 
-def assert_reproduces(facility, out, result, outputs, n, where):
+def assert_reproduces(facility, out, result, outputs, n, where, bar=1e-6):
     """The FMU's outputs at the communication points that are ``result``'s samples (all of them
-    on the communication grid, or every k-th) equal its channels within 1e-6 of each peak."""
+    on the communication grid, or every k-th) equal its channels within ``bar`` of each peak."""
     times = np.arange(n + 1) * STEP
     assert np.allclose(out["time"], times, rtol=0, atol=1e-12)
     stride = int(round((result.t[1] - result.t[0]) / STEP))
@@ -105,7 +110,7 @@ def assert_reproduces(facility, out, result, outputs, n, where):
     for name in outputs:
         got, expected = off_ticks(facility, times, out[name][rows], channels[name][0][: times.size], name)
         errors[name] = np.abs(got - expected).max() / np.abs(expected).max()
-    assert max(errors.values()) < 1e-6, (where, errors)
+    assert max(errors.values()) < bar, (where, errors)
 
 
 @pytest.mark.parametrize("drive", ["stroke", "servo"])
@@ -134,18 +139,16 @@ def test_fmpy_with_derivatives_reproduces_simulate_of_the_record(drive, key, fmu
     file, (start, end) = RECORDS[key]
     if file is not None and not (SHARED_RECORDS / file).is_file():
         pytest.skip(f"{SHARED_RECORDS / file} is absent")
-    whole = el_centro() if file is None else read_record(SHARED_RECORDS / file)
-    keep = (whole.t >= start - 1e-9) & (whole.t <= end + 1e-9)
-    record = twin.Record(whole.dt, whole.acc[keep], name=key)
+    record = window(el_centro() if file is None else read_record(SHARED_RECORDS / file), start, end, key)
     facility = twin.Facility.eucentre()
     path, outputs = fmus(drive)
     assert fmpy.read_model_description(str(path)).coSimulation.canInterpolateInputs
     # both at rtol 1e-9 (the FMU takes the master's tolerance): at twin.simulate's default 1e-6 its
     # own integration error is 1e-6 to 5e-6 of the peaks on these excerpts (stroke drive), as far
-    # from the FMU's as the bar; at 1e-9 they agree to 1e-9-1e-8
+    # from the FMU's as the bar; at 1e-9 they agree to 1e-9-1e-8 (measured 1.4e-8 at worst), within 1e-7
     out = fmpy_run(path, record.t, record.acc, record.duration, derivatives=True, rtol=1e-9)
     result = twin.simulate(facility, record, drive=drive, baseline=None, rtol=1e-9)
-    assert_reproduces(facility, out, result, outputs, int(round(record.duration / STEP)), (drive, key))
+    assert_reproduces(facility, out, result, outputs, int(round(record.duration / STEP)), (drive, key), bar=1e-7)
 
 
 @derivatives

@@ -23,8 +23,7 @@ import pinocchio as pin
 import pytest
 
 import twin
-from conftest import joint, link, random_two_body, two_storey
-from test_reference_motion import exact_integrals
+from conftest import exact_integrals, joint, link, random_two_body, two_storey
 from twin import kernels
 from twin.dynamics import pinocchio_configuration, pinocchio_velocity
 

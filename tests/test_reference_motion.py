@@ -14,56 +14,19 @@ over a few thousand samples: their round-off grows like sqrt(n) eps, n eps ~ 1e-
 (measured at most 1.3e-13 here, 4e-14 on the shared records); the trapezoid of the trapezoid,
 which they replace, is off by dt^2 (a - a_0) / 12, 2.7e-4 of El Centro's peak stroke.
 """
-import decimal
 import functools
-from decimal import Decimal
 
 import numpy as np
 import pytest
 
 import twin
-from conftest import record_head
+from conftest import exact_integrals, record_head
 from twin.drive import make_drive
 from twin.records import baseline_correct, integrate, integrate_transfer, resample
 from twin.servo import reference_at
 
 TOL = 1e-12  # of the peak
 EPS = np.finfo(float).eps
-
-
-def exact_integrals(dt, acc, times):
-    """(d [m], v [m/s], a [m/s^2]) at ``times`` [s] of the acceleration ``acc`` [m/s^2] sampled
-    every ``dt`` [s] from t = 0 and linear between the samples, from rest at t = 0: Cauchy's
-    formula in 50-digit decimals, each value rounded to a float once."""
-    with decimal.localcontext(PRECISE):
-        h, a, v_at, moment_at = _prefix(float(dt), np.asarray(acc, dtype=float).tobytes())
-        n = len(a)
-        out = np.empty((len(times), 3))
-        for row, time in enumerate(np.asarray(times, dtype=float).tolist()):
-            t = Decimal(time)
-            k = min(max(int(t / h), 0), n - 2)
-            tau, slope = t - k * h, (a[k + 1] - a[k]) / h
-            v = v_at[k] + a[k] * tau + slope * tau * tau / 2
-            moment = (moment_at[k] + k * h * (a[k] * tau + slope * tau * tau / 2) + a[k] * tau * tau / 2
-                      + slope * tau * tau * tau / 3)
-            out[row] = float(t * v - moment), float(v), float(a[k] + slope * tau)
-    return out.T
-
-
-PRECISE = decimal.Context(prec=50)  # the cancellation t v - int s a loses ~3 digits of them
-
-
-@functools.lru_cache(maxsize=16)
-def _prefix(dt, acc_bytes):
-    """h, the samples, int_0^t_k a ds and int_0^t_k s a ds at the samples, in `PRECISE`."""
-    h = Decimal(dt)
-    a = [Decimal(x) for x in np.frombuffer(acc_bytes).tolist()]  # floats convert exactly
-    v_at, moment_at = [Decimal(0)], [Decimal(0)]
-    for i in range(len(a) - 1):
-        area = h * (a[i] + a[i + 1]) / 2
-        v_at.append(v_at[-1] + area)
-        moment_at.append(moment_at[-1] + i * h * area + h * h * (a[i] + 2 * a[i + 1]) / 6)
-    return h, a, v_at, moment_at
 
 
 def assert_close(got, expected, what):

@@ -14,8 +14,9 @@ The twin's own accelerations satisfy it to 4e-10 of the storey forces (the centr
 left out), and to round-off with it. Integrated exactly with the load linear between the
 twin's samples (a first-order hold: SciPy's lsim), the replay's floors differ from the
 twin's by the interpolation's O(dt^2) error, of the base motion's 11 Hz oil-column content
-through the frame's 10 Hz third mode: 2.6e-3 of the peak at 2 ms samples, 6.4e-4 at 1 ms,
-1.6e-4 at 0.5 ms (measured); the comparison runs at 1 ms against 1e-3.
+through the frame's 10 Hz third mode: 1.7e-4 of the peak at 2 ms samples, 4.3e-5 at 1 ms,
+1.1e-5 at 0.5 ms (measured, with the stroke drive's exact reference between samples); the
+comparison runs at 1 ms against 2e-4.
 """
 import math
 import re
@@ -138,8 +139,8 @@ def test_floors_follow_the_modal_solution_driven_by_the_base(eucentre, record):
     s = result.specimen_response
     displacement = np.cumsum(independent_drifts(FRAME, result), axis=1)
     peak = np.abs(displacement).max(axis=0)
-    np.testing.assert_array_less(np.abs(s.displacement - displacement).max(axis=0), 1e-3 * peak)
-    # the rocking term matters: the replay without -Q3'' h misses the bar
+    np.testing.assert_array_less(np.abs(s.displacement - displacement).max(axis=0), 2e-4 * peak)
+    # the rocking term matters: the replay without -Q3'' h misses the bar (by 4.3e-2 of the peak)
     without = np.cumsum(independent_drifts(FRAME, result, rocking=False), axis=1)
     assert (np.abs(s.displacement - without).max(axis=0) > 2e-3 * peak).all()
 
@@ -151,7 +152,7 @@ def test_bouc_wen_storey_follows_its_ode(eucentre, record):
     drift = bouc_wen_drift(frame, result, law)
     peak = np.abs(drift).max()
     assert peak > 0.01  # it yields
-    assert np.abs(result.specimen_response.drift[:, 0] - drift).max() < 2e-3 * peak
+    assert np.abs(result.specimen_response.drift[:, 0] - drift).max() < 3e-4 * peak  # measured 7.2e-5
     assert result.energy.hysteresis[-1] > 0 and result.energy.closes
 
 

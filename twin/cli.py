@@ -779,30 +779,29 @@ _BASELINES = {"polynomial": "polynomial", "none": None}
 
 
 class _DeprecatedOption(argparse.Action):
-    """An old option name: stored under the new one's ``dest``, with a warning naming the new one;
-    the new name given too is refused (which of the two was meant?)."""
+    """An old option name: stored under the new one's ``dest``, with a warning naming the new one."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        new = "--" + self.dest.replace("_", "-")
-        if _GivenOption.given(namespace, self.dest, option_string) != option_string:
-            parser.error(f"{option_string} and {new}: give one ({option_string} is the deprecated name of {new})")
-        print(f"twin: {option_string} is deprecated; use {new}", file=sys.stderr)
+        _one_name(parser, namespace, self.dest, option_string)
+        print(f"twin: {option_string} is deprecated; use --{self.dest.replace('_', '-')}", file=sys.stderr)
         setattr(namespace, self.dest, values)
 
 
 class _GivenOption(argparse.Action):
-    """A stored option that says it was given (`_DeprecatedOption` refuses its old name beside it)."""
-
-    @staticmethod
-    def given(namespace, dest, option_string):
-        """The first option given for ``dest`` (``option_string`` when none was before it)."""
-        return vars(namespace).setdefault("_given", {}).setdefault(dest, option_string)
+    """A stored option whose deprecated name (`_DeprecatedOption`) is refused beside it."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        first = self.given(namespace, self.dest, option_string)
-        if first != option_string:
-            parser.error(f"{first} and {option_string}: give one ({first} is the deprecated name of {option_string})")
+        _one_name(parser, namespace, self.dest, option_string)
         setattr(namespace, self.dest, values)
+
+
+def _one_name(parser, namespace, dest, option):
+    """Refuse ``option`` when another name of ``dest``'s option came before it (which was meant?)."""
+    first = vars(namespace).setdefault("_given", {}).setdefault(dest, option)
+    if first != option:
+        new = "--" + dest.replace("_", "-")
+        parser.error(f"{first} and {option}: give one ({first if option == new else option} is the deprecated name "
+                     f"of {new})")
 
 
 def _check_folder(folder, option):

@@ -40,8 +40,7 @@ a file printed to 10 digits, far below a dropped or doubled sample (a lab file's
 `twin.lab_files.CLOCK_JITTER`)."""
 
 __all__ = ["MEASURABLE", "Column", "Measurements", "MeasurementError", "RowError", "UNITS", "channel_dimension",
-           "header_columns", "name_unit",
-           "parse_row", "read_measurements", "split_header"]
+           "header_columns", "name_unit", "parse_row", "read_measurements", "split_header"]
 
 
 _HEADER = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")

@@ -34,7 +34,8 @@ from ..specimens import Cantilever, ShearFrame, with_specimen
 from ..errors import renamed_keywords
 from .loader import read_config
 from .parameters import checked_parameters
-from .urdf import build_model, check_end_caps, check_joint_limits, locked_foundation_urdf, rigid_floor_urdf, two_body_urdf
+from .urdf import (build_model, check_end_caps, check_joint_limits, locked_foundation_urdf, rigid_floor_urdf,
+                   two_body_urdf)
 from .values import FacilityError, Limits, PayloadInertia, Sensor, Specimen
 
 __all__ = ["Facility", "FacilityError", "Limits", "PayloadInertia", "Sensor", "Specimen", "bundled_facilities", "bundled_model",
@@ -130,7 +131,7 @@ class Facility:
                 raise FacilityError(f"{urdf_path}: not a UTF-8 text file (byte {err.start}), so not a URDF") from None
         model, payload = build_model(urdf, str(urdf_path))
         check_joint_limits(model, config["limits"], urdf_path, config_path)
-        check_end_caps(config["limits"], config.get("servo"), config_path)
+        check_end_caps(config["limits"], config.get("servo"), config_path)  # after: limits.stroke is the URDF's
         structure = config.pop("structure")
         facility = cls._checked(urdf=urdf, model=model, payload=payload,
                                 sources={"urdf": str(urdf_path), "config": str(config_path)},

@@ -12,8 +12,8 @@ from .soil import (ElementSet, LinearSoil, element_forces, elongation, elongatio
 from .soil_parameters import (SOIL_PARAMETER_RANGES, SOIL_PARAMETERS, TiltBasis, check_soil_parameters, soil_variant,
                               tilt_basis, tilt_gain, vertical_elements)
 
-__all__ = ["MIN_YIELD_DISPLACEMENT", "BoucWen", "ElementSet", "HystereticSpring", "JointDamping", "JointElements", "JointSpringDashpot",
-           "LinearSoil", "SOIL_PARAMETERS", "SOIL_PARAMETER_RANGES", "TiltBasis", "bouc_wen_rate", "check_soil_parameters",
-           "element_forces", "elongation",
-           "elongation_rate", "joint_coordinate", "linear_sums", "slide_force", "soil_dissipation", "soil_potential",
-           "soil_variant", "soil_wrench", "soil_wrench_jacobian", "tilt_basis", "tilt_gain", "vertical_elements"]
+__all__ = ["MIN_YIELD_DISPLACEMENT", "BoucWen", "ElementSet", "HystereticSpring", "JointDamping", "JointElements",
+           "JointSpringDashpot", "LinearSoil", "SOIL_PARAMETERS", "SOIL_PARAMETER_RANGES", "TiltBasis", "bouc_wen_rate",
+           "check_soil_parameters", "element_forces", "elongation", "elongation_rate", "joint_coordinate", "linear_sums",
+           "slide_force", "soil_dissipation", "soil_potential", "soil_variant", "soil_wrench", "soil_wrench_jacobian",
+           "tilt_basis", "tilt_gain", "vertical_elements"]

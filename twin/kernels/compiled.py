@@ -126,11 +126,12 @@ class CompiledKernel:
         t0 to t1 [s], from ``z0`` (size,) at t0; a `KernelRun` at (t0, t1).
 
         The open-loop drives: ``command`` = F_cmd [N] at t0 and t1, ``pieces`` (1, 4) its cubic
-        between (`twin.drive.Drive.pieces`; None: linear); they replace the kernel's command table. The servo: the controller's ticks numbered from t = 0, those
-        in [t0, t1) acting in this piece (one at t1 belongs to the next), their reference
-        generator `reference_at` of ``reference`` (a `twin.ReferenceMotion` whose samples span
-        them); ``resume``: the controller's memory and the commands still on their way to the
-        spool are the last piece's (False: a fresh start, as `run`'s).
+        between (`twin.drive.Drive.pieces`; None: linear); they replace the kernel's command
+        table. The servo: the controller's ticks numbered from t = 0, those in [t0, t1) acting in
+        this piece (one at t1 belongs to the next), their reference generator `reference_at` of
+        ``reference`` (a `twin.ReferenceMotion` whose samples span them); ``resume``: the
+        controller's memory and the commands still on their way to the spool are the last
+        piece's (False: a fresh start, as `run`'s).
         """
         t_out = np.array([t0, t1], dtype=float)
         if not self.servo:

@@ -32,6 +32,6 @@ from .writers import at2_text, csv_text, write_at2, write_csv
 __all__ = [
     "BASELINES", "SPECTRUM_DAMPING", "DEFAULT_RECORD_NOTE", "EL_CENTRO_FILE", "G", "MAX_GROUND_ACCELERATION",
     "MIN_RECORD_DT", "Record", "RecordError", "ReferenceMotion", "bandpass", "baseline_correct", "command_reference",
-    "el_centro", "integrate", "integrate_transfer", "read_record", "reference_motion", "resample", "response_spectrum", "scaled_to_pga",
-    "at2_text", "csv_text", "write_at2", "write_csv",
+    "el_centro", "integrate", "integrate_transfer", "read_record", "reference_motion", "resample", "response_spectrum",
+    "scaled_to_pga", "at2_text", "csv_text", "write_at2", "write_csv",
 ]

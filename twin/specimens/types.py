@@ -18,8 +18,8 @@ from ..errors import FacilityError
 from ..force_elements import BoucWen, HystereticSpring, JointDamping, JointSpringDashpot
 from .urdf import joint_element, link_element
 
-__all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "MAX_SPECIMEN_MASS", "MAX_SPECIMEN_SIZE", "MIN_SPECIMEN_FREQUENCY",
-           "Cantilever", "RigidBlock", "ShearFrame"]
+__all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "MAX_SPECIMEN_MASS", "MAX_SPECIMEN_SIZE",
+           "MIN_SPECIMEN_FREQUENCY", "Cantilever", "RigidBlock", "ShearFrame"]
 
 
 # The floors' rotational inertia per unit mass [m^2] (a slab's radius of gyration of 1 m): the
@@ -27,15 +27,15 @@ __all__ = ["FLOOR_GYRATION", "MAX_SPECIMEN_FREQUENCY", "MAX_SPECIMEN_MASS", "MAX
 # reaction mass's rocking.
 FLOOR_GYRATION = 1.0
 
-# The highest fixed-base frequency a flexible specimen may have [Hz]. Tables reproduce motion
-# below ~100 Hz, so a mode above this is rigid for every test, and the explicit integrator would
-# need steps shorter than its period (16 us) to follow it: such a specimen is a rigid payload.
 MAX_SPECIMEN_FREQUENCY = 1.0e4
+"""The highest fixed-base frequency a flexible specimen may have [Hz]. Tables reproduce motion
+below ~100 Hz, so a mode above this is rigid for every test, and the explicit integrator would
+need steps shorter than its period (16 us) to follow it: such a specimen is a rigid payload."""
 
-# The lowest fixed-base frequency a flexible specimen may have [Hz]: a period of 100 s, far below
-# the 0.4 Hz of a base-isolated specimen (models/specimens/lnec_isolated_2dof.toml) and below every
-# test's band; lower is a unit slip (kN/mm read as N/m: a 0.006 Hz frame drifted 0.34 m at rest).
 MIN_SPECIMEN_FREQUENCY = 0.01
+"""The lowest fixed-base frequency a flexible specimen may have [Hz]: a period of 100 s, far below
+the 0.4 Hz of a base-isolated specimen (models/specimens/lnec_isolated_2dof.toml) and below every
+test's band; lower is a unit slip (kN/mm read as N/m: a 0.006 Hz frame drifted 0.34 m at rest)."""
 
 MAX_SPECIMEN_SIZE = 100.0
 """The largest height or footprint of a specimen [m]: three times the tallest a table carries (a
@@ -274,12 +274,9 @@ class RigidBlock:
                     or not math.isfinite(value) or value <= 0:
                 raise FacilityError(f"RigidBlock {label} = {value!r} must be a finite number > 0 "
                                     "[kg for mass, m otherwise]")
-        try:
-            _below_max_mass(self.mass, "RigidBlock", f"mass = {self.mass!r}")
-            for label in ("height", "footprint[0]", "footprint[1]"):
-                _within_size(values[label], "RigidBlock", f"{label} = {values[label]!r}")
-        except ValueError as err:
-            raise FacilityError(str(err)) from None
+        _below_max_mass(self.mass, "RigidBlock", f"mass = {self.mass!r}", FacilityError)
+        for label in ("height", "footprint[0]", "footprint[1]"):
+            _within_size(values[label], "RigidBlock", f"{label} = {values[label]!r}", FacilityError)
 
     def inertia(self) -> tuple:
         """(ixx, iyy, izz) about its centre of mass [kg m^2]: box x, 2 height, z."""
@@ -306,17 +303,17 @@ def _positive(values, name) -> tuple:
     return out
 
 
-def _below_max_mass(total, kind, what):
-    """A ValueError naming ``what`` when the ``total`` mass [kg] is above `MAX_SPECIMEN_MASS`."""
+def _below_max_mass(total, kind, what, error=ValueError):
+    """An ``error`` naming ``what`` when the ``total`` mass [kg] is above `MAX_SPECIMEN_MASS`."""
     if not total <= MAX_SPECIMEN_MASS:
-        raise ValueError(f"{kind}: {what} [kg] lies outside the accepted range: {total:.4g} kg in all, above "
+        raise error(f"{kind}: {what} [kg] lies outside the accepted range: {total:.4g} kg in all, above "
                          f"{MAX_SPECIMEN_MASS:g} kg (no table carries a specimen that heavy: a unit slip?)")
 
 
-def _within_size(length, kind, what):
-    """A ValueError naming ``what`` when ``length`` [m] is above `MAX_SPECIMEN_SIZE`."""
+def _within_size(length, kind, what, error=ValueError):
+    """An ``error`` naming ``what`` when ``length`` [m] is above `MAX_SPECIMEN_SIZE`."""
     if not length <= MAX_SPECIMEN_SIZE:
-        raise ValueError(f"{kind}: {what} [m] lies outside the accepted range: {length:.4g} m, above "
+        raise error(f"{kind}: {what} [m] lies outside the accepted range: {length:.4g} m, above "
                          f"{MAX_SPECIMEN_SIZE:g} m (no table carries a specimen that large: a unit slip?)")
 
 

@@ -119,10 +119,8 @@ class MeshcatServer:
     def _output(self) -> str:
         # pread: the child writes at the file offset it shares with this process; a seek here
         # between its two lines put the second over the first (zmq_url lost, a start timed out)
-        fd, chunks = self._log.fileno(), []
-        while chunk := os.pread(fd, 1 << 16, sum(map(len, chunks))):
-            chunks.append(chunk)
-        return b"".join(chunks).decode("utf-8", "replace")
+        fd = self._log.fileno()
+        return os.pread(fd, os.fstat(fd).st_size, 0).decode("utf-8", "replace")
 
 
 _saved_sigterm = None  # the SIGTERM handler set aside while servers run
